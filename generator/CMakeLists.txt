@@ -1,0 +1,27 @@
+# The generator: parse -> validate -> model IR -> emit, plus the Eigen reference model.
+file(GLOB NMPCGEN_TEMPLATES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/templates/*.mustache)
+set(EMBEDDED ${CMAKE_CURRENT_BINARY_DIR}/templates_embedded.cpp)
+string(REPLACE ";" "|" NMPCGEN_TEMPLATE_ARG "${NMPCGEN_TEMPLATES}")  # ";" would split the command
+add_custom_command(
+  OUTPUT ${EMBEDDED}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${EMBEDDED} "-DFILES=${NMPCGEN_TEMPLATE_ARG}" -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_templates.cmake
+  DEPENDS ${NMPCGEN_TEMPLATES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_templates.cmake
+  COMMENT "Embedding templates/*.mustache into the generator"
+  VERBATIM)
+
+add_library(nmpcgen_core STATIC
+  spec_parse.cpp
+  spec_validate.cpp
+  model_ir.cpp
+  c_format.cpp
+  emit_model.cpp
+  pipeline.cpp
+  reference_model.cpp
+  ${EMBEDDED})
+target_include_directories(nmpcgen_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(nmpcgen_core PUBLIC nlohmann_json::nlohmann_json Eigen3::Eigen)
+target_compile_options(nmpcgen_core PRIVATE -Wall -Wextra)
+
+add_executable(nmpcgen main.cpp)
+target_link_libraries(nmpcgen PRIVATE nmpcgen_core CLI11::CLI11)
+target_compile_options(nmpcgen PRIVATE -Wall -Wextra)

@@ -1,0 +1,21 @@
+# Writes a C++ source holding every template as a string, so the generator needs no files at run time.
+# Usage: cmake -DOUT=<file.cpp> -DFILES="<a|b|...>" -P embed_templates.cmake
+set(body "#include \"templates.hpp\"\n#include <map>\n#include <stdexcept>\nnamespace nmpcgen {\nconst std::string& template_text(const std::string& file) {\n    static const std::map<std::string, std::string> texts = {\n")
+string(REPLACE "|" ";" FILES "${FILES}")
+foreach(f IN LISTS FILES)
+  file(READ "${f}" content)
+  get_filename_component(name "${f}" NAME)
+  # split into chunks: some compilers limit the length of one string literal
+  string(LENGTH "${content}" len)
+  set(pieces "")
+  set(pos 0)
+  while(pos LESS len)
+    string(SUBSTRING "${content}" ${pos} 8000 chunk)
+    string(APPEND pieces "R\"nmpcgen_tpl(${chunk})nmpcgen_tpl\" ")
+    math(EXPR pos "${pos} + 8000")
+  endwhile()
+  string(APPEND body "        {\"${name}\", std::string(${pieces})},\n")
+endforeach()
+string(APPEND body "    };\n    auto it = texts.find(file);\n    if (it == texts.end()) throw std::out_of_range(\"no template named \" + file);\n    return it->second;\n}\n}  // namespace nmpcgen\n")
+file(WRITE "${OUT}.tmp" "${body}")
+file(COPY_FILE "${OUT}.tmp" "${OUT}" ONLY_IF_DIFFERENT)

@@ -1,0 +1,182 @@
+#include "emit_model.hpp"
+
+#include <cctype>
+#include <stdexcept>
+
+#include "c_format.hpp"
+#include "templates.hpp"
+
+namespace nmpcgen {
+
+using kainjow::mustache::data;
+using kainjow::mustache::mustache;
+
+std::string render_template(const std::string& file, const data& d) {
+    mustache tmpl(template_text(file));
+    if (!tmpl.is_valid()) throw std::runtime_error("template " + file + ": " + tmpl.error_message());
+    tmpl.set_custom_escape([](const std::string& s) { return s; });
+    std::string out = tmpl.render(d);
+    if (!tmpl.is_valid()) throw std::runtime_error("template " + file + ": " + tmpl.error_message());
+    return out;
+}
+
+data common_data(const ModelIR& ir, const EmitInfo& info) {
+    data d;
+    d.set("name", ir.name);
+    d.set("NAME", ir.name_upper);
+    d.set("generator_version", info.generator_version);
+    d.set("spec_hash", info.spec_hash);
+    d.set("real", ir.precision == Precision::Float ? "float" : "double");
+    d.set("is_float", ir.precision == Precision::Float);
+    return d;
+}
+
+namespace {
+
+std::string activation_name(Activation::Kind k) {
+    switch (k) {
+        case Activation::Kind::Linear: return "linear";
+        case Activation::Kind::Tanh: return "tanh";
+        case Activation::Kind::Sigmoid: return "sigmoid";
+        case Activation::Kind::Relu: return "relu";
+        case Activation::Kind::Elu: return "elu";
+        case Activation::Kind::Softplus: return "softplus";
+        case Activation::Kind::HardSigmoid: return "hard_sigmoid";
+    }
+    return "linear";
+}
+
+std::string activation_call(const ModelIR& ir, const Activation& a) {
+    const std::string f = ir.name + "_act_" + activation_name(a.kind);
+    switch (a.kind) {
+        case Activation::Kind::Elu: return f + "(s, " + c_literal(a.alpha, ir.precision) + ", &d)";
+        case Activation::Kind::HardSigmoid:
+            return f + "(s, " + c_literal(a.slope, ir.precision) + ", " + c_literal(a.offset, ir.precision) + ", &d)";
+        default: return f + "(s, &d)";
+    }
+}
+
+std::string activation_text(const Activation& a) {
+    char buf[128];
+    switch (a.kind) {
+        case Activation::Kind::Elu: std::snprintf(buf, sizeof buf, "elu (alpha %.9g)", a.alpha); return buf;
+        case Activation::Kind::HardSigmoid:
+            std::snprintf(buf, sizeof buf, "hard sigmoid clamp(%.9g x + %.9g, 0, 1)", a.slope, a.offset); return buf;
+        default: return activation_name(a.kind);
+    }
+}
+
+std::string upper(std::string s) {
+    for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    return s;
+}
+
+}  // namespace
+
+void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
+    const Precision p = ir.precision;
+    data d = common_data(ir, info);
+    d.set("nu", std::to_string(ir.nu));
+    d.set("ny", std::to_string(ir.ny));
+    d.set("nv", std::to_string(ir.nv));
+    d.set("nx", std::to_string(ir.nx));
+    d.set("parameter_count", std::to_string(ir.parameter_count));
+    d.set("max_width", std::to_string(ir.max_width));
+    d.set("max_jac_cells", std::to_string(ir.max_jac_cells));
+
+    std::vector<double> inv_scale;
+    for (double s : ir.input_scale) inv_scale.push_back(1.0 / s);
+    d.set("input_offset", c_list(ir.input_offset, p));
+    d.set("input_inv_scale", c_list(inv_scale, p));
+    d.set("output_offset", c_list(ir.output_offset, p));
+    d.set("output_scale", c_list(ir.output_scale, p));
+
+    // Activations used, so that only their functions are emitted (no unused static functions).
+    for (const char* k : {"linear", "tanh", "sigmoid", "relu", "elu", "softplus", "hard_sigmoid"}) d.set(std::string("use_") + k, false);
+
+    // Layer blocks, and the calls that chain them with two ping-pong buffers.
+    data layers{data::type::list};
+    std::string architecture = std::to_string(ir.nv);
+    bool in_a = true;  // the current activation lives in buffer a (else b)
+    int cols = ir.nv;
+    for (const LayerIR& l : ir.layers) {
+        const std::string in_buf = in_a ? "a" : "b", out_buf = in_a ? "b" : "a";
+        const std::string in_jac = in_a ? "Ja" : "Jb", out_jac = in_a ? "Jb" : "Ja";
+        data ld = common_data(ir, info);
+        ld.set("index", std::to_string(l.index));
+        ld.set("in", std::to_string(l.in));
+        ld.set("out", std::to_string(l.out));
+        const std::string fn = ir.name + "_l" + std::to_string(l.index);
+        data layer_entry;
+        if (l.kind == Layer::Kind::Dense) {
+            d.set("use_" + activation_name(l.activation.kind), true);
+            ld.set("cols", std::to_string(l.jac_cols_in));
+            ld.set("weights", c_rows(l.weights, p));
+            ld.set("bias", c_list(l.bias, p));
+            ld.set("activation_call", activation_call(ir, l.activation));
+            ld.set("activation_text", activation_text(l.activation));
+            layer_entry.set("kernel", render_template("dense_layer.c.mustache", ld));
+            layer_entry.set("forward_call", fn + "_forward(" + in_buf + ", " + out_buf + ");");
+            layer_entry.set("jac_call", fn + "_forward_jac(" + in_buf + ", " + in_jac + ", " + out_buf + ", " + out_jac + ");");
+            architecture += " -> dense " + std::to_string(l.out) + " " + activation_text(l.activation);
+        } else {
+            const std::string NAMEL = ir.name_upper + "_L" + std::to_string(l.index);
+            ld.set("units", std::to_string(l.units));
+            ld.set("state_offset", std::to_string(l.state_offset));
+            ld.set("cols_in", std::to_string(l.jac_cols_in));
+            ld.set("cols", std::to_string(l.jac_cols_out));
+            std::string order;
+            for (const auto& g : l.spec_gate_order) order += (order.empty() ? "" : ", ") + g;
+            ld.set("gate_order_text", order);
+            ld.set("input_weights", c_rows(l.input_weights, p));
+            ld.set("recurrent_weights", c_rows(l.recurrent_weights, p));
+            ld.set("bias", c_list(l.lstm_bias, p));
+            ld.set("updated", l.output_updated_hidden);
+            ld.set("output_text", l.output_updated_hidden ? "the updated hidden state h(k)" : "the previous hidden state h(k-1)");
+            ld.set("output_source", l.output_updated_hidden ? "(x_next + " + NAMEL + "_X0 + " + NAMEL + "_H)" : std::string("h"));
+            layer_entry.set("kernel", render_template("lstm_layer.c.mustache", ld));
+            layer_entry.set("forward_call", fn + "_forward(" + in_buf + ", x, x_next, " + out_buf + ");");
+            layer_entry.set("jac_call", fn + "_forward_jac(" + in_buf + ", " + in_jac + ", x, x_next, " + out_buf + ", " + out_jac + ", A, B);");
+            architecture += " -> LSTM " + std::to_string(l.units);
+        }
+        layers.push_back(layer_entry);
+        in_a = !in_a;
+        cols = l.jac_cols_out;
+    }
+    d.set("layers", layers);
+    d.set("architecture", architecture);
+    d.set("last_buf", in_a ? "a" : "b");
+    d.set("last_jac", in_a ? "Ja" : "Jb");
+    d.set("last_cols", std::to_string(cols));
+
+    data nis{data::type::list};
+    for (size_t i = 0; i < ir.network_inputs.size(); ++i) {
+        const auto& ni = ir.network_inputs[i];
+        data e;
+        e.set("position", std::to_string(i));
+        e.set("source", ni.from_output ? "y_prev" : "u");
+        e.set("index", std::to_string(ni.index));
+        const Signal& sig = ni.from_output ? ir.outputs[ni.index] : ir.inputs[ni.index];
+        e.set("description", sig.name + (ni.from_output ? "(k-1)" : "(k)") + " [" + sig.unit + "]");
+        nis.push_back(e);
+    }
+    d.set("network_inputs", nis);
+    auto signal_list = [&](const std::vector<Signal>& sigs) {
+        data list{data::type::list};
+        for (size_t i = 0; i < sigs.size(); ++i) {
+            data e;
+            e.set("index", std::to_string(i));
+            e.set("signal", sigs[i].name);
+            e.set("NAME_SIGNAL", upper(sigs[i].name));
+            e.set("unit", sigs[i].unit);
+            list.push_back(e);
+        }
+        return list;
+    };
+    d.set("inputs", signal_list(ir.inputs));
+    d.set("outputs", signal_list(ir.outputs));
+    out[ir.name + "_model.c"] = render_template("model.c.mustache", d);
+    out[ir.name + "_model.h"] = render_template("model.h.mustache", d);
+}
+
+}  // namespace nmpcgen

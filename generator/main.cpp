@@ -1,0 +1,72 @@
+// nmpcgen command line: `generate` and `check` (and `verify`, see verify.cpp).
+#include <cstdio>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+
+#include "pipeline.hpp"
+#include "spec_parse.hpp"
+
+using namespace nmpcgen;
+
+namespace {
+
+void print_errors(const std::string& spec_path, const Diagnostics& d) {
+    for (const auto& e : d.items()) std::cerr << spec_path << ": error: " << e.text() << "\n";
+    std::cerr << spec_path << ": " << d.items().size() << (d.items().size() == 1 ? " error" : " errors") << ", nothing written\n";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{
+        "nmpcgen: generates a self-contained C99 nonlinear MPC solver for a recurrent network (dense and LSTM "
+        "layers) from one JSON spec.\n\n"
+        "Typical use:\n"
+        "  nmpcgen check specs/hcci.json                 # report every problem in a spec\n"
+        "  nmpcgen generate specs/hcci.json -o gen/hcci  # write C sources and a CMakeLists.txt\n\n"
+        "The spec format is documented in docs/spec.md."};
+    app.require_subcommand(1);
+    app.set_version_flag("--version", std::string("nmpcgen ") + kGeneratorVersion);
+
+    std::string spec_path, out_dir;
+    bool quiet = false;
+    auto* gen = app.add_subcommand("generate", "Validate SPEC and write the generated C sources into DIR.\n"
+                                               "Nothing is written when the spec has any error.");
+    gen->add_option("spec", spec_path, "spec file (JSON, format version 1)")->required();
+    gen->add_option("-o,--output", out_dir, "output folder (created or replaced; must hold only nmpcgen output)")->required();
+    gen->add_flag("-q,--quiet", quiet, "print nothing on success");
+
+    auto* check = app.add_subcommand("check", "Validate SPEC (fields, shapes, names, embedded test vectors) and "
+                                              "print every error; writes nothing.");
+    check->add_option("spec", spec_path, "spec file")->required();
+
+    CLI11_PARSE(app, argc, argv);
+
+    Diagnostics diag;
+    auto spec = load_spec(spec_path, diag);
+    if (!spec) {
+        print_errors(spec_path, diag);
+        return 1;
+    }
+    if (*check) {
+        std::cout << spec_path << ": OK (" << spec->name << ", spec hash " << spec->hash << ")\n";
+        return 0;
+    }
+    FileSet files;
+    try {
+        files = generate_files(*spec);
+    } catch (const std::exception& e) {
+        std::cerr << "nmpcgen: internal error while emitting: " << e.what() << "\n";
+        return 2;
+    }
+    if (!write_files(files, out_dir, diag)) {
+        print_errors(spec_path, diag);
+        return 1;
+    }
+    if (!quiet) {
+        std::cout << "nmpcgen: " << spec->name << " (spec hash " << spec->hash << ") -> " << out_dir << "\n";
+        for (const auto& [name, text] : files) std::cout << "  " << name << " (" << text.size() << " bytes)\n";
+    }
+    return 0;
+}

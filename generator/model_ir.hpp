@@ -1,0 +1,55 @@
+// Stage 3 of the pipeline: the validated Spec lowered to what the emitters need: sizes, state layout,
+// Jacobian column layout, gate blocks in one canonical order. No text here, only numbers.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "spec.hpp"
+
+namespace nmpcgen {
+
+// Jacobian columns are ordered [network inputs v (NV) | model state x (NX)]. A layer's activations depend
+// only on v and on the states of the LSTM layers before and including it, so each layer carries only
+// `jac_cols` columns: NV before the first LSTM, NV + (states so far) after each LSTM.
+struct LayerIR {
+    Layer::Kind kind = Layer::Kind::Dense;
+    int index = 0;       // position in network.layers
+    int in = 0, out = 0; // activation widths
+    int jac_cols_in = 0, jac_cols_out = 0;
+    // dense
+    Matrix weights;
+    std::vector<double> bias;
+    Activation activation;
+    // lstm: gate blocks reordered to input, forget, cell, output (rows g*units .. g*units+units-1)
+    int units = 0;
+    int state_offset = 0;  // c at x[state_offset .. +units), h at x[state_offset+units .. +2*units)
+    Matrix input_weights, recurrent_weights;
+    std::vector<double> lstm_bias;
+    bool output_updated_hidden = true;
+    std::vector<std::string> spec_gate_order;  // as written in the spec, for comments
+};
+
+struct NetworkInputIR {
+    bool from_output = false;  // false: u_k[index]; true: y_{k-1}[index]
+    int index = 0;
+};
+
+struct ModelIR {
+    std::string name;        // C prefix, e.g. "hcci"
+    std::string name_upper;  // macro prefix, e.g. "HCCI"
+    Precision precision = Precision::Double;
+    int nu = 0, ny = 0, nv = 0, nx = 0;
+    int max_width = 0;      // widest activation vector
+    int max_jac_cells = 0;  // largest width * jac_cols of any layer's Jacobian
+    std::vector<Signal> inputs, outputs;  // names, units and nominal ranges
+    std::vector<NetworkInputIR> network_inputs;
+    std::vector<double> input_offset, input_scale;    // x_n = (x - offset) / scale
+    std::vector<double> output_offset, output_scale;  // y = offset + scale * y_n
+    std::vector<LayerIR> layers;
+    int parameter_count = 0;  // learnable parameters (weights + biases)
+};
+
+ModelIR build_model_ir(const Spec& validated_spec);
+
+}  // namespace nmpcgen

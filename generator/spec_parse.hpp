@@ -1,0 +1,21 @@
+// Stage 1 of the pipeline: JSON text -> Spec.
+// Checks syntax (with line and column), field names, JSON types, finiteness and the shape of every
+// matrix against its own "shape" field. Relations between fields are spec_validate's job.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include "diagnostics.hpp"
+#include "spec.hpp"
+
+namespace nmpcgen {
+
+// Returns a Spec when the text is JSON and every field could be read; otherwise records every problem
+// found (not only the first) and returns nullopt.
+std::optional<Spec> parse_spec(const std::string& json_text, Diagnostics& diag);
+
+// Reads a file and parses it; an unreadable file is a diagnostic too.
+std::optional<Spec> parse_spec_file(const std::string& path, Diagnostics& diag);
+
+}  // namespace nmpcgen
