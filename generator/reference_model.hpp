@@ -56,17 +56,24 @@ private:
 template <class S>
 S ReferenceModel::activate(const Activation& a, const S& x) {
     using std::exp; using std::tanh; using std::log; using std::max; using std::min;
+    // every branch converts to S explicitly: AutoDiff returns expression types otherwise
     switch (a.kind) {
         case Activation::Kind::Linear: return x;
-        case Activation::Kind::Tanh: return tanh(x);
-        case Activation::Kind::Sigmoid: return S(1) / (S(1) + exp(-x));
-        case Activation::Kind::Relu: return x > S(0) ? x : S(0) * x;
-        case Activation::Kind::Elu: return x > S(0) ? x : S(a.alpha) * (exp(x) - S(1));
-        case Activation::Kind::Softplus: return x > S(0) ? x + log(S(1) + exp(-x)) : log(S(1) + exp(x));
+        case Activation::Kind::Tanh: return S(tanh(x));
+        case Activation::Kind::Sigmoid: return S(S(1) / (S(1) + exp(-x)));
+        case Activation::Kind::Relu:
+            if (x > S(0)) return x;
+            return S(S(0) * x);
+        case Activation::Kind::Elu:
+            if (x > S(0)) return x;
+            return S(S(a.alpha) * (exp(x) - S(1)));
+        case Activation::Kind::Softplus:
+            if (x > S(0)) return S(x + log(S(1) + exp(-x)));
+            return S(log(S(1) + exp(x)));
         case Activation::Kind::HardSigmoid: {
             const S t = S(a.slope) * x + S(a.offset);
-            if (t <= S(0)) return S(0) * x;
-            if (t >= S(1)) return S(0) * x + S(1);
+            if (t <= S(0)) return S(S(0) * x);
+            if (t >= S(1)) return S(S(0) * x + S(1));
             return t;
         }
     }
@@ -76,7 +83,7 @@ S ReferenceModel::activate(const Activation& a, const S& x) {
 template <class S>
 void ReferenceModel::step(const VecX<S>& x, const VecX<S>& v, VecX<S>& x_next, VecX<S>& y) const {
     using std::exp; using std::tanh;
-    auto sigm = [](const S& z) { return S(1) / (S(1) + exp(-z)); };
+    auto sigm = [](const S& z) -> S { return S(1) / (S(1) + exp(-z)); };
     VecX<S> a(nv_);
     for (int i = 0; i < nv_; ++i) a(i) = (v(i) - S(in_off_(i))) / S(in_scale_(i));
     x_next = x;
@@ -93,9 +100,9 @@ void ReferenceModel::step(const VecX<S>& x, const VecX<S>& v, VecX<S>& x_next, V
             VecX<S> cn(H), hn(H);
             for (int j = 0; j < H; ++j) {
                 const S ig = sigm(z(l.gi * H + j)), fg = sigm(z(l.gf * H + j));
-                const S gg = tanh(z(l.gg * H + j)), og = sigm(z(l.go * H + j));
+                const S gg = S(tanh(z(l.gg * H + j))), og = sigm(z(l.go * H + j));
                 cn(j) = fg * c(j) + ig * gg;
-                hn(j) = og * tanh(cn(j));
+                hn(j) = og * S(tanh(cn(j)));
             }
             x_next.segment(l.offset, H) = cn;
             x_next.segment(l.offset + H, H) = hn;

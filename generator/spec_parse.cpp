@@ -190,6 +190,7 @@ std::optional<Matrix> matrix(ObjectReader& parent, const std::string& key) {
         m.data.insert(m.data.end(), row->begin(), row->end());
     }
     if (!ok) return std::nullopt;
+    if (nrows == 0 && m.rows == 0) return m;  // an empty matrix; validation says which layer is empty
     if (nrows != static_cast<size_t>(m.rows) || ncols != static_cast<size_t>(m.cols)) {
         d.error(r.sub("data"), "shape says " + std::to_string(m.rows) + "x" + std::to_string(m.cols) +
                                    ", data is " + std::to_string(nrows) + "x" + std::to_string(ncols));
@@ -309,8 +310,9 @@ std::optional<Layer> layer(const json& v, const std::string& path, Diagnostics& 
             L.units = *units; L.input_weights = *wi; L.recurrent_weights = *wr; L.lstm_bias = *b; L.gate_order = order;
         } else ok = false;
     } else {
+        // the other fields cannot be judged without knowing the type: report only this
         d.error(r.sub("type"), "unknown layer type \"" + *type + "\" (expected dense or lstm)");
-        ok = false;
+        return std::nullopt;
     }
     r.finish();
     if (!ok) return std::nullopt;
@@ -449,6 +451,17 @@ std::optional<Spec> parse_spec(const std::string& text, Diagnostics& d) {
         const auto colon = what.find("syntax error");
         const std::string detail = colon != std::string::npos ? what.substr(colon) : what;
         d.error("", "not valid JSON at " + line_col(text, e.byte ? e.byte - 1 : 0) + ": " + detail);
+        return std::nullopt;
+    } catch (const json::exception& e) {
+        // a number that does not fit a double (1e999): the only way a non-finite value reaches JSON
+        std::string what = e.what();
+        std::string where;
+        const auto q1 = what.find('\''), q2 = what.rfind('\'');
+        if (q1 != std::string::npos && q2 > q1) {
+            const auto pos = text.find(what.substr(q1 + 1, q2 - q1 - 1));
+            if (pos != std::string::npos) where = " at " + line_col(text, pos);
+        }
+        d.error("", "not valid JSON" + where + ": number is not finite (" + what.substr(what.find(']') + 2) + ")");
         return std::nullopt;
     }
     const size_t before = d.items().size();

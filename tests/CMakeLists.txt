@@ -1,1 +1,109 @@
+# Tests. Generated C for test specs is produced at build time by the nmpcgen binary just built, then
+# compiled into the test executables through one adapter per spec (support/model_adapter.cpp.in).
+find_program(PYTHON3_DEBIAN NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+set(NMPCGEN_TEST_GEN ${CMAKE_CURRENT_BINARY_DIR}/gen)
+set(NMPCGEN_MODEL_FILES _model.c _model.h)
+file(MAKE_DIRECTORY ${NMPCGEN_TEST_GEN}/specs)
 
+add_executable(random_spec support/random_spec.cpp)
+target_link_libraries(random_spec PRIVATE nlohmann_json::nlohmann_json)
+
+# nmpcgen_test_model(<name> <spec> [GENERATED_DIR dir]): generate C for <spec> (or use an existing folder)
+# and append the sources + adapter to NMPCGEN_TEST_MODEL_SOURCES.
+set(NMPCGEN_TEST_MODEL_SOURCES "")
+function(nmpcgen_test_model name spec)
+  cmake_parse_arguments(A "" "GENERATED_DIR;DEPENDS" "" ${ARGN})
+  if(A_GENERATED_DIR)
+    set(dir ${A_GENERATED_DIR})
+  else()
+    set(dir ${NMPCGEN_TEST_GEN}/${name})
+    set(outputs "")
+    foreach(s IN LISTS NMPCGEN_MODEL_FILES)
+      list(APPEND outputs ${dir}/${name}${s})
+    endforeach()
+    add_custom_command(OUTPUT ${outputs}
+      COMMAND nmpcgen generate ${spec} -o ${dir} -q
+      DEPENDS nmpcgen ${spec} ${A_DEPENDS}
+      COMMENT "nmpcgen generate ${name}" VERBATIM)
+  endif()
+  set(NAME ${name})
+  string(TOUPPER ${name} NAME_UPPER)
+  set(SPEC ${spec})
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/support/model_adapter.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_adapter.cpp @ONLY)
+  set(srcs ${dir}/${name}_model.c ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_adapter.cpp)
+  set_source_files_properties(${dir}/${name}_model.c PROPERTIES INCLUDE_DIRECTORIES ${dir})
+  set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_adapter.cpp PROPERTIES INCLUDE_DIRECTORIES "${dir};${CMAKE_CURRENT_SOURCE_DIR}/support")
+  set(NMPCGEN_TEST_MODEL_SOURCES ${NMPCGEN_TEST_MODEL_SOURCES} ${srcs} PARENT_SCOPE)
+endfunction()
+
+# Random networks: double with one and two LSTM layers, float.
+set(RANDOM_SPECS "")
+foreach(cfg IN ITEMS "rd1;1;1;double" "rd2;2;1;double" "rd3;3;1;double" "rd4;4;1;double" "rd5;5;1;double" "rd6;6;1;double"
+                     "rdl1;11;2;double" "rdl2;12;2;double" "rdl3;13;2;double"
+                     "rf1;21;1;float" "rf2;22;1;float" "rfl1;23;2;float")
+  list(GET cfg 0 name)
+  list(GET cfg 1 seed)
+  list(GET cfg 2 nl)
+  list(GET cfg 3 prec)
+  set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
+  add_custom_command(OUTPUT ${spec}
+    COMMAND random_spec --seed ${seed} --name ${name} --precision ${prec} --lstm ${nl} --out ${spec}
+    DEPENDS random_spec VERBATIM)
+  nmpcgen_test_model(${name} ${spec})
+  list(APPEND RANDOM_SPECS ${spec})
+endforeach()
+
+# PyTorch as an independent oracle: a torch model exported with its own forward pass as test vectors.
+set(TORCH_SPEC ${NMPCGEN_TEST_GEN}/specs/torch_oracle.json)
+add_custom_command(OUTPUT ${TORCH_SPEC}
+  COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/make_torch_oracle_spec.py ${TORCH_SPEC}
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/make_torch_oracle_spec.py ${PROJECT_SOURCE_DIR}/generator/importers/torch_to_spec.py
+  VERBATIM)
+nmpcgen_test_model(torch_oracle ${TORCH_SPEC})
+
+# The committed output for the repository's specs, compiled as committed.
+file(GLOB REPO_SPECS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/specs/*.json)
+list(FILTER REPO_SPECS EXCLUDE REGEX "\\.schema\\.json$")
+foreach(spec IN LISTS REPO_SPECS)
+  get_filename_component(name ${spec} NAME_WE)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/generated/${name}/${name}_model.c)
+    nmpcgen_test_model(${name} ${spec} GENERATED_DIR ${PROJECT_SOURCE_DIR}/generated/${name})
+  endif()
+endforeach()
+
+add_executable(model_tests
+  test_model_vs_reference.cpp
+  test_jacobians.cpp
+  test_observer.cpp
+  ${NMPCGEN_TEST_MODEL_SOURCES})
+target_include_directories(model_tests PRIVATE support)
+target_link_libraries(model_tests PRIVATE nmpcgen_core GTest::gtest_main m)
+target_compile_definitions(model_tests PRIVATE NMPCGEN_TORCH_SPEC="${TORCH_SPEC}")
+gtest_discover_tests(model_tests DISCOVERY_TIMEOUT 60)
+
+add_executable(spec_tests test_spec_validation.cpp test_generator_output.cpp)
+target_link_libraries(spec_tests PRIVATE nmpcgen_core GTest::gtest_main)
+target_compile_definitions(spec_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                               NMPCGEN_BINARY="$<TARGET_FILE:nmpcgen>")
+gtest_discover_tests(spec_tests DISCOVERY_TIMEOUT 60)
+
+# Generated C compiles warning-free as C99 with gcc and clang, and as C++; no heap or stdio symbols.
+set(STRICT_SPECS ${RANDOM_SPECS} ${TORCH_SPEC} ${REPO_SPECS})
+add_test(NAME generated_c_strict_compile
+  COMMAND ${CMAKE_COMMAND} -DNMPCGEN=$<TARGET_FILE:nmpcgen> "-DSPECS=${STRICT_SPECS}" -DWORK=${CMAKE_CURRENT_BINARY_DIR}/strict
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/strict_compile.cmake)
+set_tests_properties(generated_c_strict_compile PROPERTIES TIMEOUT 600)
+
+# generated/ is what the current generator writes for specs/.
+add_test(NAME generated_folder_is_fresh
+  COMMAND ${CMAKE_COMMAND} -DNMPCGEN=$<TARGET_FILE:nmpcgen> -DSOURCE=${PROJECT_SOURCE_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/fresh
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/check_generated_fresh.cmake)
+
+# Every spec in the repository (and the test specs) is valid against the JSON Schema.
+add_test(NAME specs_match_json_schema
+  COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_schema.py ${PROJECT_SOURCE_DIR}/specs/nmpcgen-spec.schema.json
+          ${REPO_SPECS} ${RANDOM_SPECS} ${TORCH_SPEC})
+
+# The torch importer: parameter count of the paper's structure, and round trip through the generator.
+add_test(NAME torch_importer
+  COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_torch_importer.py $<TARGET_FILE:nmpcgen>)

@@ -143,6 +143,10 @@ struct PlantParams {
     double burn_xr_ref = 0.40;
     double burn_min_cad = 3.0;
     double burn_max_cad = 60.0;
+    // CA50 = SOC + ca50_factor * burn duration. The design note's E12 states 0.553 (and its tables and
+    // the spark-assist CA50 of about 24 CAD follow from it); the 50 % point of the Wiebe profile with
+    // a = 5, m = 2 would be (ln 2 / 5)^(1/3) = 0.5175. The design value is kept.
+    double ca50_factor = 0.553;
 
     // Combustion efficiency (E13).
     double eta_max = 0.97;
@@ -248,7 +252,6 @@ private:
     double v_ivc_ = 0.0, v_evo_ = 0.0, v_disp_ = 0.0, v_clear_ = 0.0;
     double nox_lag_alpha_ = 1.0;
     double ambient_decay_ = 1.0;
-    double ca50_factor_ = 0.0;  // (ln 2 / a)^(1/(m+1))
 };
 
 // Feed-forward NVO [CAD] for CA50 ~ 6 CAD aTDC (design note section 3.2 table), bilinear in
@@ -267,8 +270,8 @@ SteadyState steady_state(const Actuation& u, const std::string& mismatch = "nomi
                          const PlantParams& base = PlantParams{});
 
 // NVO that gives the requested noise-free steady-state CA50 on the lean autoignition branch, found
-// by a scan from high to low NVO and bisection. found == false if no NVO in [150, 360] brackets the
-// target.
+// by a scan upward from 150 CAD in 4 CAD steps (each steady state continuing from the previous one)
+// and bisection. found == false if no NVO in [150, 360] gives the target (within 0.05 CAD).
 struct NvoSolution {
     double nvo_cad = 0.0;
     bool found = false;

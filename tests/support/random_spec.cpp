@@ -1,0 +1,97 @@
+// Writes a random but valid spec: random numbers of dense layers before, between and after one or two
+// LSTM layers, random widths, every activation, random gate orders and LSTM output modes, random
+// network-input layout and scaling. Used to test generated C against the reference on many networks.
+//   random_spec --seed K --name NAME --precision double|float --lstm 1|2 --out FILE
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+using json = nlohmann::json;
+
+int main(int argc, char** argv) {
+    unsigned seed = 1;
+    int n_lstm = 1;
+    std::string name = "rnd", precision = "double", out;
+    for (int i = 1; i + 1 < argc; i += 2) {
+        const std::string k = argv[i], v = argv[i + 1];
+        if (k == "--seed") seed = static_cast<unsigned>(std::stoul(v));
+        else if (k == "--name") name = v;
+        else if (k == "--precision") precision = v;
+        else if (k == "--lstm") n_lstm = std::stoi(v);
+        else if (k == "--out") out = v;
+        else { std::cerr << "random_spec: unknown option " << k << "\n"; return 2; }
+    }
+    if (out.empty()) { std::cerr << "random_spec: --out is required\n"; return 2; }
+    std::mt19937 rng(seed);
+    auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+    auto pick = [&](int a, int b) { return std::uniform_int_distribution<int>(a, b)(rng); };
+
+    const int nu = pick(1, 3), ny = pick(1, 4);
+    json spec = {{"format", "nmpcgen-spec"}, {"version", 1}, {"name", name}, {"precision", precision},
+                 {"description", "random test network, seed " + std::to_string(seed)}};
+    json inputs = json::array(), outputs = json::array(), net_inputs = json::array();
+    for (int i = 0; i < nu; ++i) inputs.push_back({{"name", "u" + std::to_string(i)}, {"unit", "1"}, {"range", {-2.0, 2.0}}});
+    for (int i = 0; i < ny; ++i) outputs.push_back({{"name", "y" + std::to_string(i)}, {"unit", "1"}, {"range", {-5.0, 5.0}}});
+    // every input once, some outputs fed back, in a shuffled order
+    std::vector<json> entries;
+    for (int i = 0; i < nu; ++i) entries.push_back({{"source", "input"}, {"signal", "u" + std::to_string(i)}});
+    for (int i = 0; i < ny; ++i) if (pick(0, 1)) entries.push_back({{"source", "output"}, {"signal", "y" + std::to_string(i)}});
+    std::shuffle(entries.begin(), entries.end(), rng);
+    for (auto& e : entries) net_inputs.push_back(e);
+    const int nv = static_cast<int>(entries.size());
+    spec["inputs"] = inputs;
+    spec["outputs"] = outputs;
+
+    auto scaling = [&](int n) {
+        json off = json::array(), sc = json::array();
+        for (int i = 0; i < n; ++i) { off.push_back(uni(-1, 1)); sc.push_back(uni(0.5, 2.0)); }
+        return json{{"offset", off}, {"scale", sc}};
+    };
+    auto matrix = [&](int r, int c, double amp) {
+        json data = json::array();
+        for (int i = 0; i < r; ++i) {
+            json row = json::array();
+            for (int j = 0; j < c; ++j) row.push_back(uni(-amp, amp));
+            data.push_back(row);
+        }
+        return json{{"shape", {r, c}}, {"data", data}};
+    };
+    auto vec = [&](int n, double amp) {
+        json v = json::array();
+        for (int i = 0; i < n; ++i) v.push_back(uni(-amp, amp));
+        return v;
+    };
+    const json acts[] = {"linear", "tanh", "sigmoid", "relu", "softplus", json{{"type", "elu"}, {"alpha", 0.7}},
+                         "elu", json{{"type", "hard_sigmoid"}, {"slope", 0.2}, {"offset", 0.5}}};
+    json layers = json::array();
+    int width = nv;
+    auto dense = [&](int out_w) {
+        layers.push_back({{"type", "dense"}, {"weights", matrix(out_w, width, 1.5 / std::sqrt(width))},
+                          {"bias", vec(out_w, 0.3)}, {"activation", acts[pick(0, 7)]}});
+        width = out_w;
+    };
+    for (int L = 0; L < n_lstm; ++L) {
+        for (int k = pick(0, 2); k > 0; --k) dense(pick(2, 12));
+        const int H = pick(1, 6);
+        std::vector<std::string> order = {"input", "forget", "cell", "output"};
+        std::shuffle(order.begin(), order.end(), rng);
+        layers.push_back({{"type", "lstm"}, {"units", H}, {"gate_order", order},
+                          {"input_weights", matrix(4 * H, width, 1.2 / std::sqrt(width))},
+                          {"recurrent_weights", matrix(4 * H, H, 1.0 / std::sqrt(H))},
+                          {"bias", vec(4 * H, 0.5)},
+                          {"output", pick(0, 3) ? "updated_hidden" : "previous_hidden"}});
+        width = H;
+    }
+    for (int k = pick(0, 2); k > 0; --k) dense(pick(2, 12));
+    dense(ny);  // output layer
+    spec["network"] = {{"inputs", net_inputs}, {"input_scaling", scaling(nv)}, {"output_scaling", scaling(ny)}, {"layers", layers}};
+    std::ofstream f(out);
+    f << spec.dump(1) << "\n";
+    return f ? 0 : 1;
+}

@@ -1,0 +1,123 @@
+// The nmpcgen command: deterministic output, nothing written on error, a nonzero exit, clear messages.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct CommandResult {
+    int code;
+    std::string output;  // stdout and stderr
+};
+
+CommandResult run(const std::string& args) {
+    const std::string cmd = std::string(NMPCGEN_BINARY) + " " + args + " 2>&1";
+    FILE* p = popen(cmd.c_str(), "r");
+    std::string out;
+    std::array<char, 4096> buf{};
+    while (size_t n = fread(buf.data(), 1, buf.size(), p)) out.append(buf.data(), n);
+    const int status = pclose(p);
+    return {WEXITSTATUS(status), out};
+}
+
+std::string read(const fs::path& p) {
+    std::ifstream f(p, std::ios::binary);
+    std::stringstream ss;
+    ss << f.rdbuf();
+    return ss.str();
+}
+
+fs::path temp_dir(const std::string& name) {
+    fs::path d = fs::temp_directory_path() / ("nmpcgen_test_" + name + "_" + std::to_string(::getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    return d;
+}
+
+const std::string kHcci = std::string(NMPCGEN_SOURCE_DIR) + "/specs/hcci.json";
+
+}  // namespace
+
+TEST(GenerateCommand, WritesTheModelSourcesAndACMakeFile) {
+    const fs::path d = temp_dir("ok");
+    const CommandResult r = run("generate " + kHcci + " -o " + (d / "out").string());
+    ASSERT_EQ(r.code, 0) << r.output;
+    EXPECT_TRUE(fs::exists(d / "out" / "hcci_model.c"));
+    EXPECT_TRUE(fs::exists(d / "out" / "hcci_model.h"));
+    EXPECT_TRUE(fs::exists(d / "out" / "CMakeLists.txt"));
+    EXPECT_NE(read(d / "out" / "CMakeLists.txt").find("add_library(hcci_nmpc STATIC"), std::string::npos);
+    fs::remove_all(d);
+}
+
+TEST(GenerateCommand, OutputIsDeterministic) {
+    const fs::path d = temp_dir("det");
+    ASSERT_EQ(run("generate " + kHcci + " -o " + (d / "a").string() + " -q").code, 0);
+    ASSERT_EQ(run("generate " + kHcci + " -o " + (d / "b").string() + " -q").code, 0);
+    for (const auto& e : fs::directory_iterator(d / "a"))
+        EXPECT_EQ(read(e.path()), read(d / "b" / e.path().filename())) << e.path().filename();
+    fs::remove_all(d);
+}
+
+TEST(GenerateCommand, BadSpecWritesNothingAndExitsNonzero) {
+    const fs::path d = temp_dir("bad");
+    std::string text = read(kHcci);
+    const std::string from = "\"name\": \"hcci\"";
+    ASSERT_NE(text.find(from), std::string::npos);
+    text.replace(text.find(from), from.size(), "\"name\": \"hc ci\"");
+    std::ofstream(d / "bad.json") << text;
+    const CommandResult r = run("generate " + (d / "bad.json").string() + " -o " + (d / "out").string());
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.output.find("error: name: \"hc ci\" is not a C identifier"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("1 error, nothing written"), std::string::npos) << r.output;
+    EXPECT_FALSE(fs::exists(d / "out"));
+    fs::remove_all(d);
+}
+
+TEST(GenerateCommand, ExistingOutputIsKeptWhenTheSpecIsBad) {
+    const fs::path d = temp_dir("keep");
+    ASSERT_EQ(run("generate " + kHcci + " -o " + (d / "out").string() + " -q").code, 0);
+    const std::string before = read(d / "out" / "hcci_model.c");
+    std::ofstream(d / "bad.json") << "{ not json";
+    EXPECT_EQ(run("generate " + (d / "bad.json").string() + " -o " + (d / "out").string()).code, 1);
+    EXPECT_EQ(read(d / "out" / "hcci_model.c"), before);
+    fs::remove_all(d);
+}
+
+TEST(GenerateCommand, RefusesToReplaceAFolderWithForeignFiles) {
+    const fs::path d = temp_dir("foreign");
+    fs::create_directories(d / "out");
+    std::ofstream(d / "out" / "notes.txt") << "mine";
+    const CommandResult r = run("generate " + kHcci + " -o " + (d / "out").string());
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.output.find("holds \"notes.txt\", which nmpcgen did not write"), std::string::npos) << r.output;
+    EXPECT_EQ(read(d / "out" / "notes.txt"), "mine");
+    fs::remove_all(d);
+}
+
+TEST(GenerateCommand, MissingFileIsReported) {
+    const CommandResult r = run("check /nonexistent/spec.json");
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(r.output.find("cannot read spec file \"/nonexistent/spec.json\""), std::string::npos) << r.output;
+}
+
+TEST(GenerateCommand, CheckAcceptsTheRepositorySpec) {
+    const CommandResult r = run("check " + kHcci);
+    EXPECT_EQ(r.code, 0) << r.output;
+    EXPECT_NE(r.output.find(": OK (hcci, spec hash "), std::string::npos) << r.output;
+}
+
+TEST(GenerateCommand, HelpExplainsTheCommands) {
+    const CommandResult r = run("--help");
+    EXPECT_EQ(r.code, 0);
+    EXPECT_NE(r.output.find("generate"), std::string::npos);
+    EXPECT_NE(r.output.find("docs/spec.md"), std::string::npos);
+}

@@ -1,0 +1,111 @@
+// The hand-derived Jacobians of the generated C equal Eigen's AutoDiff through the reference model and
+// central finite differences of the generated model itself.
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <unsupported/Eigen/AutoDiff>
+
+#include "model_registry.hpp"
+#include "test_points.hpp"
+
+using namespace nmpcgen;
+
+namespace {
+
+using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
+
+// Reference Jacobians of (x_next, y) with respect to [x; v] by forward-mode AutoDiff.
+void autodiff_jacobians(const ReferenceModel& ref, const Eigen::VectorXd& x, const Eigen::VectorXd& v,
+                        Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C, Eigen::MatrixXd& D) {
+    const int nx = ref.nx(), nv = ref.nv(), n = nx + nv;
+    VecX<AD> xa(nx), va(nv), xn, y;
+    for (int i = 0; i < nx; ++i) xa(i) = AD(x(i), n, i);
+    for (int i = 0; i < nv; ++i) va(i) = AD(v(i), n, nx + i);
+    ref.step<AD>(xa, va, xn, y);
+    A.resize(nx, nx); B.resize(nx, nv); C.resize(ref.ny(), nx); D.resize(ref.ny(), nv);
+    auto deriv = [&](const AD& s) { return s.derivatives().size() ? Eigen::VectorXd(s.derivatives()) : Eigen::VectorXd::Zero(n); };
+    for (int i = 0; i < nx; ++i) {
+        const Eigen::VectorXd g = deriv(xn(i));
+        A.row(i) = g.head(nx).transpose();
+        B.row(i) = g.tail(nv).transpose();
+    }
+    for (int i = 0; i < ref.ny(); ++i) {
+        const Eigen::VectorXd g = deriv(y(i));
+        C.row(i) = g.head(nx).transpose();
+        D.row(i) = g.tail(nv).transpose();
+    }
+}
+
+}  // namespace
+
+TEST(Jacobians, EqualAutoDiffOfTheReference) {
+    // Tolerance relative to max(1, |J|): 1e-12 in double (same rounding argument as the values);
+    // 2e-5 in float (single-precision arithmetic on float-rounded weights).
+    for (const GeneratedModel& m : generated_models()) {
+        SCOPED_TRACE(m.name);
+        const Spec spec = load_or_die(m.spec_path);
+        const ReferenceModel ref(spec);
+        PointSampler pts(spec, 5);
+        double worst = 0;
+        for (int t = 0; t < 50; ++t) {
+            const Eigen::VectorXd x = pts.state(m.nx), v = pts.network_input();
+            Eigen::MatrixXd A, B, C, D, Ar, Br, Cr, Dr;
+            Eigen::VectorXd xn, y;
+            m.step_jac(x, v, xn, y, A, B, C, D);
+            autodiff_jacobians(ref, x, v, Ar, Br, Cr, Dr);
+            worst = std::max({worst, max_rel_dev(A, Ar), max_rel_dev(B, Br), max_rel_dev(C, Cr), max_rel_dev(D, Dr)});
+        }
+        EXPECT_LE(worst, m.is_float ? 2e-5 : 1e-12);
+    }
+}
+
+TEST(Jacobians, EqualCentralFiniteDifferencesOfTheGeneratedModel) {
+    // Central differences with step h = 1e-6 * max(1, |z|): truncation error ~ h^2 |f'''| ~ 1e-12,
+    // rounding ~ 1e-16 / h = 1e-10; tolerance 1e-7 (relative to max(1, |J|)). Double models only: in
+    // float the rounding term (6e-8 / h) swamps any useful step. Random points hit a ReLU or hard-sigmoid
+    // kink within h with probability ~1e-6 per evaluation.
+    for (const GeneratedModel& m : generated_models()) {
+        if (m.is_float) continue;
+        SCOPED_TRACE(m.name);
+        const Spec spec = load_or_die(m.spec_path);
+        PointSampler pts(spec, 9);
+        double worst = 0;
+        for (int t = 0; t < 20; ++t) {
+            const Eigen::VectorXd x = pts.state(m.nx), v = pts.network_input();
+            Eigen::MatrixXd A, B, C, D;
+            Eigen::VectorXd xn, y, xp, yp, xm, ym;
+            m.step_jac(x, v, xn, y, A, B, C, D);
+            Eigen::MatrixXd J(m.nx + m.ny, m.nx + m.nv), Jfd(m.nx + m.ny, m.nx + m.nv);
+            J << A, B, C, D;
+            for (int j = 0; j < m.nx + m.nv; ++j) {
+                Eigen::VectorXd x1 = x, v1 = v, x2 = x, v2 = v;
+                const double z = j < m.nx ? x(j) : v(j - m.nx);
+                const double h = 1e-6 * std::max(1.0, std::abs(z));
+                if (j < m.nx) { x1(j) += h; x2(j) -= h; } else { v1(j - m.nx) += h; v2(j - m.nx) -= h; }
+                m.step(x1, v1, xp, yp);
+                m.step(x2, v2, xm, ym);
+                Jfd.col(j) << (xp - xm) / (2 * h), (yp - ym) / (2 * h);
+            }
+            worst = std::max(worst, max_rel_dev(J, Jfd));
+        }
+        EXPECT_LE(worst, 1e-7);
+    }
+}
+
+TEST(Jacobians, StructureOfTheHcciModel) {
+    // Before the LSTM the network depends on v only, so A's columns come from the recurrence alone and
+    // C = dy/dx is nonzero only through the hidden states (c enters y only via h(k) = o tanh(c(k))).
+    const GeneratedModel* m = find_generated_model("hcci");
+    ASSERT_NE(m, nullptr);
+    const Spec spec = load_or_die(m->spec_path);
+    PointSampler pts(spec, 1);
+    Eigen::MatrixXd A, B, C, D;
+    Eigen::VectorXd xn, y;
+    m->step_jac(pts.state(m->nx), pts.network_input(), xn, y, A, B, C, D);
+    // dc'/dc is diagonal: c' = f c + i g with f, i, g independent of c
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j)
+            if (i != j) EXPECT_EQ(A(i, j), 0.0);
+    EXPECT_GT(B.norm(), 0.0);
+    EXPECT_GT(D.norm(), 0.0);
+}

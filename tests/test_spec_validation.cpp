@@ -1,0 +1,244 @@
+// The spec's error behaviour: each problem gets one message naming the JSON path and what is wrong,
+// all problems are reported at once, and a file that is not JSON gets its line and column.
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline.hpp"
+
+using nlohmann::json;
+using namespace nmpcgen;
+
+namespace {
+
+// A small valid spec: u -> dense(3, tanh) -> lstm(2) -> dense(1); v = [y(k-1), u(k)].
+json valid_spec() {
+    return json::parse(R"({
+      "format": "nmpcgen-spec", "version": 1, "name": "tiny", "precision": "double",
+      "inputs":  [{"name": "u", "unit": "ms", "range": [0, 1]}],
+      "outputs": [{"name": "y", "unit": "bar", "range": [0, 5]}],
+      "network": {
+        "inputs": [{"source": "output", "signal": "y"}, {"source": "input", "signal": "u"}],
+        "input_scaling": {"offset": [2.5, 0.5], "scale": [1.0, 0.25]},
+        "output_scaling": {"offset": [2.5], "scale": [1.0]},
+        "layers": [
+          {"type": "dense", "activation": "tanh", "bias": [0.1, 0.2, 0.3],
+           "weights": {"shape": [3, 2], "data": [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]]}},
+          {"type": "lstm", "units": 2, "gate_order": ["input", "forget", "cell", "output"],
+           "input_weights": {"shape": [8, 3], "data": [[0.1,0,0],[0,0.1,0],[0,0,0.1],[0.1,0.1,0],[0,0.1,0.1],[0.1,0,0.1],[0.2,0,0],[0,0.2,0]]},
+           "recurrent_weights": {"shape": [8, 2], "data": [[0.1,0],[0,0.1],[0.1,0.1],[0,0],[0.2,0],[0,0.2],[0.1,0],[0,0.1]]},
+           "bias": [0, 0, 1, 1, 0, 0, 0, 0], "output": "updated_hidden"},
+          {"type": "dense", "activation": "linear", "bias": [0.0],
+           "weights": {"shape": [1, 2], "data": [[1.0, -1.0]]}}
+        ]
+      }
+    })");
+}
+
+std::vector<std::string> errors_of_text(const std::string& text) {
+    Diagnostics d;
+    auto spec = load_spec_text(text, d);
+    EXPECT_FALSE(spec.has_value()) << "the spec was accepted";
+    std::vector<std::string> out;
+    for (const auto& e : d.items()) out.push_back(e.text());
+    return out;
+}
+std::vector<std::string> errors_of(const json& j) { return errors_of_text(j.dump()); }
+
+using Errors = std::vector<std::string>;
+
+}  // namespace
+
+TEST(SpecValidation, TheBaseSpecIsValid) {
+    Diagnostics d;
+    auto spec = load_spec_text(valid_spec().dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_EQ(spec->layers.size(), 3u);
+}
+
+TEST(SpecValidation, NotJsonGivesLineAndColumn) {
+    const Errors e = errors_of_text("{\n  \"format\": \"nmpcgen-spec\",\n  \"version\": 1,,\n}");
+    ASSERT_EQ(e.size(), 1u);
+    EXPECT_EQ(e[0].rfind("not valid JSON at line 3, column 16: syntax error", 0), 0u) << e[0];
+}
+
+TEST(SpecValidation, WrongShapeNamesTheLayerAndBothShapes) {
+    json j = valid_spec();
+    j["network"]["layers"][2]["weights"] = {{"shape", {1, 3}}, {"data", {{1.0, 2.0, 3.0}}}};
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[2].weights: expected 1x2, got 1x3"});
+}
+
+TEST(SpecValidation, ShapeFieldMustAgreeWithData) {
+    json j = valid_spec();
+    j["network"]["layers"][0]["weights"]["shape"] = {3, 3};
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[0].weights.data: shape says 3x3, data is 3x2"});
+}
+
+TEST(SpecValidation, RaggedRows) {
+    json j = valid_spec();
+    j["network"]["layers"][0]["weights"]["data"][1] = {0.3};
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[0].weights.data[1]: row has 1 entries, row 0 has 2"});
+}
+
+TEST(SpecValidation, NonFiniteNumber) {
+    // JSON has no NaN literal; a number too large for a double is how a non-finite value gets in.
+    std::string text = valid_spec().dump();
+    const std::string from = "\"bias\":[0.1,0.2,0.3]";
+    ASSERT_NE(text.find(from), std::string::npos);
+    text.replace(text.find(from), from.size(), "\"bias\":[0.1,1e999,0.3]");
+    EXPECT_EQ(errors_of_text(text), Errors{"not valid JSON at line 1, column 276: number is not finite (number overflow parsing '1e999')"});
+}
+
+TEST(SpecValidation, UnknownField) {
+    json j = valid_spec();
+    j["network"]["layers"][1]["peephole"] = true;
+    j["horizon"] = 3;
+    EXPECT_EQ(errors_of(j), (Errors{"network.layers[1].peephole: unknown field", "horizon: unknown field"}));
+}
+
+TEST(SpecValidation, UnknownActivation) {
+    json j = valid_spec();
+    j["network"]["layers"][0]["activation"] = "swish";
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[0].activation: unknown activation \"swish\" (expected linear, tanh, sigmoid, relu, elu, softplus or hard_sigmoid)"});
+}
+
+TEST(SpecValidation, HardSigmoidNeedsItsNumbers) {
+    json j = valid_spec();
+    j["network"]["layers"][0]["activation"] = "hard_sigmoid";
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[0].activation: hard_sigmoid needs its slope and offset written out: {\"type\": \"hard_sigmoid\", \"slope\": ..., \"offset\": ...}"});
+    j["network"]["layers"][0]["activation"] = {{"type", "hard_sigmoid"}, {"slope", 0.2}};
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[0].activation.offset: required field is missing"});
+}
+
+TEST(SpecValidation, UnknownLayerType) {
+    json j = valid_spec();
+    j["network"]["layers"][1]["type"] = "gru";
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[1].type: unknown layer type \"gru\" (expected dense or lstm)"});
+}
+
+TEST(SpecValidation, BadName) {
+    json j = valid_spec();
+    j["name"] = "2fast";
+    EXPECT_EQ(errors_of(j), Errors{"name: \"2fast\" is not a C identifier (letters, digits, underscore; not starting with a digit; at most 31 characters; not a keyword)"});
+    j["name"] = "double";
+    EXPECT_EQ(errors_of(j).size(), 1u);
+    j["name"] = "tiny";
+    j["inputs"][0]["name"] = "fuel-ms";
+    EXPECT_EQ(errors_of(j), (Errors{"inputs[0].name: \"fuel-ms\" is not a valid name (letters, digits, underscore; not starting with a digit; at most 31 characters)",
+                                    "network.inputs[1].signal: \"u\" names no input signal",
+                                    "inputs[0]: input \"fuel-ms\" is not used by network.inputs, so it cannot act on the model"}));
+}
+
+TEST(SpecValidation, LowerAboveUpper) {
+    json j = valid_spec();
+    j["outputs"][0]["range"] = {5, 0};
+    EXPECT_EQ(errors_of(j), Errors{"outputs[0].range: lower 5 > upper 0"});
+}
+
+TEST(SpecValidation, EmptyLayer) {
+    json j = valid_spec();
+    j["network"]["layers"][1]["units"] = 0;
+    j["network"]["layers"][1]["input_weights"] = {{"shape", {0, 3}}, {"data", json::array()}};
+    j["network"]["layers"][1]["recurrent_weights"] = {{"shape", {0, 0}}, {"data", json::array()}};
+    j["network"]["layers"][1]["bias"] = json::array();
+    const Errors e = errors_of(j);
+    ASSERT_GE(e.size(), 1u);
+    EXPECT_EQ(e[0], "network.layers[1].units: empty layer: units must be >= 1, got 0");
+    json k = valid_spec();
+    k["network"]["layers"][0]["weights"] = {{"shape", {0, 2}}, {"data", json::array()}};
+    k["network"]["layers"][0]["bias"] = json::array();
+    EXPECT_EQ(errors_of(k)[0], "network.layers[0].weights: empty layer (0 rows)");
+}
+
+TEST(SpecValidation, InputThatNamesNoSignal) {
+    json j = valid_spec();
+    j["network"]["inputs"][0]["signal"] = "imep";
+    EXPECT_EQ(errors_of(j), Errors{"network.inputs[0].signal: \"imep\" names no output signal"});
+    j["network"]["inputs"][0] = {{"source", "measured"}, {"signal", "y"}};
+    EXPECT_EQ(errors_of(j), Errors{"network.inputs[0].source: expected \"input\" (manipulated input at cycle k) or \"output\" (output fed back from cycle k-1), got \"measured\""});
+}
+
+TEST(SpecValidation, ScalingLengthsAndSigns) {
+    json j = valid_spec();
+    j["network"]["input_scaling"]["scale"] = {1.0, 0.0};
+    j["network"]["output_scaling"]["offset"] = {1.0, 2.0};
+    EXPECT_EQ(errors_of(j), (Errors{"network.input_scaling.scale[1]: scale must be > 0, got 0",
+                                    "network.output_scaling.offset: expected 1 entries, got 2"}));
+}
+
+TEST(SpecValidation, GateOrderMustBeAPermutation) {
+    json j = valid_spec();
+    j["network"]["layers"][1]["gate_order"] = {"input", "forget", "forget", "output"};
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[1].gate_order: expected a permutation of [\"input\", \"forget\", \"cell\", \"output\"]"});
+}
+
+TEST(SpecValidation, LastLayerMustMatchTheOutputs) {
+    json j = valid_spec();
+    j["network"]["layers"][2]["weights"] = {{"shape", {2, 2}}, {"data", {{1.0, 0.0}, {0.0, 1.0}}}};
+    j["network"]["layers"][2]["bias"] = {0.0, 0.0};
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[2]: last layer has 2 outputs, the spec has 1 output signals"});
+}
+
+TEST(SpecValidation, NeedsAnLstm) {
+    json j = valid_spec();
+    j["network"]["layers"].erase(1);
+    j["network"]["layers"][1]["weights"] = {{"shape", {1, 3}}, {"data", {{1.0, 0.0, 1.0}}}};
+    EXPECT_EQ(errors_of(j), Errors{"network.layers: at least one lstm layer is required (the model state is the LSTM cell and hidden states)"});
+}
+
+TEST(SpecValidation, WrongTypes) {
+    json j = valid_spec();
+    j["version"] = "1";
+    j["precision"] = "half";
+    j["inputs"][0]["range"] = {0};
+    EXPECT_EQ(errors_of(j), (Errors{"version: expected an integer, got a string", "precision: expected \"double\" or \"float\", got \"half\"",
+                                    "inputs[0].range: expected [min, max], got 1 numbers"}));
+}
+
+TEST(SpecValidation, MissingFields) {
+    json j = valid_spec();
+    j.erase("format");
+    j["network"].erase("output_scaling");
+    EXPECT_EQ(errors_of(j), (Errors{"format: required field is missing", "network.output_scaling: required field is missing"}));
+}
+
+TEST(SpecValidation, AllErrorsAreReportedNotOnlyTheFirst) {
+    json j = valid_spec();
+    j["name"] = "a b";
+    j["outputs"][0]["range"] = {5, 0};
+    j["network"]["layers"][2]["weights"] = {{"shape", {1, 3}}, {"data", {{1.0, 2.0, 3.0}}}};
+    j["network"]["input_scaling"]["scale"] = {1.0, -1.0};
+    EXPECT_EQ(errors_of(j).size(), 4u);
+}
+
+TEST(SpecValidation, TestVectorsMustBeReproduced) {
+    json j = valid_spec();
+    j["test_vectors"] = {{{"name", "wrong"}, {"inputs", {{2.0, 0.5}, {2.0, 0.6}}}, {"outputs", {{9.0}, {9.0}}}, {"tolerance", 1e-9}}};
+    const Errors e = errors_of(j);
+    ASSERT_EQ(e.size(), 1u);
+    EXPECT_EQ(e[0].rfind("test_vectors[0].outputs: the weights do not reproduce these outputs: deviation ", 0), 0u) << e[0];
+}
+
+TEST(SpecValidation, TestVectorShapes) {
+    json j = valid_spec();
+    j["test_vectors"] = {{{"inputs", {{2.0, 0.5, 1.0}}}, {"outputs", {{1.0}, {2.0}}}, {"initial_state", {0.0}}}};
+    EXPECT_EQ(errors_of(j), (Errors{"test_vectors[0].outputs: expected 1 rows (one per input row), got 2",
+                                    "test_vectors[0].inputs[0]: expected 2 entries, got 3",
+                                    "test_vectors[0].initial_state: expected 4 entries, got 1"}));
+}
+
+TEST(SpecValidation, MpcPartIsReadAndValidatedToo) {
+    // Field-level problems (types, names of options) are reported first; relations between fields are
+    // checked once every field could be read, so that one typo does not cause a cascade of messages.
+    json j = valid_spec();
+    j["mpc"] = json::parse(R"({"horizon": 3, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
+                               "solver": {"mode": "fast", "qp": {"method": "dense"}}})");
+    EXPECT_EQ(errors_of(j), (Errors{"mpc.solver.mode: expected \"sqp\" or \"rti\", got \"fast\"",
+                                    "mpc.solver.qp.method: expected \"auto\", \"riccati\" or \"condensed\", got \"dense\""}));
+    j["mpc"] = json::parse(R"({"horizon": 0, "outputs": [{"signal": "z", "weight": -1}],
+                               "inputs": [{"signal": "u", "lower": 1, "upper": 0}]})");
+    EXPECT_EQ(errors_of(j), (Errors{"mpc.horizon: expected an integer in 1..1000, got 0",
+                                    "mpc.outputs[0].signal: \"z\" names no output signal",
+                                    "mpc.outputs[0].weight: must be >= 0, got -1",
+                                    "mpc.inputs[0]: lower 1 > upper 0"}));
+}
