@@ -16,6 +16,8 @@ add_library(nmpcgen_core STATIC
   c_format.cpp
   emit_model.cpp
   pipeline.cpp
+  ocp_ir.cpp
+  emit_solver.cpp
   reference_model.cpp
   ${EMBEDDED})
 target_include_directories(nmpcgen_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -4,7 +4,9 @@
 #include <filesystem>
 #include <fstream>
 
+#include "emit_solver.hpp"
 #include "model_ir.hpp"
+#include "ocp_ir.hpp"
 #include "reference_model.hpp"
 #include "spec_parse.hpp"
 #include "spec_validate.hpp"
@@ -57,6 +59,7 @@ FileSet generate_files(const Spec& spec) {
     EmitInfo info{kGeneratorVersion, spec.hash};
     FileSet files;
     emit_model(ir, info, files);
+    if (spec.mpc) emit_solver(ir, build_ocp_ir(spec, ir), info, files);
     kainjow::mustache::data d = common_data(ir, info);
     std::string sources;
     for (const auto& [name, text] : files)

@@ -1,0 +1,38 @@
+// Stage 3 of the pipeline (MPC part): the spec's mpc section lowered to the augmented OCP of
+// docs/formulation.md: fed-back outputs, normalisation, constraint rows in their fixed order, defaults.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "model_ir.hpp"
+#include "spec.hpp"
+
+namespace nmpcgen {
+
+struct OcpRow {
+    enum class Kind { Input = 0, Rate = 1, Output = 2 };
+    Kind kind = Kind::Input;
+    int index = 0;  // input or output index
+    bool has_lower = false, has_upper = false, soft = false;
+    double lower = 0, upper = 0;  // physical units (0 where the side does not exist)
+    double zl = 0, zu = 0, Zl = 0, Zu = 0;
+    std::string name;         // macro suffix, e.g. "Y_IMEP"
+    std::string description;  // for comments
+};
+
+struct OcpIR {
+    int horizon = 0, nf = 0, nz = 0, ng = 0;
+    std::vector<int> fb_output;               // output index of each fed-back entry
+    std::vector<int> v_kind, v_index;         // per network input: 0 = u[index], 1 = yf[index]
+    std::vector<double> s_y, s_u;             // normalisation
+    std::vector<OcpRow> rows;
+    std::vector<std::vector<double>> y_ref;   // (N+1) x NY defaults
+    std::vector<double> u_ref, w_y, w_u, w_du;
+    double terminal_weight = 0;
+    SolverOptions options;
+};
+
+OcpIR build_ocp_ir(const Spec& validated_spec, const ModelIR& model);
+
+}  // namespace nmpcgen

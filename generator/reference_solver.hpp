@@ -1,0 +1,283 @@
+// The reference NMPC solver: docs/formulation.md implemented as plainly as possible, in Eigen, on the
+// Eigen reference model (reference_model.hpp), with Jacobians from Eigen's AutoDiff and every QP solved
+// by a primal-dual interior-point method on the FULL sparse KKT system factored by SuiteSparse (UMFPACK).
+// It shares no code with the C templates: the generated solver (Riccati recursion, hand-derived
+// Jacobians) is checked against it iterate by iterate, so clarity wins over speed everywhere here.
+//
+// Data layout (identical to the generated code, see docs/formulation.md):
+//   z = [ x (NX: LSTM c then h, layer by layer) ; yf (NF) ; up (NU) ]        NZ = NX + NF + NU
+//   fb[0..NF-1]: the outputs that the network reads back (source "output" in network.inputs), in
+//     increasing output index; yf[j] is output fb[j] of the previous cycle.
+//   Stage i = 0..N-1 has the decision Δu_i; u_i = up_i + Δu_i; z_{i+1} = [x⁺; y_i[fb]; u_i].
+//   General rows of a stage, in this order (NG in all):
+//     1. one row per input j = 0..NU-1 (input index order), value u_j / s_u[j], both sides, hard;
+//     2. one row per input that has rate_lower or rate_upper (increasing j), value Δu_j / s_u[j];
+//     3. one row per output with lower or upper (increasing output index), value y_o / s_y[o],
+//        hard or soft as the spec says.
+//   Row values, bounds, residuals and slack penalties are in normalised units (divided by s_u / s_y).
+//   Matrices of trajectories have one row per stage: dU and plans N x NU, Z (N+1) x NZ (row 0 = z_0),
+//   Y N x NY (physical units).
+#pragma once
+
+#include <limits>
+#include <vector>
+
+#include <Eigen/Dense>
+
+#include "reference_model.hpp"
+#include "spec.hpp"
+
+namespace nmpcgen {
+
+// ---------------------------------------------------------------------------------------------------
+// The OCP QP of docs/formulation.md ("The QP"):
+//   minimise Σ_i ½[dz_i;du_i]ᵀ[Q_i S_iᵀ; S_i R_i][dz_i;du_i] + q_iᵀdz_i + r_iᵀdu_i + ½dz_NᵀQ_N dz_N + q_Nᵀdz_N
+//            + Σ soft sides (zl·sl + ½Zl·sl² , zu·su + ½Zu·su²)
+//   s.t. dz_0 = dz0,  dz_{i+1} = A_i dz_i + B_i du_i + b_i,
+//        C_i dz_i + D_i du_i + sl ≥ lg_i (rows with has_lower), C_i dz_i + D_i du_i − su ≤ ug_i (has_upper),
+//        sl, su ≥ 0 (only on soft rows; hard rows have no slack).
+struct RefQp {
+    int N = 0, nz = 0, nu = 0, ng = 0;
+    std::vector<Eigen::MatrixXd> A, B;     // N of nz x nz, nz x nu
+    std::vector<Eigen::VectorXd> b;        // N of nz
+    std::vector<Eigen::MatrixXd> Q, S, R;  // N of nz x nz, nu x nz, nu x nu (Q, R symmetric)
+    std::vector<Eigen::VectorXd> q, r;     // N of nz, nu
+    std::vector<Eigen::MatrixXd> C, D;     // N of ng x nz, ng x nu
+    std::vector<Eigen::VectorXd> lg, ug;   // N of ng (an absent side's value is ignored)
+    std::vector<std::vector<bool>> has_lower, has_upper, soft;  // N x ng
+    std::vector<Eigen::VectorXd> zl, zu, Zl, Zu;                // N of ng (used on soft rows only)
+    Eigen::MatrixXd Q_N;                   // nz x nz
+    Eigen::VectorXd q_N;                   // nz
+    Eigen::VectorXd dz0;                   // nz
+
+    // All blocks zero for these sizes; no row has a side; no row is soft.
+    void resize(int N, int nz, int nu, int ng);
+};
+
+enum RefQpStatus { REF_QP_SUCCESS = 0, REF_QP_FAILURE = 4, REF_QP_INFEASIBLE = 7 };
+
+// Multipliers follow the HPIPM/acados convention: the Lagrangian is
+//   f + Σ_i pi_iᵀ(A_i dz_i + B_i du_i + b_i − dz_{i+1}) − Σ lam_lg·(lower margin) − Σ lam_ug·(upper margin)
+// so stationarity in dz_i (i ≥ 1) reads Q_i dz_i + S_iᵀdu_i + q_i + A_iᵀpi_i − pi_{i−1} − C_iᵀ(lam_lg − lam_ug) = 0.
+struct RefQpSolution {
+    std::vector<Eigen::VectorXd> dz;              // N+1 of nz
+    std::vector<Eigen::VectorXd> du;              // N of nu
+    std::vector<Eigen::VectorXd> lam_lg, lam_ug;  // N of ng (0 on absent sides)
+    std::vector<Eigen::VectorXd> sl, su;          // N of ng (0 on hard rows and absent sides)
+    std::vector<Eigen::VectorXd> pi;              // N of nz
+    int iterations = 0;                           // Newton steps of the interior-point method
+    int status = REF_QP_FAILURE;                  // RefQpStatus
+    // The interior-point residuals at the returned point (of the phase-1 problem when INFEASIBLE).
+    double res_dual = 0, res_primal = 0, res_dynamics = 0, mu = 0;
+};
+
+// Mehrotra predictor-corrector interior-point method on the full sparse KKT system (UMFPACK LU).
+// Termination (docs/formulation.md): max(‖r_dual‖∞, ‖r_primal‖∞, ‖r_dynamics‖∞) ≤ tol and μ = tᵀλ/m ≤ tol,
+// checked before every Newton step; otherwise at most max_iter steps. A QP that did not converge is
+// classified by a phase-1 problem (minimise the sum of constraint violations): a least total violation
+// above max(1e-6, 10·tol) gives REF_QP_INFEASIBLE (and the least-violation point is returned), else
+// REF_QP_FAILURE (the last iterate is returned). Every returned number is finite.
+// Throws std::invalid_argument when the block sizes disagree with N, nz, nu, ng.
+RefQpSolution solve_reference_qp(const RefQp& qp, double tol, int max_iter);
+
+// KKT conditions of a QP solution, checked directly from the QP data (usable on any solver's output).
+// The multipliers of the slack bounds sl ≥ 0, su ≥ 0 are not part of RefQpSolution: they follow from
+// slack stationarity (nu_l = zl + Zl·sl − lam_lg) and are checked for sign and complementarity.
+struct RefQpKkt {
+    double stationarity = 0;     // ‖∇_{dz_1..dz_N, du} L‖∞
+    double primal = 0;           // ‖dz_0 − dz0‖∞, ‖defects‖∞, largest side violation, largest −slack
+    double dual = 0;             // largest −λ over all sides and slack bounds
+    double complementarity = 0;  // largest |λ · margin| over all sides and slack bounds
+    double max() const;
+};
+RefQpKkt qp_kkt_residuals(const RefQp& qp, const RefQpSolution& sol);
+
+// Objective of the QP at a solution, slack penalties included.
+double qp_objective(const RefQp& qp, const RefQpSolution& sol);
+// ‖H d‖∞ over the (dz, du) blocks of all stages and the terminal block: the SQP stationarity measure.
+double qp_hessian_step_norm(const RefQp& qp, const RefQpSolution& sol);
+// gᵀd + ½dᵀHd over the (dz, du) blocks only (no slacks): the model decrease of the line search.
+double qp_model_decrease(const RefQp& qp, const RefQpSolution& sol);
+
+// ---------------------------------------------------------------------------------------------------
+// The NMPC of docs/formulation.md on the reference model.
+
+enum class RefStatus : int {
+    Success = 0,
+    NanDetected = 1,
+    MaxIter = 2,
+    MinStep = 3,
+    QpFailure = 4,
+    Ready = 5,
+    Infeasible = 7
+};
+const char* to_string(RefStatus s);
+
+// One SQP iteration (or the single RTI feedback): the iterate the QP was built at, the QP, its solution.
+struct RefIteration {
+    Eigen::MatrixXd dU;            // N x NU iterate at which the QP was built
+    Eigen::MatrixXd Z;             // (N+1) x NZ
+    RefQp qp;
+    RefQpSolution qp_solution;
+    double stationarity = 0;         // ‖H d‖∞
+    double constraint_residual = 0;  // largest hard-row violation + largest defect at (dU, Z)
+    // merit_backtracking only (otherwise 0 / alpha 1):
+    double mu_h = 0;                 // hard-output penalty weight used in φ
+    double merit_0 = 0;              // φ at the iterate
+    double merit_accepted = 0;       // φ after the accepted step (φ(0) when none was accepted)
+    double model_decrease = 0;       // gᵀd + ½dᵀHd
+    double alpha = 0;                // accepted step (0: converged here or no step accepted)
+    int line_search_trials = 0;      // φ evaluations
+    Eigen::MatrixXd dU_after;      // the iterate after this iteration (= dU when no step was taken)
+    Eigen::MatrixXd Z_after;       // fixed_step: the (Δu, z) iterate after the full step; merit: simulated
+};
+
+struct RefResult {
+    RefStatus status = RefStatus::QpFailure;
+    int sqp_iterations = 0;          // QPs solved (= iterations.size())
+    int qp_iterations = 0;           // interior-point steps, all QPs
+    Eigen::MatrixXd u;               // N x NU plan, physical, inside the hardware bounds
+    Eigen::MatrixXd du;              // N x NU, the changes of the plan (du_0 = u_0 − u_prev)
+    Eigen::MatrixXd z;               // (N+1) x NZ forward simulation of u from z_0
+    Eigen::MatrixXd y;               // N x NY outputs of that simulation, physical
+    Eigen::MatrixXd u_start;         // N x NU plan the solve started from (the fallback plan is its clamp)
+    double stationarity = 0;         // of the last QP
+    double constraint_residual = 0;  // of the last QP's iterate
+    double max_defect = 0;           // of the last iterate before re-simulation (0 in merit_backtracking)
+    double cost = 0;                 // J + soft penalties of the returned (re-simulated) trajectory
+    std::vector<RefIteration> iterations;
+};
+
+class ReferenceSolver {
+public:
+    // A validated spec with an mpc part; throws std::invalid_argument otherwise.
+    explicit ReferenceSolver(const Spec& validated_spec);
+
+    // The spec's solver options; public so tests and `nmpcgen verify` can run to convergence.
+    // (qp_method is ignored: the reference always factors the full KKT system.)
+    SolverOptions options;
+
+    int N() const { return N_; }
+    int nx() const { return nx_; }
+    int nf() const { return nf_; }
+    int nu() const { return nu_; }
+    int ny() const { return ny_; }
+    int nz() const { return nz_; }
+    int ng() const { return static_cast<int>(rows_.size()); }
+    const std::vector<int>& fb() const { return fb_; }
+    const ReferenceModel& model() const { return model_; }
+
+    struct Row {
+        enum class Kind { Input, Rate, Output } kind;
+        int index;  // input or output index
+        bool has_lower, has_upper, soft;
+    };
+    const std::vector<Row>& rows() const { return rows_; }
+
+    // ---- run-time data ----
+    // x: NX; y_prev: NY physical (only the fed-back entries are used); u_prev: NU physical.
+    void set_initial_state(const Eigen::VectorXd& x, const Eigen::VectorXd& y_prev, const Eigen::VectorXd& u_prev);
+    void set_initial_z(const Eigen::VectorXd& z0);
+    const Eigen::VectorXd& z0() const { return z0_; }
+    // Output references, NY physical (entries of outputs without weight are ignored); stage 0..N
+    // (stage N is used by the terminal term only).
+    void set_reference(int stage, const Eigen::VectorXd& y_ref);
+    void set_reference_all(const Eigen::VectorXd& y_ref);
+    const Eigen::MatrixXd& references() const { return yref_; }  // (N+1) x NY
+    void set_input_reference(int j, double u_ref);
+    void set_output_weight(int o, double w);
+    void set_input_weight(int j, double w);
+    void set_rate_weight(int j, double w);
+    void set_terminal_weight(double w);
+    void set_soft_penalties(int o, double zl, double zu, double Zl, double Zu);
+    // Bound values (physical). The sides that exist are fixed by the spec: values given for an absent
+    // side are ignored; an output or rate without a row throws std::invalid_argument.
+    void set_input_bounds(int j, double lower, double upper);
+    void set_rate_bounds(int j, double lower, double upper);
+    void set_output_bounds(int o, double lower, double upper);
+    // Forget the plan: the next solve starts as the first one after construction.
+    void reset();
+
+    // ---- solving ----
+    // SQP (or, with options.mode == Rti, prepare() followed by feedback()).
+    RefResult solve();
+    // RTI: shift the plan and linearise at the state the previous plan predicts (before the first
+    // solve: at the current z_0, holding u_prev). Returns Ready.
+    RefStatus prepare();
+    // RTI: the measured z_0 enters as dz_0; one QP, one full step.
+    RefResult feedback();
+
+    // ---- building blocks (public: the generated solver is compared against them) ----
+    struct StageEval {
+        Eigen::VectorXd z_next;  // NZ
+        Eigen::VectorXd y;       // NY physical
+        Eigen::MatrixXd Fz, Fu;  // ∂z⁺/∂z (NZ x NZ), ∂z⁺/∂Δu (NZ x NU)   (only with jacobians)
+        Eigen::MatrixXd Yz, Yu;  // ∂y/∂z (NY x NZ), ∂y/∂Δu (NY x NU)
+    };
+    StageEval eval_stage(const Eigen::VectorXd& z, const Eigen::VectorXd& du, bool jacobians) const;
+    // Forward simulation from z0: Z (N+1) x NZ and Y N x NY.
+    void simulate(const Eigen::VectorXd& z0, const Eigen::MatrixXd& dU, Eigen::MatrixXd& Z, Eigen::MatrixXd& Y) const;
+    // The QP of the SQP at the iterate (dU, Z) (Z row 0 is the linearisation point's z_0; defects
+    // b_i = F(z_i, Δu_i) − z_{i+1}); dz0 defaults to zero.
+    RefQp build_qp(const Eigen::MatrixXd& dU, const Eigen::MatrixXd& Z, const Eigen::VectorXd& dz0 = Eigen::VectorXd()) const;
+    // Least-squares residual of stage i (i = N: terminal, du ignored) and its Jacobian ∂r/∂(z, Δu).
+    Eigen::VectorXd residual(int stage, const Eigen::VectorXd& z, const Eigen::VectorXd& du,
+                             const StageEval& ev, Eigen::MatrixXd* jac) const;
+    // Row values h (normalised) of a stage; margins are h − lower_n and upper_n − h.
+    Eigen::VectorXd row_values(const Eigen::VectorXd& z, const Eigen::VectorXd& du, const Eigen::VectorXd& y) const;
+    Eigen::VectorXd row_lower() const;  // normalised, −inf on absent sides
+    Eigen::VectorXd row_upper() const;  // normalised, +inf on absent sides
+    // Pieces of the merit function at a trajectory (dU, Z) (defects are not looked at).
+    double cost(const Eigen::MatrixXd& dU, const Eigen::MatrixXd& Z) const;          // J
+    double soft_penalty(const Eigen::MatrixXd& dU, const Eigen::MatrixXd& Z) const;  // at the violations
+    double hard_output_violation(const Eigen::MatrixXd& dU, const Eigen::MatrixXd& Z) const;  // Σ max(0,−c)
+    double max_hard_violation(const Eigen::MatrixXd& dU, const Eigen::MatrixXd& Z) const;     // all hard rows
+    double max_defect(const Eigen::MatrixXd& dU, const Eigen::MatrixXd& Z) const;
+    // φ(dU) of merit_backtracking: simulate from z_0, then J + soft penalties + mu_h · hard output violation.
+    double merit(const Eigen::MatrixXd& dU, double mu_h) const;
+
+    // Plans (absolute inputs) and input changes, relative to u_prev.
+    Eigen::MatrixXd plan_to_du(const Eigen::MatrixXd& plan, const Eigen::VectorXd& u_prev) const;
+    Eigen::MatrixXd du_to_plan(const Eigen::MatrixXd& dU, const Eigen::VectorXd& u_prev) const;
+    // Stage by stage: a non-finite entry becomes the previous input (or the bound midpoint), then the
+    // rate bounds relative to the previous input, then the hardware bounds (which win when both
+    // cannot hold).
+    Eigen::MatrixXd clamp_plan(const Eigen::MatrixXd& plan, const Eigen::VectorXd& u_prev) const;
+    Eigen::MatrixXd shift_plan(const Eigen::MatrixXd& plan) const;
+    bool has_plan() const { return have_plan_; }
+    const Eigen::MatrixXd& plan() const { return plan_; }
+
+private:
+    Eigen::VectorXd up_of(const Eigen::VectorXd& z) const { return z.tail(nu_); }
+    Eigen::MatrixXd start_plan(const Eigen::VectorXd& u_prev) const;
+    void finish(RefResult& res, const Eigen::MatrixXd& dU, const Eigen::VectorXd& z0);
+    void fallback(RefResult& res, RefStatus status, const Eigen::VectorXd& z0);
+    void require_z0() const;
+
+    Spec spec_;
+    ReferenceModel model_;
+    int N_ = 0, nx_ = 0, nf_ = 0, nu_ = 0, ny_ = 0, nz_ = 0;
+    std::vector<int> fb_;
+    std::vector<int> fb_pos_;  // output index -> position in fb (or -1)
+    std::vector<Row> rows_;
+    Eigen::VectorXd s_u_, s_y_;
+    // weights and bounds (physical bounds; weights as in the spec)
+    Eigen::VectorXd w_y_, w_u_, w_du_, uref_;
+    double terminal_weight_ = 0;
+    Eigen::VectorXd u_lo_, u_hi_, du_lo_, du_hi_, y_lo_, y_hi_;  // ±inf where the spec gives none
+    Eigen::VectorXd zl_, zu_, Zl_, Zu_;                           // per output
+    Eigen::MatrixXd yref_;                                        // (N+1) x NY
+
+    Eigen::VectorXd z0_;
+    bool have_z0_ = false;
+    bool have_plan_ = false;
+    Eigen::MatrixXd plan_;     // N x NU, the last returned plan
+    Eigen::MatrixXd plan_z_;   // (N+1) x NZ, its prediction
+    // RTI preparation
+    bool prepared_ = false;
+    Eigen::VectorXd rti_z0_;
+    Eigen::MatrixXd rti_dU_, rti_Z_, rti_start_;
+    RefQp rti_qp_;
+};
+
+}  // namespace nmpcgen
