@@ -19,6 +19,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 
 add_subdirectory(generator)
+include(generator/nmpcgen_solver.cmake)
 
 if(NMPCGEN_BUILD_TESTS)
   enable_testing()
@@ -33,4 +34,12 @@ if(NMPCGEN_BUILD_EXAMPLES AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/examples/hcci/p
     include(GoogleTest)
   endif()
   add_subdirectory(examples/hcci/plant)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/examples/hcci/CMakeLists.txt)
+    add_subdirectory(examples/hcci)
+  endif()
+endif()
+
+# UDP runtime for the ARM board and its ECU simulator (built for specs/hcci.json)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/runtime/CMakeLists.txt)
+  add_subdirectory(runtime)
 endif()
