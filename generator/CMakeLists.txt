@@ -19,10 +19,19 @@ add_library(nmpcgen_core STATIC
   ocp_ir.cpp
   emit_solver.cpp
   reference_model.cpp
+  reference_solver.cpp
   ${EMBEDDED})
 target_include_directories(nmpcgen_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(nmpcgen_core PUBLIC nlohmann_json::nlohmann_json Eigen3::Eigen)
 target_compile_options(nmpcgen_core PRIVATE -Wall -Wextra)
+
+# The reference solver factors its KKT systems with SuiteSparse UMFPACK (through Eigen's UmfPackSupport).
+find_path(UMFPACK_INCLUDE_DIR umfpack.h PATH_SUFFIXES suitesparse REQUIRED)
+find_library(UMFPACK_LIB umfpack REQUIRED)
+find_library(AMD_LIB amd REQUIRED)
+find_library(SUITESPARSECONFIG_LIB suitesparseconfig REQUIRED)
+target_include_directories(nmpcgen_core PRIVATE ${UMFPACK_INCLUDE_DIR})
+target_link_libraries(nmpcgen_core PUBLIC ${UMFPACK_LIB} ${AMD_LIB} ${SUITESPARSECONFIG_LIB})
 
 add_executable(nmpcgen main.cpp)
 target_link_libraries(nmpcgen PRIVATE nmpcgen_core CLI11::CLI11)

@@ -26,7 +26,9 @@ void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet
     d.set("has_terminal", o.terminal_weight > 0 ? "1" : "0");
     d.set("v_kind", int_list(o.v_kind));
     d.set("v_index", int_list(o.v_index));
-    d.set("fb_output", int_list(o.fb_output));
+    std::string fb;
+    for (int f : o.fb_output) fb += std::to_string(f) + ", ";
+    d.set("fb_output", fb);  // the template appends the spare -1
     d.set("s_y", c_list(o.s_y, p));
     d.set("s_u", c_list(o.s_u, p));
 

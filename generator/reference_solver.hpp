@@ -17,6 +17,25 @@
 //   Row values, bounds, residuals and slack penalties are in normalised units (divided by s_u / s_y).
 //   Matrices of trajectories have one row per stage: dU and plans N x NU, Z (N+1) x NZ (row 0 = z_0),
 //   Y N x NY (physical units).
+//
+// Choices where docs/formulation.md leaves room (the generated solver must make the same ones):
+//   - H_N = 2·J_NᵀJ_N + ρ·I on dz_N, so H_N = ρ·I when terminal_weight = 0 (ρ on every stage block).
+//   - Least-squares residual order: weighted outputs (increasing o), weighted inputs, rate-weighted
+//     inputs (increasing j); zero-weight entries are left out (they would add zero rows to J).
+//   - μ = tᵀλ/m counts every existing side of every row plus the bounds sl ≥ 0, su ≥ 0 of soft rows.
+//   - SQP iteration k: build the QP at the iterate, solve it, compute ‖H d‖∞ and the constraint
+//     residual at the iterate; SUCCESS (no step) if both are below tolerance, else step. sqp_iterations
+//     counts the QPs solved; MAXITER after max_iterations QPs and steps, without a further QP.
+//   - The line search's gᵀd + ½dᵀHd is over the (dz, du) blocks only, slack terms excluded (it can be
+//     positive when the soft penalties fall; the formulation takes its absolute value). μ_h starts each
+//     solve at 10 and is max(μ_h, 10, 1.1·max λ) over the hard OUTPUT sides of the current QP.
+//     A trial with a non-finite φ is rejected like one without decrease.
+//   - Warm start: the shifted plan is clamped like the fallback (rate bounds relative to the previous
+//     input, then hardware bounds). The first solve holds u_prev unclamped (Δu = 0), as specified.
+//   - Returned plans are clamped to the hardware bounds (a no-op up to the QP tolerance) before the
+//     re-simulation; reported stationarity / constraint residual are those of the last QP solved.
+//   - RTI feedback returns SUCCESS when its QP succeeds (one iteration, no convergence test).
+//   - QP infeasibility (status 7) is decided only after the interior point fails, by a phase-1 problem.
 #pragma once
 
 #include <limits>
@@ -121,13 +140,14 @@ struct RefIteration {
     RefQpSolution qp_solution;
     double stationarity = 0;         // ‖H d‖∞
     double constraint_residual = 0;  // largest hard-row violation + largest defect at (dU, Z)
-    // merit_backtracking only (otherwise 0 / alpha 1):
+    // line search (merit_backtracking only; 0 otherwise):
     double mu_h = 0;                 // hard-output penalty weight used in φ
     double merit_0 = 0;              // φ at the iterate
     double merit_accepted = 0;       // φ after the accepted step (φ(0) when none was accepted)
     double model_decrease = 0;       // gᵀd + ½dᵀHd
-    double alpha = 0;                // accepted step (0: converged here or no step accepted)
     int line_search_trials = 0;      // φ evaluations
+    double alpha = 0;                // step taken: 1 in fixed_step and RTI, a power of ½ in merit;
+                                     // 0 when the iterate converged or no step was accepted
     Eigen::MatrixXd dU_after;      // the iterate after this iteration (= dU when no step was taken)
     Eigen::MatrixXd Z_after;       // fixed_step: the (Δu, z) iterate after the full step; merit: simulated
 };
@@ -250,7 +270,7 @@ public:
 private:
     Eigen::VectorXd up_of(const Eigen::VectorXd& z) const { return z.tail(nu_); }
     Eigen::MatrixXd start_plan(const Eigen::VectorXd& u_prev) const;
-    void finish(RefResult& res, const Eigen::MatrixXd& dU, const Eigen::VectorXd& z0);
+    void finish(RefResult& res, const Eigen::MatrixXd& plan, const Eigen::VectorXd& z0);
     void fallback(RefResult& res, RefStatus status, const Eigen::VectorXd& z0);
     void require_z0() const;
 

@@ -71,6 +71,57 @@ foreach(spec IN LISTS REPO_SPECS)
   endif()
 endforeach()
 
+# OCP specs (random networks with an mpc section) for horizons 1..30: their QP and solver code.
+set(NMPCGEN_TEST_QP_SOURCES "")
+function(nmpcgen_test_ocp name spec)
+  cmake_parse_arguments(A "" "GENERATED_DIR" "" ${ARGN})
+  set(files _model.c _model.h _qp.c _qp.h _solver.c _solver.h)
+  if(A_GENERATED_DIR)
+    set(dir ${A_GENERATED_DIR})
+  else()
+    set(dir ${NMPCGEN_TEST_GEN}/ocp_${name})
+    set(outputs "")
+    foreach(s IN LISTS files)
+      list(APPEND outputs ${dir}/${name}${s})
+    endforeach()
+    add_custom_command(OUTPUT ${outputs}
+      COMMAND nmpcgen generate ${spec} -o ${dir} -q
+      DEPENDS nmpcgen ${spec} COMMENT "nmpcgen generate ${name} (solver)" VERBATIM)
+  endif()
+  set(NAME ${name})
+  string(TOUPPER ${name} NAME_UPPER)
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/support/qp_adapter.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_qp_adapter.cpp @ONLY)
+  set(srcs ${dir}/${name}_qp.c ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_qp_adapter.cpp)
+  set_source_files_properties(${srcs} PROPERTIES INCLUDE_DIRECTORIES "${dir};${CMAKE_CURRENT_SOURCE_DIR}/support")
+  set(NMPCGEN_TEST_QP_SOURCES ${NMPCGEN_TEST_QP_SOURCES} ${srcs} PARENT_SCOPE)
+endfunction()
+
+set(OCP_SPECS "")
+foreach(cfg IN ITEMS "rq1;41;1;double" "rq2;42;2;double" "rq3;43;3;double" "rq5;45;5;double" "rq10;50;10;double"
+                     "rq20;60;20;double" "rq30;70;30;double" "rqf3;71;3;float")
+  list(GET cfg 0 name)
+  list(GET cfg 1 seed)
+  list(GET cfg 2 horizon)
+  list(GET cfg 3 prec)
+  set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
+  add_custom_command(OUTPUT ${spec}
+    COMMAND random_spec --seed ${seed} --name ${name} --precision ${prec} --lstm 1 --horizon ${horizon} --out ${spec}
+    DEPENDS random_spec VERBATIM)
+  nmpcgen_test_ocp(${name} ${spec})
+  list(APPEND OCP_SPECS ${spec})
+endforeach()
+foreach(spec IN LISTS REPO_SPECS)
+  get_filename_component(name ${spec} NAME_WE)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/generated/${name}/${name}_qp.c)
+    nmpcgen_test_ocp(${name} ${spec} GENERATED_DIR ${PROJECT_SOURCE_DIR}/generated/${name})
+  endif()
+endforeach()
+
+add_executable(qp_tests test_qp.cpp ${NMPCGEN_TEST_QP_SOURCES})
+target_include_directories(qp_tests PRIVATE support)
+target_link_libraries(qp_tests PRIVATE Eigen3::Eigen GTest::gtest_main m)
+gtest_discover_tests(qp_tests DISCOVERY_TIMEOUT 60)
+
 add_executable(model_tests
   test_model_vs_reference.cpp
   test_jacobians.cpp
@@ -88,7 +139,7 @@ target_compile_definitions(spec_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOUR
 gtest_discover_tests(spec_tests DISCOVERY_TIMEOUT 60)
 
 # Generated C compiles warning-free as C99 with gcc and clang, and as C++; no heap or stdio symbols.
-set(STRICT_SPECS ${RANDOM_SPECS} ${TORCH_SPEC} ${REPO_SPECS})
+set(STRICT_SPECS ${RANDOM_SPECS} ${OCP_SPECS} ${TORCH_SPEC} ${REPO_SPECS})
 add_test(NAME generated_c_strict_compile
   COMMAND ${CMAKE_COMMAND} -DNMPCGEN=$<TARGET_FILE:nmpcgen> "-DSPECS=${STRICT_SPECS}" -DWORK=${CMAKE_CURRENT_BINARY_DIR}/strict
           -P ${CMAKE_CURRENT_SOURCE_DIR}/strict_compile.cmake)
@@ -102,8 +153,15 @@ add_test(NAME generated_folder_is_fresh
 # Every spec in the repository (and the test specs) is valid against the JSON Schema.
 add_test(NAME specs_match_json_schema
   COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_schema.py ${PROJECT_SOURCE_DIR}/specs/nmpcgen-spec.schema.json
-          ${REPO_SPECS} ${RANDOM_SPECS} ${TORCH_SPEC})
+          ${REPO_SPECS} ${RANDOM_SPECS} ${OCP_SPECS} ${TORCH_SPEC})
 
 # The torch importer: parameter count of the paper's structure, and round trip through the generator.
 add_test(NAME torch_importer
   COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_torch_importer.py $<TARGET_FILE:nmpcgen>)
+
+# The reference NMPC solver (Eigen + AutoDiff + SuiteSparse): its QPs satisfy their KKT conditions, and
+# its SQP converges on the HCCI spec to a point that satisfies the NLP's KKT conditions.
+add_executable(reference_solver_tests test_reference_solver.cpp)
+target_link_libraries(reference_solver_tests PRIVATE nmpcgen_core GTest::gtest_main)
+target_compile_definitions(reference_solver_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(reference_solver_tests DISCOVERY_TIMEOUT 60)

@@ -20,29 +20,6 @@
 
 /* ---- small dense kernels on fixed sizes ---- */
 
-/* Cholesky L L' of the NU x NU matrix M (lower triangle used); returns 0 if not positive definite. */
-static int hcci_qp_cholesky(const hcci_real M[HCCI_NU][HCCI_NU], hcci_real L[HCCI_NU][HCCI_NU])
-{
-    int i, j, k;
-    for (j = 0; j < HCCI_NU; ++j) {
-        hcci_real s = M[j][j];
-        for (k = 0; k < j; ++k)
-            s -= L[j][k] * L[j][k];
-        if (!(s > 0))
-            return 0;
-        L[j][j] = ((hcci_real)sqrt((double)s));
-        for (i = j + 1; i < HCCI_NU; ++i) {
-            hcci_real t = M[i][j];
-            for (k = 0; k < j; ++k)
-                t -= L[i][k] * L[j][k];
-            L[i][j] = t / L[j][j];
-        }
-        for (i = 0; i < j; ++i)
-            L[i][j] = 0;
-    }
-    return 1;
-}
-
 /* x = (L L')^{-1} x */
 static void hcci_qp_chol_solve(const hcci_real L[HCCI_NU][HCCI_NU], hcci_real x[HCCI_NU])
 {
@@ -60,87 +37,115 @@ static void hcci_qp_chol_solve(const hcci_real L[HCCI_NU][HCCI_NU], hcci_real x[
 }
 
 /* ---- step 2: the LQ problem ----
- * Factor: for i = N-1..0 with P_N = Q_N + barrier,
- *   Rt = R + B'PB,  St = S + B'PA,  K = -Rt^{-1} St,  P_i = Q + A'PA + St'K    (P_0 is never needed).
- * Qbar/Sbar/Rbar are the QP's Q/S/R plus the barrier terms of the rows (added on the fly). */
+ * Square-root Riccati factorisation, for i = N-1..0 with P_N = Q_N:
+ *   M_i = [Rbar Sbar; Sbar' Qbar] + [B A]' P_{i+1} [B A]  (NU+NZ square; bars: plus the rows' barrier terms)
+ *   M_i = L L',  L = [Lrr 0; Lxr Lxx]   =>   Rt = Lrr Lrr',  St = Lrr Lxr',  K = -Rt^{-1} St,  P_i = Lxx Lxx'.
+ * P_i comes out as a product, so it stays positive semi-definite even when barrier weights reach 1e12
+ * (the explicit form Q + A'PA - St'Rt^{-1}St loses that to cancellation). P_0 is never needed. */
+#define HCCI_QP_NM (HCCI_NU + HCCI_NZ)
 static int hcci_qp_factor(hcci_qp *qp)
 {
     int i, j, a, c, e;
-    hcci_real PA[HCCI_NZ][HCCI_NZ], PB[HCCI_NZ][HCCI_NU], Rt[HCCI_NU][HCCI_NU];
-    /* terminal stage: no rows */
+    hcci_real BA[HCCI_NZ][HCCI_QP_NM], PBA[HCCI_NZ][HCCI_QP_NM], M[HCCI_QP_NM][HCCI_QP_NM];
     for (a = 0; a < HCCI_NZ; ++a)
         for (c = 0; c < HCCI_NZ; ++c)
-            qp->P[HCCI_N][a][c] = qp->Q[HCCI_N][a][c];
+            qp->P[HCCI_N][a][c] = qp->Q[HCCI_N][a][c]; /* terminal stage: no rows */
     for (i = HCCI_N - 1; i >= 0; --i) {
-        hcci_real (*P)[HCCI_NZ] = qp->P[i + 1];
         for (a = 0; a < HCCI_NZ; ++a) {
-            for (c = 0; c < HCCI_NZ; ++c) {
-                hcci_real s = 0;
-                for (e = 0; e < HCCI_NZ; ++e)
-                    s += P[a][e] * qp->A[i][e][c];
-                PA[a][c] = s;
-            }
-            for (c = 0; c < HCCI_NU; ++c) {
-                hcci_real s = 0;
-                for (e = 0; e < HCCI_NZ; ++e)
-                    s += P[a][e] * qp->B[i][e][c];
-                PB[a][c] = s;
-            }
+            for (c = 0; c < HCCI_NU; ++c)
+                BA[a][c] = qp->B[i][a][c];
+            for (c = 0; c < HCCI_NZ; ++c)
+                BA[a][HCCI_NU + c] = qp->A[i][a][c];
         }
-        for (a = 0; a < HCCI_NU; ++a) {
-            for (c = 0; c < HCCI_NU; ++c) {
-                hcci_real s = qp->R[i][a][c];
+        for (a = 0; a < HCCI_NZ; ++a)
+            for (c = 0; c < HCCI_QP_NM; ++c) {
+                hcci_real sum = 0;
                 for (e = 0; e < HCCI_NZ; ++e)
-                    s += qp->B[i][e][a] * PB[e][c];
-                Rt[a][c] = s;
+                    sum += qp->P[i + 1][a][e] * BA[e][c];
+                PBA[a][c] = sum;
             }
-            for (c = 0; c < HCCI_NZ; ++c) {
-                hcci_real s = qp->S[i][a][c];
+        /* M = H + [B A]'P[B A] (lower triangle), ordered [u; z] */
+        for (a = 0; a < HCCI_QP_NM; ++a)
+            for (c = 0; c <= a; ++c) {
+                hcci_real sum;
+                if (a < HCCI_NU)
+                    sum = qp->R[i][a][c];
+                else if (c < HCCI_NU)
+                    sum = qp->S[i][c][a - HCCI_NU];
+                else
+                    sum = qp->Q[i][a - HCCI_NU][c - HCCI_NU];
                 for (e = 0; e < HCCI_NZ; ++e)
-                    s += PB[e][a] * qp->A[i][e][c];
-                qp->St[i][a][c] = s;
+                    sum += BA[e][a] * PBA[e][c];
+                M[a][c] = sum;
             }
-        }
-        /* barrier terms of the rows: (d_lg + d_ug) [C D]' [C D] */
+        /* barrier terms of the rows: (d_lg + d_ug) [D C]'[D C] */
         for (j = 0; j < HCCI_NG; ++j) {
             const hcci_real d = qp->d_lg[i][j] + qp->d_ug[i][j];
+            hcci_real row[HCCI_QP_NM];
             if (d == 0)
                 continue;
-            for (a = 0; a < HCCI_NU; ++a) {
-                const hcci_real da = d * qp->D[i][j][a];
-                for (c = 0; c < HCCI_NU; ++c)
-                    Rt[a][c] += da * qp->D[i][j][c];
-                for (c = 0; c < HCCI_NZ; ++c)
-                    qp->St[i][a][c] += da * qp->C[i][j][c];
+            for (c = 0; c < HCCI_NU; ++c)
+                row[c] = qp->D[i][j][c];
+            for (c = 0; c < HCCI_NZ; ++c)
+                row[HCCI_NU + c] = qp->C[i][j][c];
+            for (a = 0; a < HCCI_QP_NM; ++a)
+                for (c = 0; c <= a; ++c)
+                    M[a][c] += d * row[a] * row[c];
+        }
+        /* Cholesky in place (lower triangle). With barrier weights of 1e12 and more, rounding can leave a
+         * pivot of a (mathematically positive definite) matrix at or below zero: pivots are floored at
+         * 1e-14 relative to their diagonal entry, a regularisation far below the IPM tolerance. Only a
+         * non-finite pivot is a failure. */
+        for (c = 0; c < (HCCI_QP_NM); ++c) {
+            hcci_real piv = M[c][c];
+            const hcci_real floor = ((hcci_real)1e-14) * (1 + (M[c][c] < 0 ? -M[c][c] : M[c][c]));
+            if (i == 0 && c >= HCCI_NU)
+                break; /* P_0 is not needed */
+            for (e = 0; e < c; ++e)
+                piv -= M[c][e] * M[c][e];
+            if (!(piv - piv == 0))
+                return 0;
+            if (!(piv > floor))
+                piv = floor;
+            M[c][c] = (hcci_real)sqrt((double)piv);
+            for (a = c + 1; a < HCCI_QP_NM; ++a) {
+                hcci_real sum = M[a][c];
+                for (e = 0; e < c; ++e)
+                    sum -= M[a][e] * M[c][e];
+                M[a][c] = sum / M[c][c];
             }
         }
-        if (!hcci_qp_cholesky((const hcci_real (*)[HCCI_NU])Rt, qp->Lr[i]))
-            return 0;
-        /* K = -Rt^{-1} St, column by column */
+        for (a = 0; a < HCCI_NU; ++a)
+            for (c = 0; c < HCCI_NU; ++c)
+                qp->Lr[i][a][c] = c <= a ? M[a][c] : (hcci_real)0;
+        /* St = Lrr Lxr',  K = -Lrr^{-T} Lxr' */
         for (c = 0; c < HCCI_NZ; ++c) {
             hcci_real col[HCCI_NU];
-            for (a = 0; a < HCCI_NU; ++a)
-                col[a] = -qp->St[i][a][c];
-            hcci_qp_chol_solve((const hcci_real (*)[HCCI_NU])qp->Lr[i], col);
+            for (a = 0; a < HCCI_NU; ++a) {
+                hcci_real sum = 0;
+                for (e = 0; e <= a; ++e)
+                    sum += M[a][e] * M[HCCI_NU + c][e];
+                qp->St[i][a][c] = sum;
+            }
+            for (a = HCCI_NU - 1; a >= 0; --a) {
+                hcci_real sum = -M[HCCI_NU + c][a];
+                for (e = a + 1; e < HCCI_NU; ++e)
+                    sum -= M[e][a] * col[e];
+                col[a] = sum / M[a][a];
+            }
             for (a = 0; a < HCCI_NU; ++a)
                 qp->K[i][a][c] = col[a];
         }
         if (i == 0)
             break;
-        /* P_i = Qbar + A'PA + St'K, symmetrised */
+        /* P_i = Lxx Lxx' */
         for (a = 0; a < HCCI_NZ; ++a)
-            for (c = a; c < HCCI_NZ; ++c) {
-                hcci_real s = qp->Q[i][a][c];
-                for (e = 0; e < HCCI_NZ; ++e)
-                    s += qp->A[i][e][a] * PA[e][c];
-                for (e = 0; e < HCCI_NU; ++e)
-                    s += qp->St[i][e][a] * qp->K[i][e][c];
-                for (j = 0; j < HCCI_NG; ++j) {
-                    const hcci_real d = qp->d_lg[i][j] + qp->d_ug[i][j];
-                    s += d * qp->C[i][j][a] * qp->C[i][j][c];
-                }
-                qp->P[i][a][c] = s;
-                qp->P[i][c][a] = s;
+            for (c = 0; c <= a; ++c) {
+                hcci_real sum = 0;
+                for (e = HCCI_NU; e <= HCCI_NU + c; ++e)
+                    sum += M[HCCI_NU + a][e] * M[HCCI_NU + c][e];
+                qp->P[i][a][c] = sum;
+                qp->P[i][c][a] = sum;
             }
     }
     return 1;
@@ -535,24 +540,56 @@ static void hcci_qp_start(hcci_qp *qp)
     }
 }
 
+/* On a failed solve the primal solution is set to zero wherever it is not finite, so no NaN leaves. */
+static void hcci_qp_sanitize(hcci_qp *qp)
+{
+    int i, a;
+    for (i = 0; i <= HCCI_N; ++i)
+        for (a = 0; a < HCCI_NZ; ++a)
+            if (!(qp->dz[i][a] - qp->dz[i][a] == 0))
+                qp->dz[i][a] = 0;
+    for (i = 0; i < HCCI_N; ++i)
+        for (a = 0; a < HCCI_NU; ++a)
+            if (!(qp->du[i][a] - qp->du[i][a] == 0))
+                qp->du[i][a] = 0;
+}
+
+/* largest multiplier: grows without bound on an infeasible problem */
+static hcci_real hcci_qp_lam_max(const hcci_qp *qp)
+{
+    int i, j;
+    hcci_real m = 0;
+    for (i = 0; i < HCCI_N; ++i)
+        for (j = 0; j < HCCI_NG; ++j) {
+            if (qp->lam_lg[i][j] > m)
+                m = qp->lam_lg[i][j];
+            if (qp->lam_ug[i][j] > m)
+                m = qp->lam_ug[i][j];
+        }
+    return m;
+}
+
 int hcci_qp_solve(hcci_qp *qp)
 {
     int it, m = 0;
-    hcci_real lam_max = 0;
     hcci_qp_start(qp);
     for (it = 0; it < qp->max_iterations; ++it) {
         hcci_real mu = hcci_qp_residuals(qp, &m), alpha, mu_aff, sigma;
         const hcci_real worst = qp->res_dual > qp->res_primal ? qp->res_dual : qp->res_primal;
         qp->iterations = it;
-        if (!(worst == worst) || !(qp->res_dynamics == qp->res_dynamics) || !(mu == mu))
+        if (!(worst == worst) || !(qp->res_dynamics == qp->res_dynamics) || !(mu == mu)) {
+            hcci_qp_sanitize(qp);
             return HCCI_QP_NAN;
+        }
         if (worst <= qp->tolerance && qp->res_dynamics <= qp->tolerance && mu <= qp->tolerance)
             return HCCI_QP_SUCCESS;
         /* predictor (affine scaling): sigma = 0 */
         hcci_qp_set_rc(qp, 0, 0);
         hcci_qp_eliminate(qp, 1);
-        if (!hcci_qp_factor(qp))
+        if (!hcci_qp_factor(qp)) {
+            hcci_qp_sanitize(qp);
             return HCCI_QP_FACTORIZATION;
+        }
         hcci_qp_lq_solve(qp);
         alpha = hcci_qp_recover(qp);
         if (m > 0) {
@@ -561,12 +598,21 @@ int hcci_qp_solve(hcci_qp *qp)
             sigma = mu > 0 ? (mu_aff / mu) * (mu_aff / mu) * (mu_aff / mu) : 0;
             if (sigma > 1)
                 sigma = 1;
-            hcci_qp_set_rc(qp, sigma * mu, 1);
+            /* never aim below a tenth of the tolerance: driving t lam further to 0 only makes the barrier
+             * weights lam/t explode and the dual residual stall at the rounding level */
+            hcci_qp_set_rc(qp, sigma * mu > qp->tolerance / 10 ? sigma * mu : qp->tolerance / 10, 1);
             hcci_qp_eliminate(qp, 0);
             hcci_qp_lq_solve(qp);
             alpha = hcci_qp_recover(qp);
         }
         hcci_qp_take_step(qp, alpha);
+        /* multipliers beyond 1e10 (normalised units) with the primal residual still open: the rows
+         * cannot be met; stop before anything overflows */
+        if (hcci_qp_lam_max(qp) > 1e10 && qp->res_primal > qp->tolerance) {
+            hcci_qp_sanitize(qp);
+            qp->iterations = it + 1;
+            return HCCI_QP_INFEASIBLE;
+        }
     }
     hcci_qp_residuals(qp, &m);
     qp->iterations = qp->max_iterations;
@@ -574,17 +620,8 @@ int hcci_qp_solve(hcci_qp *qp)
         qp->mu <= qp->tolerance)
         return HCCI_QP_SUCCESS;
     /* not converged: an infeasible problem shows as primal residuals that stay while multipliers grow */
-    {
-        int i, j;
-        for (i = 0; i < HCCI_N; ++i)
-            for (j = 0; j < HCCI_NG; ++j) {
-                if (qp->lam_lg[i][j] > lam_max)
-                    lam_max = qp->lam_lg[i][j];
-                if (qp->lam_ug[i][j] > lam_max)
-                    lam_max = qp->lam_ug[i][j];
-            }
-    }
-    if (qp->res_primal > qp->tolerance && lam_max > 1e6)
+    hcci_qp_sanitize(qp);
+    if (qp->res_primal > qp->tolerance && hcci_qp_lam_max(qp) > 1e6)
         return HCCI_QP_INFEASIBLE;
     return HCCI_QP_MAXITER;
 }

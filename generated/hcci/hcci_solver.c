@@ -35,8 +35,8 @@ static double hcci_clock_seconds(void)
 /* where each network input comes from: 0 = manipulated input u[index], 1 = fed-back entry yf[index] */
 static const int hcci_v_kind[HCCI_NV] = { 1, 1, 0, 0, 0 };
 static const int hcci_v_index[HCCI_NV] = { 0, 1, 0, 1, 2 };
-/* output index of each fed-back entry yf[f] */
-static const int hcci_fb_output[HCCI_NF] = { 0, 1 };
+/* output index of each fed-back entry yf[f]; one spare entry (-1) so the table exists when NF = 0 */
+static const int hcci_fb_output[HCCI_NF + 1] = { 0, 1, -1 };
 /* normalisation (docs/formulation.md): s_y = output scaling, s_u = input scaling of the input's first use */
 static const hcci_real hcci_s_y[HCCI_NY] = {     1.2, 3.0, 80.0, 2.5 };
 static const hcci_real hcci_s_u[HCCI_NU] = {     0.29999999999999999, 0.29999999999999999, 30.0 };
@@ -205,6 +205,7 @@ static void hcci_simulate(hcci_solver *s, hcci_real du[HCCI_N][HCCI_NU],
                               hcci_real row[HCCI_N][HCCI_NG])
 {
     int i;
+    (void)s;
     for (i = 0; i < HCCI_N; ++i) {
         hcci_stage_eval(z[i], du[i], z[i + 1], y[i], NULL, NULL, NULL, NULL);
         hcci_rows(z[i], du[i], y[i], row[i]);
@@ -214,8 +215,6 @@ static void hcci_simulate(hcci_solver *s, hcci_real du[HCCI_N][HCCI_NU],
         hcci_real zero[HCCI_NU] = {0}, zt[HCCI_NZ];
         hcci_stage_eval(z[HCCI_N], zero, zt, y[HCCI_N], NULL, NULL, NULL, NULL);
     }
-#else
-    (void)s;
 #endif
 }
 

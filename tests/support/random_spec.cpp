@@ -1,7 +1,9 @@
 // Writes a random but valid spec: random numbers of dense layers before, between and after one or two
 // LSTM layers, random widths, every activation, random gate orders and LSTM output modes, random
 // network-input layout and scaling. Used to test generated C against the reference on many networks.
-//   random_spec --seed K --name NAME --precision double|float --lstm 1|2 --out FILE
+//   random_spec --seed K --name NAME --precision double|float --lstm 1|2 [--horizon N] --out FILE
+// With --horizon, an mpc section is added: random weights, hard input bounds, some rate bounds, hard and
+// soft output bounds, terminal weight sometimes, both globalisations.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -16,7 +18,7 @@ using json = nlohmann::json;
 
 int main(int argc, char** argv) {
     unsigned seed = 1;
-    int n_lstm = 1;
+    int n_lstm = 1, horizon = 0;
     std::string name = "rnd", precision = "double", out;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string k = argv[i], v = argv[i + 1];
@@ -25,6 +27,7 @@ int main(int argc, char** argv) {
         else if (k == "--precision") precision = v;
         else if (k == "--lstm") n_lstm = std::stoi(v);
         else if (k == "--out") out = v;
+        else if (k == "--horizon") horizon = std::stoi(v);
         else { std::cerr << "random_spec: unknown option " << k << "\n"; return 2; }
     }
     if (out.empty()) { std::cerr << "random_spec: --out is required\n"; return 2; }
@@ -91,6 +94,31 @@ int main(int argc, char** argv) {
     for (int k = pick(0, 2); k > 0; --k) dense(pick(2, 12));
     dense(ny);  // output layer
     spec["network"] = {{"inputs", net_inputs}, {"input_scaling", scaling(nv)}, {"output_scaling", scaling(ny)}, {"layers", layers}};
+    if (horizon > 0) {
+        json mo = json::array(), mi = json::array();
+        for (int i = 0; i < ny; ++i) {
+            json o = {{"signal", "y" + std::to_string(i)}, {"weight", uni(0.1, 2.0)}, {"reference", uni(-1, 1)}};
+            const int b = pick(0, 3);  // 0 none, 1 lower, 2 upper, 3 both
+            if (b & 1) o["lower"] = uni(-4, -1);
+            if (b & 2) o["upper"] = uni(1, 4);
+            if (b && pick(0, 1)) {
+                o["soft"] = true;
+                if (b & 1) { o["zl"] = uni(0.5, 5); o["Zl"] = uni(1, 50); }
+                if (b & 2) { o["zu"] = uni(0.5, 5); o["Zu"] = uni(1, 50); }
+            }
+            mo.push_back(o);
+        }
+        for (int j = 0; j < nu; ++j) {
+            json u = {{"signal", "u" + std::to_string(j)}, {"weight", uni(0, 0.1)}, {"reference", 0.0},
+                      {"lower", uni(-2, -1)}, {"upper", uni(1, 2)}, {"rate_weight", uni(0.01, 0.5)}};
+            if (pick(0, 1)) { u["rate_lower"] = -uni(0.2, 1.0); u["rate_upper"] = uni(0.2, 1.0); }
+            mi.push_back(u);
+        }
+        spec["mpc"] = {{"horizon", horizon}, {"terminal_weight", pick(0, 1) ? uni(0.5, 2.0) : 0.0},
+                       {"outputs", mo}, {"inputs", mi},
+                       {"solver", {{"max_iterations", 3}, {"globalization", pick(0, 1) ? "merit_backtracking" : "fixed_step"},
+                                   {"qp", {{"max_iterations", 50}, {"tolerance", 1e-9}}}}}};
+    }
     std::ofstream f(out);
     f << spec.dump(1) << "\n";
     return f ? 0 : 1;

@@ -1,0 +1,153 @@
+// An OCP QP in plain Eigen form (docs/formulation.md, "The QP"), random instances of it, and a direct
+// check of its KKT conditions. Used to test the generated QP solvers independently of the reference.
+#pragma once
+
+#include <algorithm>
+#include <functional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+
+struct QpProblem {
+    int N = 0, nz = 0, nu = 0, ng = 0;
+    std::vector<Eigen::MatrixXd> A, B, Q, S, R, C, D;  // Q: N+1 entries
+    std::vector<Eigen::VectorXd> b, q, r, lg, ug, zl, zu, Zl, Zu;
+    std::vector<std::vector<int>> has_lg, has_ug, soft;
+    Eigen::VectorXd dz0;
+};
+
+struct QpResult {
+    int status = -1, iterations = 0;
+    std::vector<Eigen::VectorXd> dz, du, pi, lam_lg, lam_ug, sl, su;
+};
+
+struct GeneratedQp {
+    std::string name;
+    int N, nz, nu, ng;
+    bool is_float;
+    std::function<QpResult(const QpProblem&, int max_iterations, double tolerance)> solve;
+};
+
+inline std::vector<GeneratedQp>& generated_qps() {
+    static std::vector<GeneratedQp> q;
+    return q;
+}
+
+struct KktResiduals {
+    double stationarity = 0, dynamics = 0, primal = 0, dual = 0, complementarity = 0;
+    double worst() const { return std::max({stationarity, dynamics, primal, dual, complementarity}); }
+};
+
+// The KKT conditions written out once more, independently of both solvers:
+//   stationarity in dz_i (i >= 1), du_i and the soft slacks, dynamics, row feasibility, lam >= 0,
+//   slack multipliers >= 0 and complementarity of every side.
+inline KktResiduals qp_kkt(const QpProblem& p, const QpResult& s) {
+    KktResiduals k;
+    auto upd = [](double& m, double v) { m = std::max(m, std::abs(v)); };
+    for (int i = 0; i <= p.N; ++i) {
+        Eigen::VectorXd gz = p.Q[i] * s.dz[i] + p.q[i];
+        if (i < p.N) {
+            gz += p.S[i].transpose() * s.du[i] + p.A[i].transpose() * s.pi[i] - p.C[i].transpose() * (s.lam_lg[i] - s.lam_ug[i]);
+            Eigen::VectorXd gu = p.R[i] * s.du[i] + p.S[i] * s.dz[i] + p.r[i] + p.B[i].transpose() * s.pi[i] -
+                                 p.D[i].transpose() * (s.lam_lg[i] - s.lam_ug[i]);
+            for (int a = 0; a < p.nu; ++a) upd(k.stationarity, gu(a));
+            const Eigen::VectorXd dyn = p.A[i] * s.dz[i] + p.B[i] * s.du[i] + p.b[i] - s.dz[i + 1];
+            for (int a = 0; a < p.nz; ++a) upd(k.dynamics, dyn(a));
+            const Eigen::VectorXd v = p.C[i] * s.dz[i] + p.D[i] * s.du[i];
+            for (int j = 0; j < p.ng; ++j) {
+                const bool soft = p.soft[i][j];
+                if (p.has_lg[i][j]) {
+                    const double sl = soft ? s.sl[i](j) : 0.0;
+                    const double margin = v(j) - p.lg[i](j) + sl;
+                    k.primal = std::max(k.primal, std::max(0.0, -margin));
+                    k.dual = std::max(k.dual, std::max(0.0, -s.lam_lg[i](j)));
+                    upd(k.complementarity, s.lam_lg[i](j) * margin);
+                    if (soft) {
+                        const double lam_s = p.Zl[i](j) * sl + p.zl[i](j) - s.lam_lg[i](j);  // multiplier of sl >= 0
+                        k.primal = std::max(k.primal, std::max(0.0, -sl));
+                        k.dual = std::max(k.dual, std::max(0.0, -lam_s));
+                        upd(k.complementarity, lam_s * sl);
+                    }
+                } else {
+                    upd(k.dual, s.lam_lg[i](j));
+                }
+                if (p.has_ug[i][j]) {
+                    const double su = soft ? s.su[i](j) : 0.0;
+                    const double margin = p.ug[i](j) - v(j) + su;
+                    k.primal = std::max(k.primal, std::max(0.0, -margin));
+                    k.dual = std::max(k.dual, std::max(0.0, -s.lam_ug[i](j)));
+                    upd(k.complementarity, s.lam_ug[i](j) * margin);
+                    if (soft) {
+                        const double lam_s = p.Zu[i](j) * su + p.zu[i](j) - s.lam_ug[i](j);
+                        k.primal = std::max(k.primal, std::max(0.0, -su));
+                        k.dual = std::max(k.dual, std::max(0.0, -lam_s));
+                        upd(k.complementarity, lam_s * su);
+                    }
+                } else {
+                    upd(k.dual, s.lam_ug[i](j));
+                }
+            }
+        }
+        if (i > 0) {
+            gz -= s.pi[i - 1];
+            for (int a = 0; a < p.nz; ++a) upd(k.stationarity, gz(a));
+        }
+    }
+    for (int a = 0; a < p.nz; ++a) upd(k.dynamics, s.dz[0](a) - p.dz0(a));
+    return k;
+}
+
+// Random instance: positive definite stage Hessians, dynamics with spectral radius around 1, rows with
+// one or two sides, some soft. Feasible by construction: the bounds are placed around the row values of
+// a random trajectory (at distance up to bound_width), so the optimum usually has several active rows.
+inline QpProblem random_qp(int N, int nz, int nu, int ng, std::mt19937& rng, double bound_width = 1.0) {
+    std::normal_distribution<double> n01(0, 1);
+    std::uniform_real_distribution<double> u01(0, 1);
+    auto randm = [&](int r, int c) { Eigen::MatrixXd m(r, c); for (int i = 0; i < r; ++i) for (int j = 0; j < c; ++j) m(i, j) = n01(rng); return m; };
+    auto randv = [&](int n) { Eigen::VectorXd v(n); for (int i = 0; i < n; ++i) v(i) = n01(rng); return v; };
+    QpProblem p;
+    p.N = N; p.nz = nz; p.nu = nu; p.ng = ng;
+    for (int i = 0; i <= N; ++i) {
+        const Eigen::MatrixXd M = randm(nz + nu, nz + nu);
+        const Eigen::MatrixXd H = M * M.transpose() / (nz + nu) + 0.1 * Eigen::MatrixXd::Identity(nz + nu, nz + nu);
+        p.Q.push_back(H.topLeftCorner(nz, nz));
+        p.q.push_back(randv(nz));
+        if (i == N) break;
+        p.R.push_back(H.bottomRightCorner(nu, nu));
+        p.S.push_back(H.bottomLeftCorner(nu, nz));
+        p.r.push_back(randv(nu));
+        p.A.push_back(randm(nz, nz) / std::sqrt(static_cast<double>(nz)));
+        p.B.push_back(randm(nz, nu) / std::sqrt(static_cast<double>(nu)));
+        p.b.push_back(0.1 * randv(nz));
+        p.C.push_back(randm(ng, nz) / std::sqrt(static_cast<double>(nz + nu)));
+        p.D.push_back(randm(ng, nu) / std::sqrt(static_cast<double>(nz + nu)));
+        Eigen::VectorXd lg(ng), ug(ng), zl(ng), zu(ng), Zl(ng), Zu(ng);
+        std::vector<int> hl(ng), hu(ng), sf(ng);
+        for (int j = 0; j < ng; ++j) {
+            const int kind = static_cast<int>(u01(rng) * 4);  // 0 lower, 1 upper, 2 both, 3 both
+            hl[j] = kind != 1;
+            hu[j] = kind != 0;
+            lg(j) = -bound_width * u01(rng);  // shifted by the feasible trajectory's row values below
+            ug(j) = bound_width * u01(rng);
+            sf[j] = u01(rng) < 0.3;
+            zl(j) = sf[j] ? 0.1 + u01(rng) : 0.0;
+            zu(j) = sf[j] ? 0.1 + u01(rng) : 0.0;
+            Zl(j) = sf[j] ? 1 + 10 * u01(rng) : 0.0;
+            Zu(j) = sf[j] ? 1 + 10 * u01(rng) : 0.0;
+        }
+        p.lg.push_back(lg); p.ug.push_back(ug); p.zl.push_back(zl); p.zu.push_back(zu); p.Zl.push_back(Zl); p.Zu.push_back(Zu);
+        p.has_lg.push_back(hl); p.has_ug.push_back(hu); p.soft.push_back(sf);
+    }
+    p.dz0 = Eigen::VectorXd::Zero(nz);
+    Eigen::VectorXd z = p.dz0;
+    for (int i = 0; i < N; ++i) {
+        const Eigen::VectorXd u = 0.5 * randv(nu);
+        const Eigen::VectorXd v = p.C[i] * z + p.D[i] * u;
+        p.lg[i] += v;
+        p.ug[i] += v;
+        z = p.A[i] * z + p.B[i] * u + p.b[i];
+    }
+    return p;
+}

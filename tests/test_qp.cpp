@@ -1,0 +1,145 @@
+// The generated interior-point QP solvers (Riccati recursion) on random OCP QPs with N from 1 to 30:
+// KKT conditions checked directly, the unconstrained case against a dense solve, degenerate (weakly
+// active) bounds, and an infeasible problem.
+#include <gtest/gtest.h>
+
+#include "qp_problem.hpp"
+
+namespace {
+
+// Dense solve of the equality-constrained QP (no rows): unknowns [dz_1..dz_N, du_0..du_{N-1}, pi].
+QpResult dense_unconstrained(const QpProblem& p) {
+    const int nzv = p.N * p.nz, nuv = p.N * p.nu, n = nzv + nuv, m = p.N * p.nz;
+    Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n + m, n + m);
+    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(n + m);
+    auto zi = [&](int i) { return (i - 1) * p.nz; };         // dz_i, i >= 1
+    auto ui = [&](int i) { return nzv + i * p.nu; };         // du_i
+    for (int i = 0; i <= p.N; ++i) {
+        if (i > 0) {
+            K.block(zi(i), zi(i), p.nz, p.nz) += p.Q[i];
+            rhs.segment(zi(i), p.nz) -= p.q[i];
+        }
+        if (i == p.N) break;
+        K.block(ui(i), ui(i), p.nu, p.nu) += p.R[i];
+        rhs.segment(ui(i), p.nu) -= p.r[i];
+        if (i > 0) {
+            K.block(ui(i), zi(i), p.nu, p.nz) += p.S[i];
+            K.block(zi(i), ui(i), p.nz, p.nu) += p.S[i].transpose();
+        } else {
+            rhs.segment(ui(0), p.nu) -= p.S[0] * p.dz0;  // dz_0 is fixed
+        }
+        // dynamics row block i: A dz_i + B du_i - dz_{i+1} = -b
+        const int row = n + i * p.nz;
+        if (i > 0) K.block(row, zi(i), p.nz, p.nz) = p.A[i];
+        K.block(row, ui(i), p.nz, p.nu) = p.B[i];
+        K.block(row, zi(i + 1), p.nz, p.nz) = -Eigen::MatrixXd::Identity(p.nz, p.nz);
+        rhs.segment(row, p.nz) = -p.b[i] - (i == 0 ? Eigen::VectorXd(p.A[0] * p.dz0) : Eigen::VectorXd::Zero(p.nz));
+    }
+    K.topRightCorner(n, m) = K.bottomLeftCorner(m, n).transpose();
+    const Eigen::VectorXd x = K.fullPivLu().solve(rhs);
+    QpResult s;
+    s.dz.push_back(p.dz0);
+    for (int i = 1; i <= p.N; ++i) s.dz.push_back(x.segment(zi(i), p.nz));
+    for (int i = 0; i < p.N; ++i) s.du.push_back(x.segment(ui(i), p.nu));
+    return s;
+}
+
+void remove_rows(QpProblem& p) {
+    for (int i = 0; i < p.N; ++i)
+        for (int j = 0; j < p.ng; ++j) p.has_lg[i][j] = p.has_ug[i][j] = p.soft[i][j] = 0;
+}
+
+}  // namespace
+
+TEST(GeneratedQp, HorizonsFrom1To30AreCompiledIn) {
+    std::vector<int> horizons;
+    for (const auto& q : generated_qps()) horizons.push_back(q.N);
+    for (int n : {1, 2, 3, 5, 10, 20, 30}) EXPECT_NE(std::find(horizons.begin(), horizons.end(), n), horizons.end()) << n;
+}
+
+TEST(GeneratedQp, RandomQpsSatisfyTheKktConditions) {
+    // tol 1e-10 on the IPM's scaled residuals and mu; the directly recomputed residuals are of the same
+    // order times the problem's norms (|H| ~ 1-10): 1e-7 leaves a wide margin without hiding errors.
+    for (const auto& g : generated_qps()) {
+        if (g.is_float) continue;
+        SCOPED_TRACE(g.name + " N=" + std::to_string(g.N));
+        std::mt19937 rng(100 + g.N);
+        int worst_it = 0;
+        for (int t = 0; t < 20; ++t) {
+            const QpProblem p = random_qp(g.N, g.nz, g.nu, g.ng, rng);
+            const QpResult s = g.solve(p, 100, 1e-10);
+            ASSERT_EQ(s.status, 0) << "trial " << t << " after " << s.iterations << " iterations";
+            const KktResiduals k = qp_kkt(p, s);
+            EXPECT_LE(k.worst(), 1e-7) << "trial " << t << ": stat " << k.stationarity << " dyn " << k.dynamics
+                                       << " primal " << k.primal << " dual " << k.dual << " comp " << k.complementarity;
+            worst_it = std::max(worst_it, s.iterations);
+        }
+        EXPECT_LE(worst_it, 60);  // Mehrotra typically needs 10-25 here; 60 flags a loss of convergence
+    }
+}
+
+TEST(GeneratedQp, UnconstrainedQpEqualsTheDenseSolution) {
+    // Without rows the IPM reduces to one Riccati solve: equal to a dense LU solve of the KKT system to
+    // rounding (1e-9 relative to max(1, |x|), condition numbers here are below 1e4).
+    for (const auto& g : generated_qps()) {
+        if (g.is_float) continue;
+        SCOPED_TRACE(g.name);
+        std::mt19937 rng(7 + g.N);
+        for (int t = 0; t < 5; ++t) {
+            QpProblem p = random_qp(g.N, g.nz, g.nu, g.ng, rng);
+            remove_rows(p);
+            p.dz0 = Eigen::VectorXd::Random(g.nz);
+            const QpResult s = g.solve(p, 10, 1e-12);
+            ASSERT_EQ(s.status, 0);
+            const QpResult d = dense_unconstrained(p);
+            for (int i = 0; i <= g.N; ++i)
+                EXPECT_LE((s.dz[i] - d.dz[i]).cwiseAbs().maxCoeff() / std::max(1.0, d.dz[i].cwiseAbs().maxCoeff()), 1e-9);
+            for (int i = 0; i < g.N; ++i)
+                EXPECT_LE((s.du[i] - d.du[i]).cwiseAbs().maxCoeff() / std::max(1.0, d.du[i].cwiseAbs().maxCoeff()), 1e-9);
+        }
+    }
+}
+
+TEST(GeneratedQp, WeaklyActiveBoundsStillConverge) {
+    // Bounds placed exactly at the unconstrained optimum: active with zero multiplier (degenerate).
+    // Interior-point methods converge more slowly there; the KKT residuals must still reach 1e-6.
+    for (const auto& g : generated_qps()) {
+        if (g.is_float) continue;
+        SCOPED_TRACE(g.name);
+        std::mt19937 rng(31 + g.N);
+        QpProblem p = random_qp(g.N, g.nz, g.nu, g.ng, rng);
+        remove_rows(p);
+        const QpResult d = dense_unconstrained(p);
+        for (int i = 0; i < g.N; ++i) {
+            const Eigen::VectorXd v = p.C[i] * d.dz[i] + p.D[i] * d.du[i];
+            for (int j = 0; j < g.ng; ++j) {
+                p.has_lg[i][j] = 1;
+                p.lg[i](j) = v(j);          // weakly active from below
+                p.has_ug[i][j] = j % 2;
+                p.ug[i](j) = v(j) + 1.0;    // inactive
+            }
+        }
+        const QpResult s = g.solve(p, 200, 1e-10);
+        EXPECT_EQ(s.status, 0);
+        EXPECT_LE(qp_kkt(p, s).worst(), 1e-6);
+        // and the solution is the unconstrained one (the bounds do not bind)
+        for (int i = 0; i < g.N; ++i) EXPECT_LE((s.du[i] - d.du[i]).cwiseAbs().maxCoeff(), 1e-4);
+    }
+}
+
+TEST(GeneratedQp, InfeasibleQpReportsItAndStaysFinite) {
+    for (const auto& g : generated_qps()) {
+        if (g.is_float) continue;
+        SCOPED_TRACE(g.name);
+        std::mt19937 rng(5);
+        QpProblem p = random_qp(g.N, g.nz, g.nu, g.ng, rng);
+        // row 0 of stage 0 must be >= 1 and <= -1, hard
+        p.has_lg[0][0] = p.has_ug[0][0] = 1;
+        p.soft[0][0] = 0;
+        p.lg[0](0) = 1.0;
+        p.ug[0](0) = -1.0;
+        const QpResult s = g.solve(p, 50, 1e-10);
+        EXPECT_NE(s.status, 0);
+        for (int i = 0; i < g.N; ++i) EXPECT_TRUE(s.du[i].allFinite());
+    }
+}
