@@ -33,6 +33,6 @@ find_library(SUITESPARSECONFIG_LIB suitesparseconfig REQUIRED)
 target_include_directories(nmpcgen_core PRIVATE ${UMFPACK_INCLUDE_DIR})
 target_link_libraries(nmpcgen_core PUBLIC ${UMFPACK_LIB} ${AMD_LIB} ${SUITESPARSECONFIG_LIB})
 
-add_executable(nmpcgen main.cpp)
+add_executable(nmpcgen main.cpp verify.cpp)
 target_link_libraries(nmpcgen PRIVATE nmpcgen_core CLI11::CLI11)
 target_compile_options(nmpcgen PRIVATE -Wall -Wextra)

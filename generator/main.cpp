@@ -6,6 +6,7 @@
 
 #include "pipeline.hpp"
 #include "spec_parse.hpp"
+#include "verify.hpp"
 
 using namespace nmpcgen;
 
@@ -41,7 +42,28 @@ int main(int argc, char** argv) {
                                               "print every error; writes nothing.");
     check->add_option("spec", spec_path, "spec file")->required();
 
+    VerifyOptions vopt;
+    auto* verify = app.add_subcommand(
+        "verify", "Compile the generated C with the system compiler and compare it with the reference model and the\n"
+                  "reference solver (Eigen, SuiteSparse) on random scenarios, active constraints and a closed loop.\n"
+                  "Prints the largest deviation per quantity; the last line is `verify: PASS` or `verify: FAIL <quantity>`.");
+    verify->add_option("spec", vopt.spec_path, "spec file with an mpc section")->required();
+    verify->add_option("--generated", vopt.generated_dir, "folder of generated sources to check (default: generate afresh)");
+    verify->add_option("--cc", vopt.c_compiler, "C compiler")->capture_default_str();
+    verify->add_flag("-v,--verbose", vopt.verbose, "print every closed-loop cycle");
+    verify->add_option("--seed", vopt.seed, "seed of the scenarios")->capture_default_str();
+    verify->add_option("--scenarios", vopt.scenarios, "random scenarios")->capture_default_str()->check(CLI::Range(1, 10000));
+    verify->add_option("--cycles", vopt.closed_loop_cycles, "closed-loop cycles on the model")->capture_default_str()->check(CLI::Range(100, 100000));
+
     CLI11_PARSE(app, argc, argv);
+    if (*verify) {
+        try {
+            return run_verify(vopt);
+        } catch (const std::exception& e) {
+            std::cerr << "verify: " << e.what() << "\n";
+            return 2;
+        }
+    }
 
     Diagnostics diag;
     auto spec = load_spec(spec_path, diag);

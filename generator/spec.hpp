@@ -101,7 +101,8 @@ struct SolverOptions {
     double regularization = 1e-8;
     QpMethod qp_method = QpMethod::Auto;
     int qp_max_iterations = 30;
-    double qp_tolerance = 1e-8;
+    double qp_tolerance = 1e-8;  // float specs: 1e-6 unless given (see spec_validate)
+    bool qp_tolerance_given = false;
 };
 
 struct Mpc {

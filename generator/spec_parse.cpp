@@ -419,7 +419,7 @@ std::optional<Mpc> mpc(const json& v, const std::string& path, Diagnostics& d) {
                         else d.error(q.sub("method"), "expected \"auto\", \"riccati\" or \"condensed\", got \"" + *meth + "\"");
                     }
                     so.qp_max_iterations = q.integer("max_iterations", false).value_or(so.qp_max_iterations);
-                    so.qp_tolerance = q.num("tolerance", false).value_or(so.qp_tolerance);
+                    if (auto t = q.num("tolerance", false)) { so.qp_tolerance = *t; so.qp_tolerance_given = true; }
                 }
                 q.finish();
             }
@@ -439,10 +439,33 @@ std::string line_col(const std::string& text, size_t byte) {
     return "line " + std::to_string(line) + ", column " + std::to_string(col);
 }
 
+// Depth of [ and { nesting outside strings: the JSON library and the hash walk the document
+// recursively, so a hostile file with 100,000 levels would overflow the stack. Specs need 6.
+size_t nesting_depth(const std::string& text, size_t limit, size_t& where) {
+    size_t depth = 0, worst = 0;
+    bool in_string = false, escaped = false;
+    for (size_t i = 0; i < text.size(); ++i) {
+        const char c = text[i];
+        if (in_string) {
+            if (escaped) escaped = false;
+            else if (c == '\\') escaped = true;
+            else if (c == '"') in_string = false;
+        } else if (c == '"') in_string = true;
+        else if (c == '[' || c == '{') { if (++depth > worst) { worst = depth; if (worst == limit + 1) where = i; } }
+        else if (c == ']' || c == '}') { if (depth) --depth; }
+    }
+    return worst;
+}
+
 }  // namespace
 
 std::optional<Spec> parse_spec(const std::string& text, Diagnostics& d) {
     json j;
+    size_t deep_at = 0;
+    if (nesting_depth(text, 64, deep_at) > 64) {
+        d.error("", "not a spec: arrays and objects nested deeper than 64 levels (at " + line_col(text, deep_at) + ")");
+        return std::nullopt;
+    }
     try {
         j = json::parse(text);
     } catch (const json::parse_error& e) {

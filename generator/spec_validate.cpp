@@ -34,8 +34,13 @@ void validate_signals(const std::vector<Signal>& sig, const std::string& key, st
         const std::string p = idx(key, i);
         if (!is_c_identifier(sig[i].name))
             d.error(p + ".name", "\"" + sig[i].name + "\" is not a valid name (letters, digits, underscore; not starting with a digit; at most 31 characters)");
-        else if (!seen.insert(sig[i].name).second)
-            d.error(p + ".name", "duplicate signal name \"" + sig[i].name + "\"");
+        else {
+            // generated macros are upper case (HCCI_U_DOI_FUEL), so names must differ in more than case
+            std::string key = sig[i].name;
+            for (char& c : key) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+            if (!seen.insert(key).second)
+                d.error(p + ".name", "duplicate signal name \"" + sig[i].name + "\" (names must differ in more than letter case)");
+        }
         if (sig[i].min > sig[i].max)
             d.error(p + ".range", "lower " + num(sig[i].min) + " > upper " + num(sig[i].max));
     }
@@ -97,7 +102,7 @@ void validate_mpc(Spec& s, Diagnostics& d) {
     }
     for (size_t k = 0; k < s.inputs.size(); ++k)
         if (!listed[k]) d.error("mpc.inputs", "input \"" + s.inputs[k].name + "\" has no entry (its hardware bounds are required)");
-    const SolverOptions& so = m.solver;
+    const SolverOptions& so = m.solver;  // (qp_tolerance may be set to the float default below)
     if (so.max_sqp_iterations < 1 || so.max_sqp_iterations > 1000) d.error("mpc.solver.max_iterations", "expected 1..1000, got " + std::to_string(so.max_sqp_iterations));
     if (!(so.tol_stationarity > 0)) d.error("mpc.solver.tol_stationarity", "must be > 0");
     if (!(so.tol_constraint > 0)) d.error("mpc.solver.tol_constraint", "must be > 0");
@@ -105,6 +110,13 @@ void validate_mpc(Spec& s, Diagnostics& d) {
     if (so.regularization < 0) d.error("mpc.solver.regularization", "must be >= 0");
     if (so.qp_max_iterations < 1 || so.qp_max_iterations > 1000) d.error("mpc.solver.qp.max_iterations", "expected 1..1000, got " + std::to_string(so.qp_max_iterations));
     if (!(so.qp_tolerance > 0)) d.error("mpc.solver.qp.tolerance", "must be > 0");
+    if (s.precision == Precision::Float) {
+        // single precision resolves about 1e-7 relative; interior-point residuals stall above 1e-6
+        if (so.qp_tolerance_given && so.qp_tolerance < 1e-6)
+            d.error("mpc.solver.qp.tolerance", num(so.qp_tolerance) + " is below what float arithmetic reaches (use >= 1e-6 with precision float)");
+        else if (!so.qp_tolerance_given)
+            m.solver.qp_tolerance = 1e-6;
+    }
 }
 
 }  // namespace

@@ -165,3 +165,14 @@ add_executable(reference_solver_tests test_reference_solver.cpp)
 target_link_libraries(reference_solver_tests PRIVATE nmpcgen_core GTest::gtest_main)
 target_compile_definitions(reference_solver_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(reference_solver_tests DISCOVERY_TIMEOUT 60)
+
+# nmpcgen verify: generated solver against the reference solver (Eigen + SuiteSparse)
+add_test(NAME verify_hcci_committed COMMAND nmpcgen verify ${PROJECT_SOURCE_DIR}/specs/hcci.json --generated ${PROJECT_SOURCE_DIR}/generated/hcci)
+set_tests_properties(verify_hcci_committed PROPERTIES PASS_REGULAR_EXPRESSION "verify: PASS" TIMEOUT 300)
+foreach(name IN ITEMS rq1 rq3 rq10 rq30 rqf3)
+  add_test(NAME verify_${name} COMMAND nmpcgen verify ${NMPCGEN_TEST_GEN}/specs/${name}.json --scenarios 8)
+  set_tests_properties(verify_${name} PROPERTIES PASS_REGULAR_EXPRESSION "verify: PASS" TIMEOUT 300)
+endforeach()
+add_test(NAME verify_detects_tampering
+  COMMAND ${CMAKE_COMMAND} -DNMPCGEN=$<TARGET_FILE:nmpcgen> -DSOURCE=${PROJECT_SOURCE_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/tampered
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/verify_detects_tampering.cmake)

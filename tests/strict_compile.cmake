@@ -26,7 +26,7 @@ foreach(spec IN LISTS SPECS)
         set(flags -std=c99)
       endif()
       set(obj ${dir}/${base}.${cc}.o)
-      execute_process(COMMAND ${cc} ${flags} -Wall -Wextra -Wpedantic -Werror -O1 -c ${src} -o ${obj}
+      execute_process(COMMAND ${cc} ${flags} -Wall -Wextra -Wpedantic -Werror -O2 -c ${src} -o ${obj}
                       RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
       if(NOT rc EQUAL 0)
         message(SEND_ERROR "${name}: ${cc} rejects ${base}.c:\n${out}")

@@ -62,6 +62,12 @@ TEST(SpecValidation, NotJsonGivesLineAndColumn) {
     EXPECT_EQ(e[0].rfind("not valid JSON at line 3, column 16: syntax error", 0), 0u) << e[0];
 }
 
+TEST(SpecValidation, DeepNestingIsRefusedBeforeParsing) {
+    // 100,000 nested arrays would overflow the stack of a recursive JSON walk (found while fuzzing)
+    const std::string text = std::string(100000, '[') + std::string(100000, ']');
+    EXPECT_EQ(errors_of_text(text), Errors{"not a spec: arrays and objects nested deeper than 64 levels (at line 1, column 65)"});
+}
+
 TEST(SpecValidation, WrongShapeNamesTheLayerAndBothShapes) {
     json j = valid_spec();
     j["network"]["layers"][2]["weights"] = {{"shape", {1, 3}}, {"data", {{1.0, 2.0, 3.0}}}};
@@ -127,6 +133,22 @@ TEST(SpecValidation, BadName) {
     EXPECT_EQ(errors_of(j), (Errors{"inputs[0].name: \"fuel-ms\" is not a valid name (letters, digits, underscore; not starting with a digit; at most 31 characters)",
                                     "network.inputs[1].signal: \"u\" names no input signal",
                                     "inputs[0]: input \"fuel-ms\" is not used by network.inputs, so it cannot act on the model"}));
+}
+
+TEST(SpecValidation, SignalNamesMustDifferInMoreThanCase) {
+    json j = valid_spec();
+    j["outputs"].push_back({{"name", "U"}, {"unit", "1"}, {"range", {0, 1}}});
+    const Errors e = errors_of(j);
+    ASSERT_GE(e.size(), 1u);
+    EXPECT_EQ(e[0], "outputs[1].name: duplicate signal name \"U\" (names must differ in more than letter case)");
+}
+
+TEST(SpecValidation, FloatSpecsNeedAReachableQpTolerance) {
+    json j = valid_spec();
+    j["precision"] = "float";
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
+                               "solver": {"qp": {"tolerance": 1e-9}}})");
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.qp.tolerance: 1e-09 is below what float arithmetic reaches (use >= 1e-6 with precision float)"});
 }
 
 TEST(SpecValidation, LowerAboveUpper) {

@@ -200,9 +200,8 @@ static hcci_real hcci_row_scale(int g)
 /* ---- forward simulation and merit ---- */
 
 /* z_1..z_N, y_0..y_{N-1} (and y_N for the terminal cost) from z_0 and du; row values too */
-static void hcci_simulate(hcci_solver *s, hcci_real du[HCCI_N][HCCI_NU],
-                              hcci_real z[HCCI_N + 1][HCCI_NZ], hcci_real y[HCCI_N + 1][HCCI_NY],
-                              hcci_real row[HCCI_N][HCCI_NG])
+static void hcci_simulate(hcci_solver *s, hcci_real (*du)[HCCI_NU], hcci_real (*z)[HCCI_NZ],
+                              hcci_real (*y)[HCCI_NY], hcci_real (*row)[HCCI_NG])
 {
     int i;
     (void)s;
@@ -219,9 +218,9 @@ static void hcci_simulate(hcci_solver *s, hcci_real du[HCCI_N][HCCI_NU],
 }
 
 /* phi = J + soft penalties + mu * hard output violations (docs/formulation.md, "Globalisation") */
-static hcci_real hcci_merit(const hcci_solver *s, hcci_real du[HCCI_N][HCCI_NU],
-                                    hcci_real z[HCCI_N + 1][HCCI_NZ], hcci_real y[HCCI_N + 1][HCCI_NY],
-                                    hcci_real row[HCCI_N][HCCI_NG])
+/* (pointer parameters rather than [N][..] arrays: gcc's -Wstringop-overflow misreads the latter) */
+static hcci_real hcci_merit(const hcci_solver *s, hcci_real (*du)[HCCI_NU], hcci_real (*z)[HCCI_NZ],
+                                    hcci_real (*y)[HCCI_NY], hcci_real (*row)[HCCI_NG])
 {
     hcci_real phi = 0, r[HCCI_NR];
     int i, k, g;
@@ -460,9 +459,9 @@ static void hcci_plan_from_du(hcci_solver *s)
             s->u[i][j] = (i == 0 ? s->z0[HCCI_IU + j] : s->u[i - 1][j]) + s->du[i][j];
 }
 
-/* Warm start (docs/formulation.md): the previous plan shifted by one stage, or hold the last input; then
- * made feasible for the rate and input bounds stage by stage. A non-finite entry becomes the middle of
- * its bounds. */
+/* Warm start (docs/formulation.md): the previous plan shifted by one stage, made feasible for the rate
+ * and input bounds stage by stage; without a plan (or warm_start = 0): hold the last input. A non-finite
+ * entry becomes the middle of its bounds. */
 static void hcci_initial_guess(hcci_solver *s, const hcci_real z0[HCCI_NZ])
 {
     int i, j, g;
@@ -473,20 +472,34 @@ static void hcci_initial_guess(hcci_solver *s, const hcci_real z0[HCCI_NZ])
             else
                 s->u[i][j] = z0[HCCI_IU + j];
         }
-    for (i = 0; i < HCCI_N; ++i)
+    if (!(s->has_plan && s->opt.warm_start)) {
+        /* hold the last input exactly (du = 0); only a non-finite one is replaced */
+        for (i = 0; i < HCCI_N; ++i)
+            for (j = 0; j < HCCI_NU; ++j)
+                if (!hcci_finite(s->u[i][j]))
+                    s->u[i][j] = (s->g_lower[j] + s->g_upper[j]) / 2;
+        return;
+    }
+    for (i = 0; i < HCCI_N; ++i) {
+        for (j = 0; j < HCCI_NU; ++j)
+            if (!hcci_finite(s->u[i][j]))
+                s->u[i][j] = (s->g_lower[j] + s->g_upper[j]) / 2; /* row j is input j's row */
         for (g = 0; g < HCCI_NG; ++g) {
-            const int k = hcci_row_index[g];
-            const hcci_real prev = i == 0 ? z0[HCCI_IU + k] : s->u[i - 1][k];
-            hcci_real *u = &s->u[i][k];
-            if (!hcci_finite(*u))
-                *u = (s->g_lower[k] + s->g_upper[k]) / 2; /* row k is input k's row */
-            if (hcci_row_kind[g] == 1 && hcci_finite(prev)) {
-                if (hcci_row_has_lower[g] && *u - prev < s->g_lower[g])
-                    *u = prev + s->g_lower[g];
-                if (hcci_row_has_upper[g] && *u - prev > s->g_upper[g])
-                    *u = prev + s->g_upper[g];
-            }
+            int k;
+            hcci_real prev, *u;
+            if (hcci_row_kind[g] != 1)
+                continue; /* only rate rows here; input rows are applied below, outputs cannot be */
+            k = hcci_row_index[g];
+            prev = i == 0 ? z0[HCCI_IU + k] : s->u[i - 1][k];
+            u = &s->u[i][k];
+            if (!hcci_finite(prev))
+                continue;
+            if (hcci_row_has_lower[g] && *u - prev < s->g_lower[g])
+                *u = prev + s->g_lower[g];
+            if (hcci_row_has_upper[g] && *u - prev > s->g_upper[g])
+                *u = prev + s->g_upper[g];
         }
+    }
     for (i = 0; i < HCCI_N; ++i)
         for (j = 0; j < HCCI_NU; ++j)
             s->u[i][j] = hcci_clamp(s->u[i][j], s->g_lower[j], s->g_upper[j]);
@@ -521,6 +534,8 @@ static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI
                 s->u[i][j] = fallback[i][j];
             s->u[i][j] = hcci_clamp(s->u[i][j], s->g_lower[j], s->g_upper[j]);
         }
+    for (i = 0; i < HCCI_NZ; ++i)
+        s->z[0][i] = s->z0[i]; /* the measured z_0 (RTI linearised at a predicted one) */
     hcci_du_from_plan(s, s->z0);
     hcci_simulate(s, s->du, s->z, s->y, s->row);
     if (!failed && !hcci_plan_finite(s)) {
@@ -744,8 +759,7 @@ int hcci_solver_feedback(hcci_solver *s)
         for (i = 0; i < HCCI_N; ++i)
             for (j = 0; j < HCCI_NU; ++j)
                 s->du[i][j] += s->qp.du[i][j];
-        /* one iteration is the definition of RTI: report it as a valid, not converged, plan */
-        status = HCCI_MAXITER;
+        /* RTI is one full-step iteration by definition; as in acados a solved QP reports SUCCESS */
     }
     /* the plan must start from the measured up, whatever z0_lin held */
     status = hcci_finish(s, status, (const hcci_real (*)[HCCI_NU])fallback);

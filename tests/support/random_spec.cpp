@@ -117,7 +117,7 @@ int main(int argc, char** argv) {
         spec["mpc"] = {{"horizon", horizon}, {"terminal_weight", pick(0, 1) ? uni(0.5, 2.0) : 0.0},
                        {"outputs", mo}, {"inputs", mi},
                        {"solver", {{"max_iterations", 3}, {"globalization", pick(0, 1) ? "merit_backtracking" : "fixed_step"},
-                                   {"qp", {{"max_iterations", 50}, {"tolerance", 1e-9}}}}}};
+                                   {"qp", {{"max_iterations", 50}, {"tolerance", precision == "float" ? 1e-6 : 1e-9}}}}}};
     }
     std::ofstream f(out);
     f << spec.dump(1) << "\n";

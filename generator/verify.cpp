@@ -1,0 +1,438 @@
+#include "verify.hpp"
+
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "emit_model.hpp"
+#include "model_ir.hpp"
+#include "pipeline.hpp"
+#include "reference_model.hpp"
+#include "reference_solver.hpp"
+
+#include <unsupported/Eigen/AutoDiff>
+
+namespace nmpcgen {
+namespace {
+
+namespace fs = std::filesystem;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+// The compiled driver as a child process, spoken to line by line.
+class Driver {
+public:
+    explicit Driver(const std::string& exe) {
+        int to_child[2], from_child[2];
+        if (pipe(to_child) != 0 || pipe(from_child) != 0) throw std::runtime_error("pipe failed");
+        pid_ = fork();
+        if (pid_ < 0) throw std::runtime_error("fork failed");
+        if (pid_ == 0) {
+            dup2(to_child[0], 0);
+            dup2(from_child[1], 1);
+            close(to_child[1]);
+            close(from_child[0]);
+            execl(exe.c_str(), exe.c_str(), static_cast<char*>(nullptr));
+            _exit(127);
+        }
+        close(to_child[0]);
+        close(from_child[1]);
+        out_ = fdopen(to_child[1], "w");
+        in_ = fdopen(from_child[0], "r");
+    }
+    ~Driver() {
+        if (out_) fclose(out_);
+        if (in_) fclose(in_);
+        int st;
+        waitpid(pid_, &st, 0);
+    }
+    std::vector<double> ask(const std::string& line) {
+        fputs(line.c_str(), out_);
+        fputc('\n', out_);
+        fflush(out_);
+        char* buf = nullptr;
+        size_t cap = 0;
+        if (getline(&buf, &cap, in_) < 0) {
+            free(buf);
+            throw std::runtime_error("the generated driver stopped answering");
+        }
+        std::istringstream ss(buf);
+        free(buf);
+        std::vector<double> v;
+        std::string tok;
+        while (ss >> tok) v.push_back(tok == "ok" ? 0.0 : std::strtod(tok.c_str(), nullptr));
+        return v;
+    }
+
+private:
+    pid_t pid_ = -1;
+    FILE* out_ = nullptr;
+    FILE* in_ = nullptr;
+};
+
+struct Deviation {
+    double abs = 0, rel = 0, tol = 0;
+    long count = 0;
+    bool informative = false;  // reported, not judged
+    void add(double a, double b) {
+        const double d = std::abs(a - b);
+        if (!(d == d)) { abs = rel = INFINITY; ++count; return; }
+        abs = std::max(abs, d);
+        rel = std::max(rel, d / std::max(1.0, std::abs(b)));
+        ++count;
+    }
+    void add(const VectorXd& a, const VectorXd& b) { for (Eigen::Index i = 0; i < a.size(); ++i) add(a(i), b(i)); }
+    bool pass() const { return informative || rel <= tol; }
+};
+
+struct Out {
+    std::ostringstream s;
+    template <class T> Out& operator<<(const T& x) { s << x; return *this; }
+    Out& vec(const VectorXd& v) { for (Eigen::Index i = 0; i < v.size(); ++i) s << ' ' << fmt(v(i)); return *this; }
+    Out& mat(const MatrixXd& m) { for (Eigen::Index i = 0; i < m.rows(); ++i) for (Eigen::Index j = 0; j < m.cols(); ++j) s << ' ' << fmt(m(i, j)); return *this; }
+    static std::string fmt(double x) { char b[40]; std::snprintf(b, sizeof b, "%.17g", x); return b; }
+    std::string str() const { return s.str(); }
+};
+
+VectorXd take(const std::vector<double>& v, size_t& pos, int n) {
+    VectorXd x(n);
+    for (int i = 0; i < n; ++i) x(i) = pos < v.size() ? v[pos++] : NAN;
+    return x;
+}
+
+std::string qp_command(const RefQp& q) {
+    Out o;
+    o << "Q";
+    for (int i = 0; i < q.N; ++i) o.mat(q.A[i]);
+    for (int i = 0; i < q.N; ++i) o.mat(q.B[i]);
+    for (int i = 0; i < q.N; ++i) o.vec(q.b[i]);
+    for (int i = 0; i < q.N; ++i) o.mat(q.Q[i]);
+    o.mat(q.Q_N);
+    for (int i = 0; i < q.N; ++i) o.mat(q.S[i]);
+    for (int i = 0; i < q.N; ++i) o.mat(q.R[i]);
+    for (int i = 0; i < q.N; ++i) o.vec(q.q[i]);
+    o.vec(q.q_N);
+    for (int i = 0; i < q.N; ++i) o.vec(q.r[i]);
+    for (int i = 0; i < q.N; ++i) o.mat(q.C[i]);
+    for (int i = 0; i < q.N; ++i) o.mat(q.D[i]);
+    auto finite_or_zero = [](const VectorXd& v) { return VectorXd(v.unaryExpr([](double x) { return std::isfinite(x) ? x : 0.0; })); };
+    for (int i = 0; i < q.N; ++i) o.vec(finite_or_zero(q.lg[i]));
+    for (int i = 0; i < q.N; ++i) o.vec(finite_or_zero(q.ug[i]));
+    for (const auto* flags : {&q.has_lower, &q.has_upper, &q.soft})
+        for (int i = 0; i < q.N; ++i) for (int j = 0; j < q.ng; ++j) o << ' ' << ((*flags)[i][j] ? 1 : 0);
+    for (const auto* pen : {&q.zl, &q.zu, &q.Zl, &q.Zu})
+        for (int i = 0; i < q.N; ++i) o.vec((*pen)[i]);
+    o.vec(q.dz0);
+    return o.str();
+}
+
+// Physical inputs inside the hardware bounds, as a test bench would apply them.
+struct Scenario {
+    VectorXd x, y_prev, u_prev;
+    MatrixXd ref;  // (N+1) x NY
+};
+
+}  // namespace
+
+int run_verify(const VerifyOptions& opt) {
+    Diagnostics diag;
+    auto loaded = load_spec(opt.spec_path, diag);
+    if (!loaded) {
+        for (const auto& e : diag.items()) std::cerr << opt.spec_path << ": error: " << e.text() << "\n";
+        return 1;
+    }
+    const Spec& spec = *loaded;
+    const bool has_mpc = spec.mpc.has_value();
+    const bool is_float = spec.precision == Precision::Float;
+
+    // 1. sources: the given folder (checked against a fresh generation) or a fresh generation
+    const fs::path work = fs::temp_directory_path() / ("nmpcgen_verify_" + std::to_string(getpid()));
+    fs::remove_all(work);
+    fs::create_directories(work);
+    const FileSet fresh = generate_files(spec);
+    if (!opt.generated_dir.empty()) {
+        for (const auto& [name, text] : fresh) {
+            std::ifstream f(fs::path(opt.generated_dir) / name, std::ios::binary);
+            std::stringstream ss;
+            ss << f.rdbuf();
+            if (!f || ss.str() != text) {
+                std::cout << "note: " << (fs::path(opt.generated_dir) / name).string()
+                          << " differs from what this spec generates now; verifying the folder as it is\n";
+                break;
+            }
+        }
+        for (const auto& e : fs::directory_iterator(opt.generated_dir))
+            if (e.path().extension() == ".c" || e.path().extension() == ".h") fs::copy_file(e.path(), work / e.path().filename());
+    } else {
+        for (const auto& [name, text] : fresh) std::ofstream(work / name, std::ios::binary) << text;
+    }
+    if (!has_mpc) {
+        for (const char* f : {"_qp.c", "_solver.c"}) fs::remove(work / (spec.name + f));
+    }
+    {
+        const ModelIR ir = build_model_ir(spec);
+        kainjow::mustache::data d = common_data(ir, EmitInfo{kGeneratorVersion, spec.hash});
+        std::string driver = render_template("verify_driver.c.mustache", d);
+        if (!has_mpc) {
+            std::cout << "verify: the spec has no mpc section; checking the model only\n";
+        }
+        std::ofstream(work / "verify_driver.c") << driver;
+    }
+    std::string cmd = opt.c_compiler + " -std=c99 -O2 -o " + (work / "driver").string();
+    for (const auto& e : fs::directory_iterator(work))
+        if (e.path().extension() == ".c") cmd += " " + e.path().string();
+    cmd += " -lm 2>&1";
+    if (!has_mpc) {
+        std::cerr << "verify: model-only specs are verified by the test suite; this command needs an mpc section\n";
+        fs::remove_all(work);
+        return 1;
+    }
+    if (std::system(cmd.c_str()) != 0) {
+        std::cerr << "verify: the generated sources do not compile with " << opt.c_compiler << "\n";
+        fs::remove_all(work);
+        return 2;
+    }
+
+    ReferenceModel model(spec);
+    ReferenceSolver ref(spec);
+    Driver drv((work / "driver").string());
+    const int NX = model.nx(), NV = model.nv(), NY = model.ny(), NU = model.nu(), N = ref.N();
+    std::mt19937 rng(opt.seed);
+    std::uniform_real_distribution<double> U01(0, 1);
+
+    // tolerances, relative to max(1, |reference|); float code is checked to single-precision levels
+    const double tol_model = is_float ? 1e-4 : 1e-10;
+    // QPs are solved to 1e-10 (float: 1e-5) in the residuals; solutions then agree to the residual times
+    // the KKT condition number, up to ~1e5 for N = 30: 1e-5 (float 1e-2). SQP iterates use the spec's QP
+    // tolerance; the same argument gives 1e5 x qp_tolerance, at least 1e-6.
+    // float: data rounded to 6e-8 and residuals of 1e-5, times condition numbers up to ~1e3-1e4: 5e-2
+    const double tol_qp = is_float ? 5e-2 : 1e-5;
+    const double tol_sqp = is_float ? 1e-2 : std::max(1e-6, 1e5 * spec.mpc->solver.qp_tolerance);
+    std::map<std::string, Deviation> dev;
+    const char* order[] = {"test vectors", "model outputs", "Jacobians", "QP solutions", "SQP iterates",
+                           "first control (SQP)", "first control (closed loop)", "first control (RTI)",
+                           "fixed-iteration vs converged u0"};
+    dev["test vectors"].tol = tol_model;
+    dev["model outputs"].tol = tol_model;
+    dev["Jacobians"].tol = tol_model;
+    dev["QP solutions"].tol = tol_qp;
+    dev["SQP iterates"].tol = tol_sqp;
+    dev["first control (SQP)"].tol = tol_sqp;
+    // In the closed loop each solve starts from the previous plan, so differences carry over, and the
+    // convergence test and the line search take yes/no decisions at thresholds: solutions that agree to
+    // the NLP tolerance (1e-6 in stationarity, curvature ~1e-2) can differ by ~1e-4 of the input range.
+    dev["first control (closed loop)"].tol = is_float ? 1e-2 : 1e-4;
+    dev["first control (RTI)"].tol = tol_sqp;
+    dev["fixed-iteration vs converged u0"].informative = true;
+
+    // -- test vectors through the generated model
+    for (const TestVector& tv : spec.test_vectors) {
+        VectorXd x = tv.initial_state.empty() ? VectorXd::Zero(NX) : VectorXd(Eigen::Map<const VectorXd>(tv.initial_state.data(), NX));
+        for (size_t k = 0; k < tv.inputs.size(); ++k) {
+            Out o;
+            o << "M";
+            o.vec(x).vec(Eigen::Map<const VectorXd>(tv.inputs[k].data(), NV));
+            const auto a = drv.ask(o.str());
+            size_t pos = 0;
+            x = take(a, pos, NX);
+            dev["test vectors"].add(take(a, pos, NY), Eigen::Map<const VectorXd>(tv.outputs[k].data(), NY));
+        }
+    }
+    if (spec.test_vectors.empty()) dev["test vectors"].informative = true;
+
+    // -- model and Jacobians at random points
+    using AD = Eigen::AutoDiffScalar<VectorXd>;
+    for (int t = 0; t < 200; ++t) {
+        VectorXd x(NX), v(NV);
+        for (int i = 0; i < NX; ++i) x(i) = 1.8 * U01(rng) - 0.9;
+        for (int i = 0; i < NV; ++i) v(i) = spec.input_scaling.offset[i] + spec.input_scaling.scale[i] * (4 * U01(rng) - 2);
+        Out o;
+        o << "M";
+        o.vec(x).vec(v);
+        const auto a = drv.ask(o.str());
+        size_t pos = 0;
+        VectorXd xn_r, y_r;
+        model.step<double>(x, v, xn_r, y_r);
+        dev["model outputs"].add(take(a, pos, NX), xn_r);
+        dev["model outputs"].add(take(a, pos, NY), y_r);
+        VecX<AD> xa(NX), va(NV), xn, y;
+        for (int i = 0; i < NX; ++i) xa(i) = AD(x(i), NX + NV, i);
+        for (int i = 0; i < NV; ++i) va(i) = AD(v(i), NX + NV, NX + i);
+        model.step<AD>(xa, va, xn, y);
+        auto grad = [&](const AD& s) { return s.derivatives().size() ? VectorXd(s.derivatives()) : VectorXd(VectorXd::Zero(NX + NV)); };
+        for (int i = 0; i < NX; ++i) dev["Jacobians"].add(take(a, pos, NX), grad(xn(i)).head(NX));
+        for (int i = 0; i < NX; ++i) dev["Jacobians"].add(take(a, pos, NV), grad(xn(i)).tail(NV));
+        for (int i = 0; i < NY; ++i) dev["Jacobians"].add(take(a, pos, NX), grad(y(i)).head(NX));
+        for (int i = 0; i < NY; ++i) dev["Jacobians"].add(take(a, pos, NV), grad(y(i)).tail(NV));
+    }
+
+    // -- scenarios: observer warmed up on random admissible inputs; references inside, and some beyond,
+    //    the output bounds so that input and output constraints become active
+    const Mpc& mpc = *spec.mpc;
+    auto random_scenario = [&](int k) {
+        Scenario sc;
+        VectorXd x = VectorXd::Zero(NX), yprev = Eigen::Map<const VectorXd>(spec.output_scaling.offset.data(), NY), u(NU);
+        for (int c = 0; c < 15; ++c) {
+            for (const MpcInput& mi : mpc.inputs) u(mi.index) = mi.lower + (mi.upper - mi.lower) * (0.2 + 0.6 * U01(rng));
+            VectorXd xn, y;
+            model.step<double>(x, model.network_input(u, yprev), xn, y);
+            x = xn;
+            yprev = y;
+        }
+        sc.x = x;
+        sc.y_prev = yprev;
+        sc.u_prev = u;
+        sc.ref = MatrixXd::Zero(N + 1, NY);
+        for (int o = 0; o < NY; ++o) {
+            const double lo = spec.outputs[o].min, hi = spec.outputs[o].max;
+            const double beyond = (k % 3 == 2) ? 0.5 * (hi - lo) : 0.0;  // every third: beyond the range
+            const double r = lo - beyond + (hi - lo + 2 * beyond) * U01(rng);
+            for (int i = 0; i <= N; ++i) sc.ref(i, o) = (o % 2 == 0 && k % 2 == 0 && i > N / 2) ? lo + (hi - lo) * U01(rng) : r;
+        }
+        return sc;
+    };
+    auto state_text = [&](const Scenario& sc) {
+        Out o;
+        o.vec(sc.x).vec(sc.y_prev).vec(sc.u_prev).mat(sc.ref);
+        return o.str();
+    };
+    auto set_ref = [&](ReferenceSolver& r, const Scenario& sc) {
+        r.set_initial_state(sc.x, sc.y_prev, sc.u_prev);
+        for (int i = 0; i <= N; ++i) r.set_reference(i, sc.ref.row(i).transpose());
+    };
+    const SolverOptions base = ref.options;
+    const int K = base.max_sqp_iterations;
+    const int ls = base.globalization == SolverOptions::Globalization::MeritBacktracking ? 1 : 0;
+    auto plan_of = [&](const std::vector<double>& a, size_t& pos) {
+        MatrixXd u(N, NU);
+        for (int i = 0; i < N; ++i) u.row(i) = take(a, pos, NU).transpose();
+        return u;
+    };
+    auto scale_u = [&](const MatrixXd& u) {  // normalised so that all inputs weigh alike in the table
+        MatrixXd s = u;
+        for (const MpcInput& mi : mpc.inputs) s.col(mi.index) /= std::max(1e-12, mi.upper - mi.lower);
+        return s;
+    };
+    int minstep_mismatch = 0;
+    for (int k = 0; k < opt.scenarios; ++k) {
+        const Scenario sc = random_scenario(k);
+        // QP at the start iterate (hold the last input)
+        {
+            ReferenceSolver r(spec);
+            set_ref(r, sc);
+            MatrixXd dU = MatrixXd::Zero(N, NU), Z, Y;
+            r.simulate(r.z0(), dU, Z, Y);
+            const RefQp q = r.build_qp(dU, Z);
+            const RefQpSolution s = solve_reference_qp(q, 1e-10, 100);
+            const auto a = drv.ask(qp_command(q));
+            if (std::getenv("NMPCGEN_VERIFY_DUMP_QP")) std::ofstream(std::getenv("NMPCGEN_VERIFY_DUMP_QP")) << qp_command(q) << "\n";
+            size_t pos = 2;
+            if (s.status == REF_QP_SUCCESS && a.size() > 1 && a[0] == 0) {
+                for (int i = 0; i <= N; ++i) dev["QP solutions"].add(take(a, pos, ref.nz()), s.dz[i]);
+                for (int i = 0; i < N; ++i) dev["QP solutions"].add(take(a, pos, NU), s.du[i]);
+            } else if (s.status == REF_QP_SUCCESS) {
+                if (opt.verbose)
+                    std::printf("scenario %d: generated QP status %g after %g iterations, reference converged in %d\n", k,
+                                a.empty() ? -1.0 : a[0], a.size() > 1 ? a[1] : -1.0, s.iterations);
+                dev["QP solutions"].add(1.0, 0.0);  // generated QP failed where the reference did not
+                dev["QP solutions"].add(INFINITY, 0.0);
+            }
+        }
+        // SQP iterates after 1..K iterations from the same cold start
+        for (int it = 1; it <= K; ++it) {
+            ReferenceSolver r(spec);
+            r.options.max_sqp_iterations = it;
+            set_ref(r, sc);
+            const RefResult rr = r.solve();
+            drv.ask("R");
+            const auto a = drv.ask("S " + std::to_string(it) + " " + std::to_string(ls) + state_text(sc));
+            size_t pos = 5;
+            const MatrixXd u = plan_of(a, pos);
+            if ((static_cast<int>(a[0]) == 3) != (rr.status == RefStatus::MinStep)) ++minstep_mismatch;
+            dev["SQP iterates"].add(Eigen::Map<const VectorXd>(scale_u(u).data(), N * NU), Eigen::Map<const VectorXd>(scale_u(rr.u).data(), N * NU));
+            if (it == K) dev["first control (SQP)"].add(scale_u(u).row(0).transpose(), scale_u(rr.u).row(0).transpose());
+        }
+        // distance of the fixed-iteration first control from the converged optimum (generated code)
+        {
+            drv.ask("R");
+            const auto a = drv.ask("S " + std::to_string(K) + " " + std::to_string(ls) + state_text(sc));
+            drv.ask("R");
+            const auto b = drv.ask("S 200 " + std::to_string(ls) + state_text(sc));
+            size_t pa = 5, pb = 5;
+            dev["fixed-iteration vs converged u0"].add(scale_u(plan_of(a, pa)).row(0).transpose(), scale_u(plan_of(b, pb)).row(0).transpose());
+        }
+    }
+    // closed loop on the model: generated controls applied, both solvers warm-started in lockstep
+    for (int mode = 0; mode < 2; ++mode) {
+        ReferenceSolver r(spec);
+        if (mode == 1) r.options.mode = SolverOptions::Mode::Rti;
+        drv.ask("R");
+        Scenario sc = random_scenario(0);
+        VectorXd x = sc.x, yprev = sc.y_prev, u = sc.u_prev;
+        const int cycles = mode == 0 ? opt.closed_loop_cycles : opt.closed_loop_cycles / 2;
+        for (int c = 0; c < cycles; ++c) {
+            sc.x = x; sc.y_prev = yprev; sc.u_prev = u;
+            for (int i = 0; i <= N; ++i)
+                for (int o = 0; o < NY; ++o) sc.ref(i, o) = spec.outputs[o].min + (spec.outputs[o].max - spec.outputs[o].min) * (((c / 25) % 3) + 1) / 4.0;
+            MatrixXd ur;
+            if (mode == 0) {
+                set_ref(r, sc);
+                ur = r.solve().u;
+            } else {
+                if (c == 0) {  // the first preparation needs a z_0 to linearise at
+                    set_ref(r, sc);
+                    drv.ask("Z" + state_text(sc));
+                }
+                r.prepare();
+                set_ref(r, sc);
+                ur = r.feedback().u;
+            }
+            const auto a = drv.ask(std::string(mode == 0 ? "S " + std::to_string(K) + " " + std::to_string(ls) : "T") + state_text(sc));
+            size_t pos = 5;
+            const MatrixXd ug = plan_of(a, pos);
+            dev[mode == 0 ? "first control (closed loop)" : "first control (RTI)"].add(scale_u(ug).row(0).transpose(), scale_u(ur).row(0).transpose());
+            if (opt.verbose)
+                std::printf("cycle %3d mode %d status %d |du0| %.3e\n", c, mode, static_cast<int>(a[0]),
+                            (scale_u(ug).row(0) - scale_u(ur).row(0)).cwiseAbs().maxCoeff());
+            // the model is the plant; the generated control is applied
+            VectorXd xn, y;
+            u = ug.row(0).transpose();
+            model.step<double>(x, model.network_input(u, yprev), xn, y);
+            x = xn;
+            yprev = y;
+        }
+    }
+    drv.ask("R");
+    fs::remove_all(work);
+
+    // table
+    bool ok = true;
+    std::string first_fail;
+    std::printf("%-34s %12s %12s %12s %8s  %s\n", "quantity", "max |dev|", "max rel", "tolerance", "values", "result");
+    for (const char* q : order) {
+        const Deviation& d = dev[q];
+        const bool pass = d.pass();
+        if (!pass && ok) first_fail = q;
+        ok = ok && pass;
+        std::printf("%-34s %12.3e %12.3e %12s %8ld  %s\n", q, d.abs, d.rel,
+                    d.informative ? "-" : Out::fmt(d.tol).c_str(), d.count, d.informative ? "info" : (pass ? "ok" : "FAIL"));
+    }
+    std::printf("(controls are compared in units of their hardware range; \"fixed-iteration vs converged\" is the "
+                "generated solver with max_iterations = %d against 200 iterations)\n", K);
+    if (minstep_mismatch) std::printf("note: %d solves ended in MINSTEP in one solver only\n", minstep_mismatch);
+    if (ok) std::printf("verify: PASS\n");
+    else std::printf("verify: FAIL %s\n", first_fail.c_str());
+    return ok ? 0 : 1;
+}
+
+}  // namespace nmpcgen
