@@ -1,0 +1,398 @@
+// Tests of the HCCI closed loop (closed_loop_core + hcci_closed_loop + plot_closed_loop.py).
+//
+// With the committed UNTRAINED spec the tracking figures mean nothing, so these tests check the
+// machinery: bounds, statuses, the plan's consistency with the model, the output files, command-line
+// errors and the plots. The paper's performance goal is checked only once the spec's description no
+// longer says UNTRAINED (ClosedLoopPerformance). No timing is asserted.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "closed_loop_core.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+const char* kSpec = HCCI_CL_DEFAULT_SPEC;
+
+hcci_cl::SpecInfo spec() {
+    static const hcci_cl::SpecInfo s = hcci_cl::load_spec_info(kSpec);
+    return s;
+}
+
+// A fresh folder per test, removed afterwards.
+class TempDir {
+public:
+    TempDir() {
+        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+        std::string name = std::string(info->test_suite_name()) + "_" + info->name();
+        for (char& c : name)
+            if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+        path_ = fs::temp_directory_path() / ("hcci_cl_" + std::to_string(getpid()) + "_" + name);
+        fs::remove_all(path_);
+        fs::create_directories(path_);
+    }
+    ~TempDir() { fs::remove_all(path_); }
+    fs::path operator/(const std::string& p) const { return path_ / p; }
+    const fs::path& path() const { return path_; }
+
+private:
+    fs::path path_;
+};
+
+// Runs a shell command, returns its exit status; stdout and stderr go to `log`.
+int run(const std::string& cmd, const fs::path& log) {
+    const int st = std::system((cmd + " > '" + log.string() + "' 2>&1").c_str());
+    return WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+}
+
+std::string slurp(const fs::path& p) {
+    std::ifstream f(p);
+    std::ostringstream s;
+    s << f.rdbuf();
+    return s.str();
+}
+
+std::string binary() { return std::string("'") + HCCI_CL_BINARY + "'"; }
+
+// Every number in a JSON tree is finite (nlohmann writes NaN and inf as null; those show up as nulls
+// where a number is expected, checked by the callers).
+void expect_all_finite(const json& j, const std::string& where) {
+    if (j.is_number()) {
+        EXPECT_TRUE(std::isfinite(j.get<double>())) << where;
+    } else if (j.is_object()) {
+        for (const auto& [k, v] : j.items()) expect_all_finite(v, where + "." + k);
+    } else if (j.is_array()) {
+        for (size_t i = 0; i < j.size(); ++i) expect_all_finite(j[i], where + "[" + std::to_string(i) + "]");
+    }
+}
+
+double number_at(const json& s, const std::vector<std::string>& path) {
+    const json* p = &s;
+    std::string where;
+    for (const auto& k : path) {
+        where += "." + k;
+        if (!p->contains(k)) {
+            ADD_FAILURE() << "summary.json lacks " << where;
+            return NAN;
+        }
+        p = &(*p)[k];
+    }
+    EXPECT_TRUE(p->is_number()) << where << " is not a number: " << p->dump();
+    return p->is_number() ? p->get<double>() : NAN;
+}
+
+// ---------------------------------------------------------------- the reference profile
+
+TEST(ReferenceProfile, StepsWithinThePapersRange) {
+    const auto& levels = hcci_cl::imep_levels();
+    ASSERT_EQ(levels.size() * hcci_cl::kSegmentCycles, 650u) << "13 segments of 50 cycles make the paper's 650";
+    for (double l : levels) {
+        EXPECT_GE(l, 1.0);
+        EXPECT_LE(l, 6.0);
+    }
+    EXPECT_EQ(hcci_cl::imep_reference(0), 2.0);
+    EXPECT_EQ(hcci_cl::imep_reference(49), 2.0);
+    EXPECT_EQ(hcci_cl::imep_reference(50), 3.5);
+    EXPECT_EQ(hcci_cl::imep_reference(650), hcci_cl::imep_reference(0)) << "longer runs repeat the profile";
+    for (size_t i = 1; i < levels.size(); ++i) EXPECT_NE(levels[i], levels[i - 1]) << "every segment is a step";
+}
+
+TEST(SpecInfo, MatchesTheLinkedSolver) {
+    const auto s = spec();
+    EXPECT_EQ(s.hash, HCCI_SPEC_HASH);
+    EXPECT_EQ(s.state_names.size(), static_cast<size_t>(HCCI_NX));
+    for (int j = 0; j < HCCI_NU; ++j) EXPECT_LT(s.u_lower[j], s.u_upper[j]);
+    EXPECT_EQ(s.input_names[HCCI_U_NVO], "nvo");
+}
+
+// ---------------------------------------------------------------- short closed-loop runs
+
+struct RunCase {
+    const char* name;
+    bool noise;
+    hcci_cl::Mode mode;
+    const char* mismatch;
+};
+
+void PrintTo(const RunCase& c, std::ostream* os) { *os << c.name; }
+
+class ClosedLoopRun : public ::testing::TestWithParam<RunCase> {};
+
+// An own forward simulation of the augmented model (docs/formulation.md), deliberately not
+// hcci_cl::simulate_plan: the solver's predicted trajectory must be the model's response to its plan.
+void forward(const hcci_cl::CycleRecord& r, double y[HCCI_N][HCCI_NY], double x[HCCI_N + 1][HCCI_NX]) {
+    double yprev[HCCI_NY];
+    for (int o = 0; o < HCCI_NY; ++o) yprev[o] = r.y_prev[o];
+    for (int a = 0; a < HCCI_NX; ++a) x[0][a] = r.x0[a];
+    for (int i = 0; i < HCCI_N; ++i) {
+        double v[HCCI_NV];
+        hcci_model_network_input(r.plan_u[i].data(), yprev, v);
+        hcci_model_step(x[i], v, x[i + 1], y[i]);
+        for (int o = 0; o < HCCI_NY; ++o) yprev[o] = y[i][o];
+    }
+}
+
+TEST_P(ClosedLoopRun, ControlsInBoundsStatusesValidPlanConsistent) {
+    const RunCase& c = GetParam();
+    hcci_cl::Config cfg;
+    cfg.cycles = 120;
+    cfg.noise = c.noise;
+    cfg.mode = c.mode;
+    cfg.mismatch = c.mismatch;
+    const auto s = spec();
+    const hcci_cl::Result res = hcci_cl::run_closed_loop(cfg, s);
+    ASSERT_EQ(res.cycles.size(), 120u);
+    double worst = 0, worst_obs = 0;
+    for (const auto& r : res.cycles) {
+        for (int j = 0; j < HCCI_NU; ++j) {
+            ASSERT_TRUE(std::isfinite(r.u[j])) << "cycle " << r.cycle;
+            EXPECT_GE(r.u[j], s.u_lower[j]) << "cycle " << r.cycle << " " << s.input_names[j];
+            EXPECT_LE(r.u[j], s.u_upper[j]) << "cycle " << r.cycle << " " << s.input_names[j];
+            EXPECT_EQ(r.u[j], r.plan_u[0][j]) << "the applied control is the plan's first input";
+        }
+        EXPECT_TRUE(hcci_cl::status_is_valid(r.status)) << "cycle " << r.cycle << " status " << r.status;
+        if (c.mode == hcci_cl::Mode::rti) {
+            EXPECT_EQ(r.sqp_iterations, 1);
+        }
+        // z0 of cycle k holds the input applied in cycle k-1
+        if (r.cycle > 0) {
+            EXPECT_EQ(r.u_prev, res.cycles[static_cast<size_t>(r.cycle - 1)].u);
+        }
+        double y[HCCI_N][HCCI_NY], x[HCCI_N + 1][HCCI_NX];
+        forward(r, y, x);
+        for (int i = 0; i < HCCI_N; ++i)
+            for (int o = 0; o < HCCI_NY; ++o) {
+                ASSERT_TRUE(std::isfinite(r.plan_y[i][o]));
+                worst = std::max(worst, std::fabs(r.plan_y[i][o] - y[i][o]) / std::max(1.0, std::fabs(y[i][o])));
+            }
+        for (int i = 0; i <= HCCI_N; ++i)
+            for (int a = 0; a < HCCI_NX; ++a)
+                worst = std::max(worst, std::fabs(r.plan_x[i][a] - x[i][a]) / std::max(1.0, std::fabs(x[i][a])));
+        // the observer's one-step prediction (x(k), y(k-1), u(k)) is the plan's stage 0 evaluated again
+        for (int o = 0; o < HCCI_NY; ++o)
+            worst_obs = std::max(worst_obs, std::fabs(r.y_obs_pred[o] - r.y_pred[o]) / std::max(1.0, std::fabs(r.y_pred[o])));
+    }
+    EXPECT_LE(worst, 1e-9) << "the solver's predicted outputs/states (get_plan) differ from the model's forward "
+                              "simulation of its plan from the measured z0 (relative; absolute below 1)";
+    EXPECT_LE(worst_obs, 1e-9) << "the plan's stage-0 prediction differs from the observer's one-step prediction";
+    EXPECT_LE(hcci_cl::plan_consistency_max_rel(res), 1e-9);
+}
+
+TEST_P(ClosedLoopRun, IsDeterministic) {
+    const RunCase& c = GetParam();
+    hcci_cl::Config cfg;
+    cfg.cycles = 40;
+    cfg.noise = c.noise;
+    cfg.mode = c.mode;
+    cfg.mismatch = c.mismatch;
+    const auto a = hcci_cl::run_closed_loop(cfg, spec()), b = hcci_cl::run_closed_loop(cfg, spec());
+    for (size_t k = 0; k < a.cycles.size(); ++k) {
+        EXPECT_EQ(a.cycles[k].u, b.cycles[k].u) << k;
+        EXPECT_EQ(a.cycles[k].y_meas, b.cycles[k].y_meas) << k;
+    }
+}
+
+INSTANTIATE_TEST_SUITE_P(Cases, ClosedLoopRun,
+                         ::testing::Values(RunCase{"sqp_noise_off", false, hcci_cl::Mode::sqp, "nominal"},
+                                           RunCase{"sqp_noise_on", true, hcci_cl::Mode::sqp, "nominal"},
+                                           RunCase{"rti_noise_on", true, hcci_cl::Mode::rti, "nominal"},
+                                           RunCase{"sqp_sensor_effects", true, hcci_cl::Mode::sqp, "sensor_effects"}),
+                         [](const ::testing::TestParamInfo<RunCase>& i) { return std::string(i.param.name); });
+
+TEST(ClosedLoopConfig, RejectsBadValues) {
+    hcci_cl::Config cfg;
+    cfg.cycles = 0;
+    EXPECT_THROW(hcci_cl::run_closed_loop(cfg, spec()), std::invalid_argument);
+    cfg = hcci_cl::Config{};
+    cfg.mismatch = "no_such_case";
+    EXPECT_THROW(hcci_cl::run_closed_loop(cfg, spec()), std::invalid_argument);
+}
+
+// ---------------------------------------------------------------- the executable
+
+void check_summary(const json& s, int cycles) {
+    EXPECT_EQ(s.at("cycles").get<int>(), cycles);
+    for (const auto& p : std::vector<std::vector<std::string>>{
+             {"imep_rmse_bar"}, {"ca50_rmse_cad"}, {"solve_time_us", "mean"}, {"solve_time_us", "p99"},
+             {"solve_time_us", "max"}, {"sqp_iterations", "mean"}, {"sqp_iterations", "max"},
+             {"qp_iterations", "mean"}, {"qp_iterations", "max"}, {"fuel_used_ms"}, {"water_used_ms"},
+             {"model_one_step_rmse", "imep_bar"}, {"model_one_step_rmse", "ca50_cad"},
+             {"plan_consistency_max_rel"}, {"violations_total"}})
+        number_at(s, p);
+    for (const char* o : {"imep", "ca50", "nox", "mprr"}) {
+        number_at(s, {"violations", o, "count"});
+        number_at(s, {"violations", o, "worst"});
+        number_at(s, {"violations", o, "worst_cycle"});
+        number_at(s, {"violations", o, "upper"});
+    }
+    EXPECT_EQ(s["violations"]["nox"]["upper"].get<double>(), 300.0);
+    EXPECT_EQ(s["violations"]["mprr"]["upper"].get<double>(), 15.0);
+    ASSERT_TRUE(s.contains("status_counts"));
+    int n = 0;
+    for (const auto& [name, count] : s["status_counts"].items()) {
+        EXPECT_TRUE(name == "SUCCESS" || name == "NAN_DETECTED" || name == "MAXITER" || name == "MINSTEP" ||
+                    name == "QP_FAILURE" || name == "INFEASIBLE")
+            << name;
+        n += count.get<int>();
+    }
+    EXPECT_EQ(n, cycles);
+    for (const auto& [name, h] : s["hard_bound_violations"].items()) EXPECT_EQ(h["count"].get<int>(), 0) << name;
+    EXPECT_LE(s["plan_consistency_max_rel"].get<double>(), 1e-9);
+    EXPECT_TRUE(s.contains("goal") && s["goal"].contains("met"));
+    expect_all_finite(s, "summary");
+}
+
+TEST(ClosedLoopBinary, WritesSummaryCsvAndTable) {
+    TempDir t;
+    const fs::path out = t / "out";
+    ASSERT_EQ(run(binary() + " --cycles 120 --seed 3 --out '" + out.string() + "'", t / "log"), 0) << slurp(t / "log");
+    const std::string log = slurp(t / "log");
+    EXPECT_NE(log.find("IMEP RMSE"), std::string::npos) << log;
+    EXPECT_NE(log.find("paper"), std::string::npos) << log;
+    const json s = json::parse(slurp(out / "summary.json"));
+    check_summary(s, 120);
+    EXPECT_EQ(s["config"]["seed"].get<int>(), 3);
+    EXPECT_TRUE(s["config"]["noise"].get<bool>());
+
+    std::ifstream csv(out / "cycles.csv");
+    std::string header, line;
+    std::getline(csv, header);
+    const auto ncol = std::count(header.begin(), header.end(), ',') + 1;
+    EXPECT_EQ(ncol, 14 + HCCI_NX + 6) << header;
+    EXPECT_NE(header.find("c0"), std::string::npos);
+    EXPECT_NE(header.find("h3"), std::string::npos);
+    int rows = 0;
+    while (std::getline(csv, line)) {
+        ++rows;
+        EXPECT_EQ(std::count(line.begin(), line.end(), ',') + 1, ncol) << "row " << rows;
+    }
+    EXPECT_EQ(rows, 120);
+    EXPECT_TRUE(fs::exists(out / "summary_table.txt"));
+}
+
+TEST(ClosedLoopBinary, NoNoiseAndRtiModes) {
+    TempDir t;
+    for (const std::string mode : {"sqp", "rti"}) {
+        const fs::path out = t / mode;
+        ASSERT_EQ(run(binary() + " --cycles 60 --no-noise --mode " + mode + " --out '" + out.string() + "'", t / "log"), 0)
+            << slurp(t / "log");
+        const json s = json::parse(slurp(out / "summary.json"));
+        check_summary(s, 60);
+        EXPECT_FALSE(s["config"]["noise"].get<bool>());
+        EXPECT_EQ(s["config"]["mode"].get<std::string>(), mode);
+    }
+}
+
+TEST(ClosedLoopBinary, AllMismatchPrintsOneTable) {
+    TempDir t;
+    const fs::path out = t / "all";
+    ASSERT_EQ(run(binary() + " --all-mismatch --cycles 20 --warmup 10 --out '" + out.string() + "'", t / "log"), 0)
+        << slurp(t / "log");
+    const std::string table = slurp(out / "mismatch_table.txt");
+    for (const auto& name : hcci::mismatch_case_names()) {
+        EXPECT_NE(table.find(name + " "), std::string::npos) << name;
+        EXPECT_TRUE(fs::exists(out / name / "summary.json")) << name;
+    }
+    EXPECT_NE(slurp(t / "log").find("met goal"), std::string::npos);
+    const json all = json::parse(slurp(out / "mismatch_summary.json"));
+    EXPECT_EQ(all.size(), hcci::mismatch_case_names().size());
+}
+
+// Bad input: a message naming the flag, nonzero exit, nothing written.
+TEST(ClosedLoopBinary, BadCommandLineWritesNothing) {
+    TempDir t;
+    // a valid JSON spec that is not the one the solver was generated from
+    json other = json::parse(slurp(kSpec));
+    other["description"] = "edited copy";
+    std::ofstream(t / "other.json") << other.dump();
+    const struct {
+        std::string args, flag;
+    } cases[] = {
+        {"--cycles 0", "--cycles"},
+        {"--cycles abc", "--cycles"},
+        {"--warmup 0", "--warmup"},
+        {"--seed -4", "--seed"},
+        {"--mismatch no_such_case", "--mismatch"},
+        {"--mode fast", "--mode"},
+        {"--spec '" + (t / "missing.json").string() + "'", "--spec"},
+        {"--spec '" + (t / "other.json").string() + "'", "--spec"},
+        {"--training-report '" + (t / "missing.json").string() + "'", "--training-report"},
+        {"--all-mismatch --mismatch nominal", "--mismatch"},
+        {"--no-such-flag", "--no-such-flag"},
+    };
+    for (const auto& c : cases) {
+        const fs::path out = t / "out";
+        const int rc = run(binary() + " " + c.args + " --out '" + out.string() + "'", t / "log");
+        const std::string log = slurp(t / "log");
+        EXPECT_NE(rc, 0) << c.args;
+        EXPECT_NE(log.find(c.flag), std::string::npos) << c.args << ": message does not name " << c.flag << ":\n" << log;
+        EXPECT_FALSE(fs::exists(out)) << c.args << ": wrote " << out;
+        fs::remove_all(out);  // keep the next case independent of this one's failure
+    }
+    // --out naming a file
+    std::ofstream(t / "afile") << "x";
+    EXPECT_NE(run(binary() + " --cycles 5 --out '" + (t / "afile").string() + "'", t / "log"), 0);
+    EXPECT_NE(slurp(t / "log").find("--out"), std::string::npos);
+}
+
+// ---------------------------------------------------------------- plots
+
+TEST(ClosedLoopPlots, BothFiguresWritten) {
+    const std::string py = HCCI_CL_PYTHON;
+    if (py.empty()) GTEST_SKIP() << "no /usr/bin/python3";
+    TempDir t;
+    if (run("'" + py + "' -c 'import matplotlib'", t / "log") != 0)
+        GTEST_SKIP() << "matplotlib is not installed for " << py << ": " << slurp(t / "log");
+    const fs::path out = t / "out";
+    ASSERT_EQ(run(binary() + " --cycles 120 --out '" + out.string() + "'", t / "log"), 0) << slurp(t / "log");
+    ASSERT_EQ(run("'" + py + "' '" + HCCI_CL_PLOT_SCRIPT + "' '" + out.string() + "'", t / "log"), 0) << slurp(t / "log");
+    for (const char* png : {"fig3_tracking.png", "fig4_lstm_states.png"}) {
+        const fs::path p = out / png;
+        ASSERT_TRUE(fs::exists(p)) << p;
+        EXPECT_GT(fs::file_size(p), 10000u) << p;
+        std::ifstream f(p, std::ios::binary);
+        char sig[8] = {};
+        f.read(sig, 8);
+        EXPECT_EQ(std::string(sig + 1, 3), "PNG") << p;
+    }
+    // bad input to the script: a folder without cycles.csv
+    EXPECT_NE(run("'" + py + "' '" + HCCI_CL_PLOT_SCRIPT + "' '" + (t / "empty").string() + "'", t / "log"), 0);
+}
+
+// ---------------------------------------------------------------- performance (trained spec only)
+
+TEST(ClosedLoopPerformance, MeetsThePapersGoalWhenTrained) {
+    const auto s = spec();
+    if (!s.trained) {
+        std::cout << "[ INFO     ] " << s.path << ": the description says UNTRAINED, so closed-loop tracking "
+                     "figures are meaningless; the performance check (" << HCCI_CL_THRESHOLDS << ") is skipped.\n";
+        GTEST_SKIP() << "spec description contains UNTRAINED";
+    }
+    const json th = json::parse(slurp(HCCI_CL_THRESHOLDS));
+    hcci_cl::Config cfg;
+    cfg.cycles = th.value("cycles", 650);
+    cfg.seed = th.value("seed", 1);
+    cfg.mismatch = th.value("mismatch", std::string("nominal"));
+    const auto res = hcci_cl::run_closed_loop(cfg, s);
+    const json sum = hcci_cl::summarize(res, nullptr);
+    std::cout << hcci_cl::paper_table(sum);
+    EXPECT_LE(sum["imep_rmse_bar"].get<double>(), th.at("imep_rmse_bar_max").get<double>());
+    EXPECT_LE(sum["ca50_rmse_cad"].get<double>(), th.at("ca50_rmse_cad_max").get<double>());
+}
+
+}  // namespace
