@@ -220,7 +220,7 @@ int run_verify(const VerifyOptions& opt) {
     const double tol_sqp = is_float ? 1e-2 : std::max(1e-6, 1e5 * spec.mpc->solver.qp_tolerance);
     std::map<std::string, Deviation> dev;
     const char* order[] = {"test vectors", "model outputs", "Jacobians", "QP solutions", "SQP iterates",
-                           "first control (SQP)", "first control (closed loop)", "first control (RTI)",
+                           "first control (SQP)", "first control (closed loop)", "first control (RTI)", "RTI closed loop",
                            "fixed-iteration vs converged u0"};
     dev["test vectors"].tol = tol_model;
     dev["model outputs"].tol = tol_model;
@@ -234,6 +234,11 @@ int run_verify(const VerifyOptions& opt) {
     dev["first control (closed loop)"].tol = is_float ? 1e-2 : 1e-4;
     dev["first control (RTI)"].tol = tol_sqp;
     dev["fixed-iteration vs converged u0"].informative = true;
+    // RTI takes full steps without globalisation: in a closed loop its plan is a dynamical system of its
+    // own, and on ReLU networks differences of 1e-12 can grow cycle by cycle; shown, not judged
+    dev["RTI closed loop"].informative = true;
+    // (every reference solver below gets at least 200 interior-point iterations per QP: it is the judge,
+    // so it must not fail where the generated solver, bounded by the spec's limit, succeeds)
 
     // -- test vectors through the generated model
     for (const TestVector& tv : spec.test_vectors) {
@@ -323,12 +328,13 @@ int run_verify(const VerifyOptions& opt) {
         for (const MpcInput& mi : mpc.inputs) s.col(mi.index) /= std::max(1e-12, mi.upper - mi.lower);
         return s;
     };
-    int minstep_mismatch = 0;
+    int minstep_mismatch = 0, reference_failures = 0;
     for (int k = 0; k < opt.scenarios; ++k) {
         const Scenario sc = random_scenario(k);
         // QP at the start iterate (hold the last input)
         {
             ReferenceSolver r(spec);
+            r.options.qp_max_iterations = std::max(200, r.options.qp_max_iterations);  // the reference may take its time
             set_ref(r, sc);
             MatrixXd dU = MatrixXd::Zero(N, NU), Z, Y;
             r.simulate(r.z0(), dU, Z, Y);
@@ -351,6 +357,7 @@ int run_verify(const VerifyOptions& opt) {
         // SQP iterates after 1..K iterations from the same cold start
         for (int it = 1; it <= K; ++it) {
             ReferenceSolver r(spec);
+            r.options.qp_max_iterations = std::max(200, r.options.qp_max_iterations);  // the reference may take its time
             r.options.max_sqp_iterations = it;
             set_ref(r, sc);
             const RefResult rr = r.solve();
@@ -358,9 +365,33 @@ int run_verify(const VerifyOptions& opt) {
             const auto a = drv.ask("S " + std::to_string(it) + " " + std::to_string(ls) + state_text(sc));
             size_t pos = 5;
             const MatrixXd u = plan_of(a, pos);
+            if (rr.status == RefStatus::QpFailure && static_cast<int>(a[0]) != 4) {
+                ++reference_failures;  // the judge could not solve its QP: nothing to compare against
+                continue;
+            }
             if ((static_cast<int>(a[0]) == 3) != (rr.status == RefStatus::MinStep)) ++minstep_mismatch;
+            if (opt.verbose)
+                std::printf("scenario %d iterations %d: status generated %d reference %d, |du| %.3e\n", k, it, static_cast<int>(a[0]),
+                            static_cast<int>(rr.status), (scale_u(u) - scale_u(rr.u)).cwiseAbs().maxCoeff());
             dev["SQP iterates"].add(Eigen::Map<const VectorXd>(scale_u(u).data(), N * NU), Eigen::Map<const VectorXd>(scale_u(rr.u).data(), N * NU));
             if (it == K) dev["first control (SQP)"].add(scale_u(u).row(0).transpose(), scale_u(rr.u).row(0).transpose());
+        }
+        // one RTI step (prepare at z_0, feedback with the same z_0) from identical conditions
+        {
+            ReferenceSolver r(spec);
+            r.options.qp_max_iterations = std::max(200, r.options.qp_max_iterations);
+            r.options.mode = SolverOptions::Mode::Rti;
+            set_ref(r, sc);
+            r.prepare();
+            set_ref(r, sc);
+            const RefResult rr = r.feedback();
+            drv.ask("R");
+            drv.ask("Z" + state_text(sc));
+            const auto a = drv.ask("T" + state_text(sc));
+            size_t pos = 5;
+            const MatrixXd u = plan_of(a, pos);
+            if (rr.status == RefStatus::QpFailure && static_cast<int>(a[0]) != 4) ++reference_failures;
+            else dev["first control (RTI)"].add(scale_u(u).row(0).transpose(), scale_u(rr.u).row(0).transpose());
         }
         // distance of the fixed-iteration first control from the converged optimum (generated code)
         {
@@ -375,6 +406,7 @@ int run_verify(const VerifyOptions& opt) {
     // closed loop on the model: generated controls applied, both solvers warm-started in lockstep
     for (int mode = 0; mode < 2; ++mode) {
         ReferenceSolver r(spec);
+            r.options.qp_max_iterations = std::max(200, r.options.qp_max_iterations);  // the reference may take its time
         if (mode == 1) r.options.mode = SolverOptions::Mode::Rti;
         drv.ask("R");
         Scenario sc = random_scenario(0);
@@ -385,9 +417,12 @@ int run_verify(const VerifyOptions& opt) {
             for (int i = 0; i <= N; ++i)
                 for (int o = 0; o < NY; ++o) sc.ref(i, o) = spec.outputs[o].min + (spec.outputs[o].max - spec.outputs[o].min) * (((c / 25) % 3) + 1) / 4.0;
             MatrixXd ur;
+            RefStatus rs = RefStatus::Success;
             if (mode == 0) {
                 set_ref(r, sc);
-                ur = r.solve().u;
+                const RefResult rr = r.solve();
+                ur = rr.u;
+                rs = rr.status;
             } else {
                 if (c == 0) {  // the first preparation needs a z_0 to linearise at
                     set_ref(r, sc);
@@ -395,12 +430,17 @@ int run_verify(const VerifyOptions& opt) {
                 }
                 r.prepare();
                 set_ref(r, sc);
-                ur = r.feedback().u;
+                const RefResult rr = r.feedback();
+                ur = rr.u;
+                rs = rr.status;
             }
             const auto a = drv.ask(std::string(mode == 0 ? "S " + std::to_string(K) + " " + std::to_string(ls) : "T") + state_text(sc));
             size_t pos = 5;
             const MatrixXd ug = plan_of(a, pos);
-            dev[mode == 0 ? "first control (closed loop)" : "first control (RTI)"].add(scale_u(ug).row(0).transpose(), scale_u(ur).row(0).transpose());
+            if (rs == RefStatus::QpFailure && static_cast<int>(a[0]) != 4) {
+                ++reference_failures;
+            } else
+            dev[mode == 0 ? "first control (closed loop)" : "RTI closed loop"].add(scale_u(ug).row(0).transpose(), scale_u(ur).row(0).transpose());
             if (opt.verbose)
                 std::printf("cycle %3d mode %d status %d |du0| %.3e\n", c, mode, static_cast<int>(a[0]),
                             (scale_u(ug).row(0) - scale_u(ur).row(0)).cwiseAbs().maxCoeff());
@@ -429,6 +469,9 @@ int run_verify(const VerifyOptions& opt) {
     }
     std::printf("(controls are compared in units of their hardware range; \"fixed-iteration vs converged\" is the "
                 "generated solver with max_iterations = %d against 200 iterations)\n", K);
+    if (reference_failures)
+        std::printf("note: the reference solver's QP failed in %d solves where the generated one succeeded; those were not compared\n",
+                    reference_failures);
     if (minstep_mismatch) std::printf("note: %d solves ended in MINSTEP in one solver only\n", minstep_mismatch);
     if (ok) std::printf("verify: PASS\n");
     else std::printf("verify: FAIL %s\n", first_fail.c_str());

@@ -161,9 +161,18 @@ add_test(NAME torch_importer
 
 # The reference NMPC solver (Eigen + AutoDiff + SuiteSparse): its QPs satisfy their KKT conditions, and
 # its SQP converges on the HCCI spec to a point that satisfies the NLP's KKT conditions.
+# The reference solver's tests pin their numbers on a fixed network: the paper's HCCI structure with the
+# importer's seeded untrained weights (torch_to_spec.py --demo-hcci, seed 0), not on specs/hcci.json,
+# which changes whenever the example is retrained.
+set(HCCI_TEST_SPEC ${NMPCGEN_TEST_GEN}/specs/hcci_untrained.json)
+add_custom_command(OUTPUT ${HCCI_TEST_SPEC}
+  COMMAND ${PYTHON3_DEBIAN} ${PROJECT_SOURCE_DIR}/generator/importers/torch_to_spec.py --demo-hcci ${HCCI_TEST_SPEC} --seed 0
+  DEPENDS ${PROJECT_SOURCE_DIR}/generator/importers/torch_to_spec.py VERBATIM)
+add_custom_target(hcci_test_spec DEPENDS ${HCCI_TEST_SPEC})
 add_executable(reference_solver_tests test_reference_solver.cpp)
+add_dependencies(reference_solver_tests hcci_test_spec)
 target_link_libraries(reference_solver_tests PRIVATE nmpcgen_core GTest::gtest_main)
-target_compile_definitions(reference_solver_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(reference_solver_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NMPCGEN_HCCI_TEST_SPEC="${HCCI_TEST_SPEC}")
 gtest_discover_tests(reference_solver_tests DISCOVERY_TIMEOUT 60)
 
 # nmpcgen verify: generated solver against the reference solver (Eigen + SuiteSparse)
@@ -176,3 +185,7 @@ endforeach()
 add_test(NAME verify_detects_tampering
   COMMAND ${CMAKE_COMMAND} -DNMPCGEN=$<TARGET_FILE:nmpcgen> -DSOURCE=${PROJECT_SOURCE_DIR} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/tampered
           -P ${CMAKE_CURRENT_SOURCE_DIR}/verify_detects_tampering.cmake)
+
+# ---- performance (docs/performance.md) ----
+# nmpc_bench: Google Benchmark + latency distributions of the generated HCCI solver (tests/bench/)
+add_subdirectory(bench)

@@ -60,8 +60,9 @@ TEST(Jacobians, EqualAutoDiffOfTheReference) {
 }
 
 TEST(Jacobians, EqualCentralFiniteDifferencesOfTheGeneratedModel) {
-    // Central differences with step h = 1e-6 * max(1, |z|): truncation error ~ h^2 |f'''| ~ 1e-12,
-    // rounding ~ 1e-16 / h = 1e-10; tolerance 1e-7 (relative to max(1, |J|)). Double models only: in
+    // Central differences with step h = 1e-6 * max(1, |z|): truncation error h^2 |f'''| / 6, with
+    // |f'''| up to ~1e5 on a trained network (steep gates, physical output scales): ~2e-8; rounding
+    // ~ 1e-16 / h = 1e-10; tolerance 1e-6 (relative to max(1, |J|)). The exact check is AutoDiff's. Double models only: in
     // float the rounding term (6e-8 / h) swamps any useful step. Random points hit a ReLU or hard-sigmoid
     // kink within h with probability ~1e-6 per evaluation.
     for (const GeneratedModel& m : generated_models()) {
@@ -88,7 +89,7 @@ TEST(Jacobians, EqualCentralFiniteDifferencesOfTheGeneratedModel) {
             }
             worst = std::max(worst, max_rel_dev(J, Jfd));
         }
-        EXPECT_LE(worst, 1e-7);
+        EXPECT_LE(worst, 1e-6);
     }
 }
 

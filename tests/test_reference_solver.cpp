@@ -343,7 +343,7 @@ const char* const kMpcSection = R"({"horizon": 3,
   "solver": {"mode":"sqp","max_iterations":3,"globalization":"merit_backtracking"}})";
 
 nlohmann::json hcci_json() {
-    std::ifstream f(std::string(NMPCGEN_SOURCE_DIR) + "/specs/hcci.json");
+    std::ifstream f(NMPCGEN_HCCI_TEST_SPEC);  // the paper's structure with fixed seeded weights (see tests/CMakeLists.txt)
     nlohmann::json j = nlohmann::json::parse(f);
     j["mpc"] = nlohmann::json::parse(kMpcSection);
     return j;

@@ -88,6 +88,8 @@ int main(int argc, char** argv) {
         ->capture_default_str()
         ->check(CLI::IsMember({"sqp", "rti"}));
     app.add_flag("--preview", cfg.preview, "give the solver the future IMEP reference over the horizon");
+    app.add_flag("--bias-correction", cfg.bias_correction,
+                 "offset-free tracking: subtract the filtered prediction error from the references and the NOx limit");
     app.add_option("--out", out_dir, "output folder")->capture_default_str();
     auto* rep = app.add_option("--training-report", report_path,
                                "training report JSON (examples/hcci/training/train.py --report) for the model accuracy "

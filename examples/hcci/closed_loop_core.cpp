@@ -216,11 +216,12 @@ namespace {
 // References of the solve at cycle k: IMEP from the profile, CA50 6 CAD, the other outputs keep the
 // spec's reference (NOx: 0, "minimised"). Without preview every stage gets cycle k's reference, as in
 // the experiment, where the engine controller sends only the current target.
-void set_references(hcci_solver& s, const std::array<double, HCCI_NY>& spec_ref, int k, bool preview) {
+void set_references(hcci_solver& s, const std::array<double, HCCI_NY>& spec_ref, int k, bool preview,
+                    const std::array<double, HCCI_NY>& bias) {
     for (int i = 0; i <= HCCI_N; ++i) {
         std::array<double, HCCI_NY> ref = spec_ref;
-        ref[HCCI_Y_IMEP] = imep_reference(preview ? k + i : k);
-        ref[HCCI_Y_CA50] = kCa50ReferenceCad;
+        ref[HCCI_Y_IMEP] = imep_reference(preview ? k + i : k) - bias[HCCI_Y_IMEP];
+        ref[HCCI_Y_CA50] = kCa50ReferenceCad - bias[HCCI_Y_CA50];
         hcci_solver_set_reference(&s, i, ref.data());
     }
 }
@@ -278,6 +279,8 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
     std::copy(s.y_ref[0], s.y_ref[0] + HCCI_NY, spec_ref.begin());
 
     std::array<double, HCCI_NU> u_prev = u_warm;
+    std::array<double, HCCI_NY> bias{};  // output-bias estimate (zero unless bias_correction)
+    const double nox_upper = s.g_upper[HCCI_ROW_Y_NOX];
     double prepare_us = 0;  // RTI: time of the prepare() done for the coming cycle
     for (int k = 0; k < config.cycles; ++k) {
         CycleRecord r;
@@ -291,13 +294,13 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
         // z0 = (x(k), y(k-1), u(k-1)): the observer's state, the last measurement, the last input
         hcci_solver_set_initial_state(&s, obs.x, obs.y_prev, u_prev.data());
         if (config.mode == Mode::sqp) {
-            set_references(s, spec_ref, k, config.preview);
+            set_references(s, spec_ref, k, config.preview, bias);
             const double t0 = now_us();
             r.status = hcci_solver_solve(&s);
             r.solve_us = r.feedback_us = now_us() - t0;
         } else {
             if (k == 0) {  // no previous cycle prepared this one; prepare() needs z0 when there is no plan
-                set_references(s, spec_ref, k, config.preview);
+                set_references(s, spec_ref, k, config.preview, bias);
                 const double t0 = now_us();
                 hcci_solver_prepare(&s);
                 prepare_us = now_us() - t0;
@@ -333,7 +336,7 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
 
         // RTI: shift and linearise for cycle k+1 while "waiting" for its measurement
         if (config.mode == Mode::rti && k + 1 < config.cycles) {
-            set_references(s, spec_ref, k + 1, config.preview);
+            set_references(s, spec_ref, k + 1, config.preview, bias);
             const double t0 = now_us();
             hcci_solver_prepare(&s);
             prepare_us = now_us() - t0;
@@ -341,6 +344,15 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
 
         // observer: x(k+1) from x(k), u(k) and y(k-1); then y(k) is stored for the next network input
         hcci_model_observe(&obs, r.u.data(), r.y_meas.data(), r.y_obs_pred.data());
+        if (config.bias_correction) {
+            // first-order filter with gain 0.2: averages the cyclic noise (sigma(CA50) ~1.3 CAD) over
+            // about five cycles, still fast against the 50-cycle reference steps
+            for (int o = 0; o < HCCI_NY; ++o) bias[o] += 0.2 * ((r.y_meas[o] - r.y_obs_pred[o]) - bias[o]);
+            // NOx: the limit only ever tightens (a noisy negative bias must not relax it), with a back-off
+            // of 20 ppm, about 2/3 of the one-step noise floor of NOx (~30 ppm), for the cyclic scatter
+            hcci_solver_set_row_bounds(&s, HCCI_ROW_Y_NOX, s.g_lower[HCCI_ROW_Y_NOX],
+                                       nox_upper - 20.0 - std::max(0.0, bias[HCCI_Y_NOX]));
+        }
         u_prev = r.u;
         res.cycles.push_back(r);
     }

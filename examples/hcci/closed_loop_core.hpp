@@ -90,6 +90,10 @@ struct Config {
     std::string mismatch = "nominal";
     Mode mode = Mode::sqp;
     bool preview = false;  // false: every stage gets this cycle's reference (the experiment)
+    // Offset-free tracking by output-bias correction: d = low-pass filtered (measured - predicted)
+    // outputs; tracked references become r - d and the NOx limit 300 - d_NOx. Off by default: the
+    // paper's controller had none. It removes the steady offsets of the injector mismatch cases.
+    bool bias_correction = false;
 };
 
 // One controlled cycle k. The solve at k starts from z0 = (x0, y_prev, u_prev): the observer's LSTM

@@ -1,0 +1,28 @@
+"""The "mpc" section written into the trained HCCI spec.
+
+Kept apart from train.py so the solver engineer can tune weights without touching the training
+code. Physical units throughout (bar, CAD aTDC, ppm, bar/CAD, ms, CAD); bounds follow the paper's
+constraint table, with the experiment's NOx limit of 300 ppm.
+"""
+
+
+def hcci_mpc_section():
+    soft = {"soft": True, "zl": 10.0, "zu": 10.0, "Zl": 100.0, "Zu": 100.0}
+    return {
+        "horizon": 3,
+        "terminal_weight": 0.0,
+        "outputs": [
+            {"signal": "imep", "weight": 3.0, "reference": 3.0, "lower": 1.0, "upper": 6.0, **soft},
+            {"signal": "ca50", "weight": 0.5, "reference": 6.0, "lower": 0.0, "upper": 17.0, **soft},
+            {"signal": "nox", "weight": 0.05, "reference": 0.0, "lower": 0.0, "upper": 300.0, **soft},
+            # MPRR is only a constraint (not in the paper's cost)
+            {"signal": "mprr", "upper": 15.0, "lower": 0.0, **soft},
+        ],
+        "inputs": [
+            {"signal": "doi_fuel", "weight": 0.001, "lower": 0.0, "upper": 1.5, "rate_weight": 0.1},
+            {"signal": "doi_water", "weight": 0.001, "lower": 0.0, "upper": 1.0, "rate_weight": 0.1},
+            {"signal": "nvo", "weight": 0.0, "lower": 150.0, "upper": 360.0, "rate_weight": 0.1},
+        ],
+        "solver": {"mode": "sqp", "max_iterations": 3, "globalization": "merit_backtracking",
+                   "qp": {"method": "auto", "max_iterations": 30, "tolerance": 1e-8}},
+    }
