@@ -41,3 +41,13 @@ target_compile_definitions(hcci_closed_loop_tests PRIVATE
   HCCI_CL_THRESHOLDS="${CMAKE_CURRENT_SOURCE_DIR}/performance_thresholds.json")
 add_dependencies(hcci_closed_loop_tests hcci_closed_loop)
 gtest_discover_tests(hcci_closed_loop_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# The training pipeline end to end in seconds: a short data set, a few epochs, 2260 parameters, the
+# exported spec accepted by nmpcgen check, reproducible with the seed.
+find_program(HCCI_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(HCCI_PYTHON3)
+  add_test(NAME hcci_training_smoke
+    COMMAND ${HCCI_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/training/test_training_smoke.py
+            $<TARGET_FILE:hcci_collect_data> $<TARGET_FILE:nmpcgen>)
+  set_tests_properties(hcci_training_smoke PROPERTIES TIMEOUT 300 PASS_REGULAR_EXPRESSION "PASS")
+endif()
