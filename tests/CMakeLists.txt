@@ -188,4 +188,6 @@ add_test(NAME verify_detects_tampering
 
 # ---- performance (docs/performance.md) ----
 # nmpc_bench: Google Benchmark + latency distributions of the generated HCCI solver (tests/bench/)
-add_subdirectory(bench)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
+  add_subdirectory(bench)
+endif()
