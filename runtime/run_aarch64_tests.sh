@@ -11,11 +11,11 @@
 # agree within |a - b| <= 1e-9 + 1e-9 |b|; the closed loop (where the plant feeds differences back) is
 # reported and must agree within 1e-6 + 1e-6 |b|.
 #
-# Environment: AARCH64_BUILD_DIR (default ${TMPDIR:-/tmp}/nmpcgen-aarch64), NMPCGEN (a host nmpcgen binary;
+# Environment: AARCH64_BUILD_DIR (default build-aarch64/ in the checkout), NMPCGEN (a host nmpcgen binary;
 # default: build/generator/nmpcgen if present, else one is built), JOBS.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-W=${AARCH64_BUILD_DIR:-${TMPDIR:-/tmp}/nmpcgen-aarch64}
+W=${AARCH64_BUILD_DIR:-$ROOT/build-aarch64}  # inside the checkout: two checkouts never share a cache
 JOBS=${JOBS:-$(nproc 2>/dev/null || echo 2)}
 CYCLES=${CYCLES:-600}
 mkdir -p "$W"

@@ -3,11 +3,11 @@
 # simulator, plant) with clang, in its own build directory, and its whole CTest suite there: unit tests and
 # the loopback/fault tests (which then run the sanitized runtime and ECU simulator processes).
 #
-# Environment: SANITIZER_BUILD_DIR (default ${TMPDIR:-/tmp}/nmpcgen-sanitize), NMPCGEN_SANITIZE (default
+# Environment: SANITIZER_BUILD_DIR (default build-sanitize/ in the checkout), NMPCGEN_SANITIZE (default
 # address,undefined), NMPCGEN (host nmpcgen; default build/generator/nmpcgen if present, else built), JOBS.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-W=${SANITIZER_BUILD_DIR:-${TMPDIR:-/tmp}/nmpcgen-sanitize}
+W=${SANITIZER_BUILD_DIR:-$ROOT/build-sanitize}  # inside the checkout: two checkouts never share a cache
 SAN=${NMPCGEN_SANITIZE:-address,undefined}
 JOBS=${JOBS:-$(nproc 2>/dev/null || echo 2)}
 say() { echo "run_sanitizer_tests: $*"; }
