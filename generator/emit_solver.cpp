@@ -83,8 +83,12 @@ void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet
     d.set("qp_max_iterations", std::to_string(so.qp_max_iterations));
     d.set("qp_tolerance", c_literal(so.qp_tolerance, p));
 
+    // one of the two QP solvers, so that <name>_qp_solve exists once (docs/performance.md)
+    d.set("qp_condensed", o.qp_condensed ? data::type::bool_true : data::type::bool_false);
+    d.set("qp_method", o.qp_condensed ? "condensed" : "riccati");
+    d.set("qp_method_reason", o.qp_method_reason);
     out[m.name + "_qp.h"] = render_template("qp.h.mustache", d);
-    out[m.name + "_qp.c"] = render_template("qp.c.mustache", d);
+    out[m.name + "_qp.c"] = render_template(o.qp_condensed ? "qp_condensed.c.mustache" : "qp.c.mustache", d);
     out[m.name + "_solver.h"] = render_template("solver.h.mustache", d);
     out[m.name + "_solver.c"] = render_template("solver.c.mustache", d);
 }

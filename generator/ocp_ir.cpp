@@ -101,6 +101,23 @@ OcpIR build_ocp_ir(const Spec& s, const ModelIR& m) {
     }
     o.terminal_weight = mpc.terminal_weight;
     o.options = mpc.solver;
+    const int unknowns = o.horizon * m.nu;
+    switch (o.options.qp_method) {
+    case SolverOptions::QpMethod::Riccati:
+        o.qp_condensed = false;
+        o.qp_method_reason = "mpc.solver.qp.method = riccati";
+        break;
+    case SolverOptions::QpMethod::Condensed:
+        o.qp_condensed = true;
+        o.qp_method_reason = "mpc.solver.qp.method = condensed";
+        break;
+    case SolverOptions::QpMethod::Auto:
+        o.qp_condensed = unknowns <= kCondensedMaxUnknowns;
+        o.qp_method_reason = "mpc.solver.qp.method = auto: N NU = " + std::to_string(unknowns) +
+                             (o.qp_condensed ? " <= " : " > ") + std::to_string(kCondensedMaxUnknowns) + ", " +
+                             (o.qp_condensed ? "condensed" : "riccati");
+        break;
+    }
     return o;
 }
 

@@ -31,7 +31,17 @@ struct OcpIR {
     std::vector<double> u_ref, w_y, w_u, w_du;
     double terminal_weight = 0;
     SolverOptions options;
+    // The QP method the generated code uses (mpc.solver.qp.method; "auto" decided from the sizes, see
+    // kCondensedMaxUnknowns) and why, for the generated files' comments.
+    bool qp_condensed = false;
+    std::string qp_method_reason;
 };
+
+// "auto" condenses when the condensed QP has at most this many unknowns (N * NU). Measured on the HCCI
+// structure (NZ = 13, NU = 3, NG = 7; docs/performance.md): condensed is 3.5x faster per QP at N = 3,
+// 1.7x at N = 10, equal at about N = 15 (45 unknowns), 1.5x slower at N = 20; its cost grows like N^3,
+// the Riccati path's like N. 40 keeps the condensed path where it clearly wins.
+constexpr int kCondensedMaxUnknowns = 40;
 
 OcpIR build_ocp_ir(const Spec& validated_spec, const ModelIR& model);
 

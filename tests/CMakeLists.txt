@@ -191,3 +191,53 @@ add_test(NAME verify_detects_tampering
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)
 endif()
+
+# No heap at all: the generated solver linked with a malloc/calloc/realloc/free that abort, run through
+# SQP and RTI cycles (support/no_heap_driver.c.in); --self-test checks that the replacement is in force.
+function(nmpcgen_no_heap_test name dir)
+  string(TOUPPER ${name} NAME_UPPER)
+  set(NAME ${name})
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/support/no_heap_driver.c.in ${CMAKE_CURRENT_BINARY_DIR}/no_heap/no_heap_${name}.c @ONLY)
+  add_executable(no_heap_${name} ${CMAKE_CURRENT_BINARY_DIR}/no_heap/no_heap_${name}.c
+                 ${dir}/${name}_model.c ${dir}/${name}_qp.c ${dir}/${name}_solver.c)
+  target_include_directories(no_heap_${name} PRIVATE ${dir})
+  target_link_libraries(no_heap_${name} PRIVATE m)
+  add_test(NAME no_heap_${name} COMMAND no_heap_${name})
+  # must die of SIGABRT (exit status 134 in sh): the replacement malloc is the one that is called
+  add_test(NAME no_heap_${name}_self_test COMMAND sh -c "\"$1\" --self-test; test $? -eq 134" sh $<TARGET_FILE:no_heap_${name}>)
+endfunction()
+nmpcgen_no_heap_test(hcci ${PROJECT_SOURCE_DIR}/generated/hcci)
+foreach(name IN ITEMS rq3 rq10 rqf3)
+  nmpcgen_no_heap_test(${name} ${NMPCGEN_TEST_GEN}/ocp_${name})
+endforeach()
+
+# Both QP methods on every horizon: twins of the OCP specs above (same seeds, so the same problems) with
+# mpc.solver.qp.method forced to riccati (rqr*) and to condensed (rqc*). Their QPs join qp_tests (KKT,
+# dense and cross-method checks), and nmpcgen verify compares both against the reference solver.
+set(NMPCGEN_TEST_QP_SOURCES "")
+set(QP_METHOD_SPECS "")
+foreach(cfg IN ITEMS "1;41;1;double" "2;42;2;double" "3;43;3;double" "5;45;5;double" "10;50;10;double"
+                     "20;60;20;double" "30;70;30;double" "f3;71;3;float")
+  list(GET cfg 0 tag)
+  list(GET cfg 1 seed)
+  list(GET cfg 2 horizon)
+  list(GET cfg 3 prec)
+  foreach(method IN ITEMS riccati condensed)
+    string(SUBSTRING ${method} 0 1 m)
+    set(name rq${m}${tag})
+    set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
+    add_custom_command(OUTPUT ${spec}
+      COMMAND random_spec --seed ${seed} --name ${name} --precision ${prec} --lstm 1 --horizon ${horizon} --qp-method ${method} --out ${spec}
+      DEPENDS random_spec VERBATIM)
+    nmpcgen_test_ocp(${name} ${spec})
+    list(APPEND QP_METHOD_SPECS ${spec})
+  endforeach()
+endforeach()
+target_sources(qp_tests PRIVATE ${NMPCGEN_TEST_QP_SOURCES})
+foreach(name IN ITEMS rqr3 rqc3 rqr10 rqc10 rqr30 rqc30 rqrf3 rqcf3)
+  add_test(NAME verify_${name} COMMAND nmpcgen verify ${NMPCGEN_TEST_GEN}/specs/${name}.json --scenarios 8)
+  set_tests_properties(verify_${name} PROPERTIES PASS_REGULAR_EXPRESSION "verify: PASS" TIMEOUT 300)
+endforeach()
+add_test(NAME qp_method_specs_match_json_schema
+  COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_schema.py ${PROJECT_SOURCE_DIR}/specs/nmpcgen-spec.schema.json
+          ${QP_METHOD_SPECS})

@@ -1,6 +1,7 @@
-// The generated interior-point QP solvers (Riccati recursion) on random OCP QPs with N from 1 to 30:
-// KKT conditions checked directly, the unconstrained case against a dense solve, degenerate (weakly
-// active) bounds, and an infeasible problem.
+// The generated interior-point QP solvers on random OCP QPs with N from 1 to 30, both methods (Riccati
+// recursion, qp.c; full condensing with a dense IPM, qp_condensed.c): KKT conditions checked directly, the
+// unconstrained case against a dense solve, degenerate (weakly active) bounds, an infeasible problem, and
+// the two methods against each other on the same problems.
 #include <gtest/gtest.h>
 
 #include "qp_problem.hpp"
@@ -141,5 +142,76 @@ TEST(GeneratedQp, InfeasibleQpReportsItAndStaysFinite) {
         const QpResult s = g.solve(p, 50, 1e-10);
         EXPECT_NE(s.status, 0);
         for (int i = 0; i < g.N; ++i) EXPECT_TRUE(s.du[i].allFinite());
+    }
+}
+
+namespace {
+
+// the twins of tests/CMakeLists.txt: rqr<tag> (riccati) and rqc<tag> (condensed)
+const GeneratedQp* find_qp(const std::string& name) {
+    for (const auto& q : generated_qps())
+        if (q.name == name) return &q;
+    return nullptr;
+}
+
+}  // namespace
+
+TEST(GeneratedQp, BothMethodsAreCompiledInForEveryHorizon) {
+    for (const char* tag : {"1", "2", "3", "5", "10", "20", "30", "f3"}) {
+        EXPECT_NE(find_qp(std::string("rqr") + tag), nullptr) << tag;
+        EXPECT_NE(find_qp(std::string("rqc") + tag), nullptr) << tag;
+    }
+}
+
+TEST(GeneratedQp, RiccatiAndCondensedAgreeOnTheSameProblems) {
+    // Both solve the same strictly convex QP: the primal solution is unique, so both agree to the
+    // accuracy the KKT residuals allow (1e-10 residuals, condition numbers below ~1e4: 1e-6). The
+    // multipliers are unique too where the active rows are independent, which random data makes likely;
+    // they are compared at a looser 1e-5 relative to their size.
+    for (const char* tag : {"1", "2", "3", "5", "10", "20", "30"}) {
+        const GeneratedQp* r = find_qp(std::string("rqr") + tag);
+        const GeneratedQp* c = find_qp(std::string("rqc") + tag);
+        ASSERT_TRUE(r && c) << tag;
+        ASSERT_EQ(r->N, c->N);
+        ASSERT_EQ(r->nz, c->nz);
+        SCOPED_TRACE(std::string("N=") + tag);
+        std::mt19937 rng(900 + r->N);
+        for (int t = 0; t < 10; ++t) {
+            const QpProblem p = random_qp(r->N, r->nz, r->nu, r->ng, rng);  // (feasible for its dz0 = 0)
+            const QpResult a = r->solve(p, 100, 1e-11), b = c->solve(p, 100, 1e-11);
+            ASSERT_EQ(a.status, 0) << "riccati, trial " << t;
+            ASSERT_EQ(b.status, 0) << "condensed, trial " << t;
+            EXPECT_LE(qp_kkt(p, b).worst(), 1e-7) << "trial " << t;
+            double du = 0, dz = 0, lam = 0, lam_scale = 1;
+            for (int i = 0; i < r->N; ++i) {
+                du = std::max(du, (a.du[i] - b.du[i]).cwiseAbs().maxCoeff());
+                lam = std::max({lam, (a.lam_lg[i] - b.lam_lg[i]).cwiseAbs().maxCoeff(), (a.lam_ug[i] - b.lam_ug[i]).cwiseAbs().maxCoeff()});
+                lam_scale = std::max({lam_scale, a.lam_lg[i].cwiseAbs().maxCoeff(), a.lam_ug[i].cwiseAbs().maxCoeff()});
+            }
+            for (int i = 0; i <= r->N; ++i) dz = std::max(dz, (a.dz[i] - b.dz[i]).cwiseAbs().maxCoeff());
+            EXPECT_LE(du, 1e-6) << "trial " << t;
+            EXPECT_LE(dz, 1e-6) << "trial " << t;
+            EXPECT_LE(lam / lam_scale, 1e-5) << "trial " << t;
+        }
+    }
+}
+
+TEST(GeneratedQp, CondensedQpIsExactWithoutRows) {
+    // no rows: the condensed IPM takes one Newton step on the unconstrained QP; its dynamics hold exactly
+    // (the states are computed from them) and its multipliers satisfy the stationarity in dz
+    for (const char* tag : {"1", "3", "10", "30"}) {
+        const GeneratedQp* c = find_qp(std::string("rqc") + tag);
+        ASSERT_NE(c, nullptr);
+        SCOPED_TRACE(c->name);
+        std::mt19937 rng(77);
+        QpProblem p = random_qp(c->N, c->nz, c->nu, c->ng, rng);
+        remove_rows(p);
+        p.dz0 = Eigen::VectorXd::Random(c->nz);
+        const QpResult s = c->solve(p, 5, 1e-12);
+        ASSERT_EQ(s.status, 0);
+        EXPECT_LE(s.iterations, 2);
+        const KktResiduals k = qp_kkt(p, s);
+        EXPECT_LE(k.dynamics, 1e-12);
+        EXPECT_LE(k.stationarity, 1e-8);
     }
 }

@@ -6,7 +6,8 @@
  *        + sum over soft rows (zl sl + 1/2 Zl sl^2 + zu su + 1/2 Zu su^2)
  *   s.t. dz_0 = dz0,  dz_{i+1} = A_i dz_i + B_i du_i + b_i,
  *        lg_i - sl <= C_i dz_i + D_i du_i <= ug_i + su  (sides and softness per row), sl, su >= 0.
- * Sizes are compile-time constants; all memory is in the struct.
+ * Solved by a Riccati-based or a condensed (dense) interior-point method, see HCCI_QP_METHOD; the data
+ * and the solution are the same for both. Sizes are compile-time constants; all memory is in the struct.
  */
 #ifndef HCCI_QP_H
 #define HCCI_QP_H
@@ -21,6 +22,10 @@ extern "C" {
 #define HCCI_NF 2 /* outputs fed back into the network */
 #define HCCI_NZ 13 /* augmented states z = [x; yf; up] */
 #define HCCI_NG 7 /* general constraint rows per stage */
+
+/* QP method (hcci_qp.c): mpc.solver.qp.method = auto: N NU = 9 <= 40, condensed */
+#define HCCI_QP_METHOD "condensed"
+#define HCCI_QP_NW (HCCI_N * HCCI_NU) /* unknowns of the condensed QP: du_0..du_{N-1} */
 
 /* QP status codes (the SQP maps them to its own) */
 #define HCCI_QP_SUCCESS 0
@@ -50,25 +55,27 @@ typedef struct {
     int iterations;
     hcci_real res_dual, res_primal, res_dynamics, mu;
 
-    /* ---- interior-point workspace ---- */
+    /* ---- interior-point workspace (the rows' variables: the same for both methods) ---- */
     hcci_real t_lg[HCCI_N][HCCI_NG], t_ug[HCCI_N][HCCI_NG];     /* inequality slacks */
     hcci_real lam_sl[HCCI_N][HCCI_NG], lam_su[HCCI_N][HCCI_NG]; /* multipliers of sl, su >= 0 */
     hcci_real d_lg[HCCI_N][HCCI_NG], d_ug[HCCI_N][HCCI_NG];     /* lambda / t after slack elimination */
     hcci_real h_lg[HCCI_N][HCCI_NG], h_ug[HCCI_N][HCCI_NG];     /* constant parts of the eliminated rows */
     hcci_real rc_lg[HCCI_N][HCCI_NG], rc_ug[HCCI_N][HCCI_NG], rc_sl[HCCI_N][HCCI_NG], rc_su[HCCI_N][HCCI_NG];
-    hcci_real rd_z[HCCI_N + 1][HCCI_NZ], rd_u[HCCI_N][HCCI_NU], r_dyn[HCCI_N][HCCI_NZ];
     hcci_real rp_lg[HCCI_N][HCCI_NG], rp_ug[HCCI_N][HCCI_NG], rs_l[HCCI_N][HCCI_NG], rs_u[HCCI_N][HCCI_NG];
-    /* search direction */
-    hcci_real ddz[HCCI_N + 1][HCCI_NZ], ddu[HCCI_N][HCCI_NU], pi_new[HCCI_N][HCCI_NZ];
     hcci_real dt_lg[HCCI_N][HCCI_NG], dt_ug[HCCI_N][HCCI_NG], dlam_lg[HCCI_N][HCCI_NG], dlam_ug[HCCI_N][HCCI_NG];
     hcci_real dsl[HCCI_N][HCCI_NG], dsu[HCCI_N][HCCI_NG], dlam_sl[HCCI_N][HCCI_NG], dlam_su[HCCI_N][HCCI_NG];
-    /* Riccati factorisation (depends on the barrier weights only; reused by predictor and corrector) */
-    hcci_real P[HCCI_N + 1][HCCI_NZ][HCCI_NZ];
-    hcci_real Lr[HCCI_N][HCCI_NU][HCCI_NU];  /* Cholesky factor of R + B'PB (+ barrier) */
-    hcci_real St[HCCI_N][HCCI_NU][HCCI_NZ];  /* S + B'PA (+ barrier) */
-    hcci_real K[HCCI_N][HCCI_NU][HCCI_NZ];   /* feedback gains du = K dz + k */
-    hcci_real gz[HCCI_N + 1][HCCI_NZ], gu[HCCI_N][HCCI_NU]; /* LQ gradients of one solve */
-    hcci_real p[HCCI_N + 1][HCCI_NZ], k[HCCI_N][HCCI_NU];
+    /* reciprocals of one iteration (t, s and lam are the same for predictor and corrector): 1/t, 1/s,
+     * 1/den of the soft-slack elimination, and its constant e */
+    hcci_real it_lg[HCCI_N][HCCI_NG], it_ug[HCCI_N][HCCI_NG], is_l[HCCI_N][HCCI_NG], is_u[HCCI_N][HCCI_NG];
+    hcci_real iden_l[HCCI_N][HCCI_NG], iden_u[HCCI_N][HCCI_NG], e_l[HCCI_N][HCCI_NG], e_u[HCCI_N][HCCI_NG];
+
+    /* ---- condensed path: dz_i = Gam_i U + gam_i with U = (du_0, .., du_{N-1}) ---- */
+    hcci_real Gam[HCCI_N + 1][HCCI_NZ][HCCI_QP_NW], gam[HCCI_N + 1][HCCI_NZ];
+    hcci_real Hc[HCCI_QP_NW][HCCI_QP_NW], gc[HCCI_QP_NW];       /* condensed cost (symmetric) */
+    hcci_real G[HCCI_N][HCCI_NG][HCCI_QP_NW], gcon[HCCI_N][HCCI_NG]; /* rows = G U + gcon */
+    hcci_real Lc[HCCI_QP_NW][HCCI_QP_NW];  /* Cholesky factor of Hc + G' diag(d) G (one per iteration) */
+    hcci_real iLd[HCCI_QP_NW];                 /* 1 / its diagonal */
+    hcci_real U[HCCI_QP_NW], dU[HCCI_QP_NW], rU[HCCI_QP_NW], rhs[HCCI_QP_NW];
 } hcci_qp;
 
 /* Solves the QP in place; returns a HCCI_QP_* status. Reads only the data part and writes the

@@ -379,6 +379,8 @@ static hcci_real hcci_build_qp(hcci_solver *s)
             }
         }
     }
+    for (a = 0; a < HCCI_NZ; ++a)
+        qp->dz0[a] = 0; /* the QP's dz_0: 0 at an SQP iterate (z_0 is the measurement); feedback() sets its own */
     qp->max_iterations = s->opt.qp_max_iterations;
     qp->tolerance = s->opt.qp_tolerance;
     return defect;

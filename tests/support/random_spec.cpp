@@ -1,7 +1,8 @@
 // Writes a random but valid spec: random numbers of dense layers before, between and after one or two
 // LSTM layers, random widths, every activation, random gate orders and LSTM output modes, random
 // network-input layout and scaling. Used to test generated C against the reference on many networks.
-//   random_spec --seed K --name NAME --precision double|float --lstm 1|2 [--horizon N] --out FILE
+//   random_spec --seed K --name NAME --precision double|float --lstm 1|2 [--horizon N]
+//               [--qp-method auto|riccati|condensed] --out FILE
 // With --horizon, an mpc section is added: random weights, hard input bounds, some rate bounds, hard and
 // soft output bounds, terminal weight sometimes, both globalisations.
 #include <algorithm>
@@ -19,7 +20,7 @@ using json = nlohmann::json;
 int main(int argc, char** argv) {
     unsigned seed = 1;
     int n_lstm = 1, horizon = 0;
-    std::string name = "rnd", precision = "double", out;
+    std::string name = "rnd", precision = "double", out, qp_method;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string k = argv[i], v = argv[i + 1];
         if (k == "--seed") seed = static_cast<unsigned>(std::stoul(v));
@@ -28,6 +29,7 @@ int main(int argc, char** argv) {
         else if (k == "--lstm") n_lstm = std::stoi(v);
         else if (k == "--out") out = v;
         else if (k == "--horizon") horizon = std::stoi(v);
+        else if (k == "--qp-method") qp_method = v;  // written into mpc.solver.qp.method (default: absent = auto)
         else { std::cerr << "random_spec: unknown option " << k << "\n"; return 2; }
     }
     if (out.empty()) { std::cerr << "random_spec: --out is required\n"; return 2; }
@@ -118,6 +120,8 @@ int main(int argc, char** argv) {
                        {"outputs", mo}, {"inputs", mi},
                        {"solver", {{"max_iterations", 3}, {"globalization", pick(0, 1) ? "merit_backtracking" : "fixed_step"},
                                    {"qp", {{"max_iterations", 50}, {"tolerance", precision == "float" ? 1e-6 : 1e-9}}}}}};
+        // (set after all random draws, so that a spec differs from its twin of another method only here)
+        if (!qp_method.empty()) spec["mpc"]["solver"]["qp"]["method"] = qp_method;
     }
     std::ofstream f(out);
     f << spec.dump(1) << "\n";

@@ -1,0 +1,111 @@
+# nmpc_bench (docs/performance.md): the generated HCCI solver and variants of it (other horizons, QP
+# methods, float) timed on a recorded closed loop. Not a test of speed: the CTest entry below only runs
+# it briefly so that it keeps building and working.
+find_package(benchmark QUIET)
+if(NOT benchmark_FOUND)
+  message(STATUS "nmpc_bench: Google Benchmark (libbenchmark-dev) not found, benchmark not built")
+  return()
+endif()
+include(CheckCCompilerFlag)
+check_c_compiler_flag(-fcallgraph-info=su NMPCGEN_HAS_CALLGRAPH_INFO)
+
+# extra flags for the generated C of the benchmark only, e.g. -march=native (printed by the benchmark)
+set(NMPCGEN_BENCH_C_FLAGS "" CACHE STRING "extra compile flags for the generated C in nmpc_bench")
+separate_arguments(bench_c_flags UNIX_COMMAND "${NMPCGEN_BENCH_C_FLAGS}")
+string(TOUPPER "${CMAKE_BUILD_TYPE}" bench_cfg)
+set(bench_c_flags_text "${CMAKE_C_FLAGS} ${CMAKE_C_FLAGS_${bench_cfg}} ${NMPCGEN_BENCH_C_FLAGS}")
+string(STRIP "${bench_c_flags_text}" bench_c_flags_text)
+set(bench_cxx_flags_text "${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${bench_cfg}}")
+string(STRIP "${bench_cxx_flags_text}" bench_cxx_flags_text)
+
+set(HCCI_SPEC ${PROJECT_SOURCE_DIR}/specs/hcci.json)
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/specs)
+add_executable(bench_spec_variant spec_variant.cpp)
+target_link_libraries(bench_spec_variant PRIVATE nlohmann_json::nlohmann_json)
+
+set(BENCH_ADAPTERS "")
+set(BENCH_LIBS "")
+# bench_variant(<name> <spec> [HORIZON n] [METHOD m] [PRECISION p]): a generated solver in nmpc_bench
+function(bench_variant name)
+  cmake_parse_arguments(A "" "SPEC;HORIZON;METHOD;PRECISION" "" ${ARGN})
+  if(A_SPEC)
+    set(spec ${A_SPEC})
+  else()
+    set(spec ${CMAKE_CURRENT_BINARY_DIR}/specs/${name}.json)
+    set(args --in ${HCCI_SPEC} --out ${spec} --name ${name})
+    if(A_HORIZON)
+      list(APPEND args --horizon ${A_HORIZON})
+    endif()
+    if(A_METHOD)
+      list(APPEND args --qp-method ${A_METHOD})
+    endif()
+    if(A_PRECISION)
+      list(APPEND args --precision ${A_PRECISION})
+    endif()
+    add_custom_command(OUTPUT ${spec} COMMAND bench_spec_variant ${args} DEPENDS bench_spec_variant ${HCCI_SPEC} VERBATIM)
+  endif()
+  nmpcgen_add_solver(bench_${name} SPEC ${spec} NAME ${name})
+  target_compile_options(bench_${name} PRIVATE -fstack-usage ${bench_c_flags})
+  if(NMPCGEN_HAS_CALLGRAPH_INFO)
+    target_compile_options(bench_${name} PRIVATE -fcallgraph-info=su)
+  endif()
+  string(TOUPPER ${name} NAME_UPPER)
+  set(NAME ${name})
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/bench_adapter.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}.cpp @ONLY)
+  file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_objects.h
+       CONTENT "#define ${NAME_UPPER}_BENCH_OBJECTS \"$<JOIN:$<TARGET_OBJECTS:bench_${name}>,;>\"\n")
+  set(BENCH_ADAPTERS ${BENCH_ADAPTERS} ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}.cpp PARENT_SCOPE)
+  set(BENCH_LIBS ${BENCH_LIBS} bench_${name} PARENT_SCOPE)
+endfunction()
+
+# N = 3: the spec as it is (auto), each QP method forced, float
+bench_variant(hcci SPEC ${HCCI_SPEC})
+bench_variant(hcci_r3 HORIZON 3 METHOD riccati)
+bench_variant(hcci_c3 HORIZON 3 METHOD condensed)
+bench_variant(hcci_f PRECISION float)
+bench_variant(hcci_rf3 HORIZON 3 METHOD riccati PRECISION float)
+bench_variant(hcci_cf3 HORIZON 3 METHOD condensed PRECISION float)
+# time against the horizon
+foreach(n IN ITEMS 5 10 20 30 50 100)
+  bench_variant(hcci_r${n} HORIZON ${n} METHOD riccati)
+endforeach()
+foreach(n IN ITEMS 5 10 15 20 30)
+  bench_variant(hcci_c${n} HORIZON ${n} METHOD condensed)
+endforeach()
+
+# operation counts: C++ copies of the generated code with counting reals (flop_count.hpp)
+set(BENCH_FLOP_SOURCES "")
+foreach(name IN ITEMS hcci_r3 hcci_c3)
+  set(gen ${CMAKE_CURRENT_BINARY_DIR}/nmpcgen_bench_${name})
+  set(out ${CMAKE_CURRENT_BINARY_DIR}/flop/${name})
+  add_custom_command(OUTPUT ${out}/${name}flop_model.cpp ${out}/${name}flop_qp.cpp ${out}/${name}flop_solver.cpp
+                            ${out}/${name}flop_model.h ${out}/${name}flop_qp.h ${out}/${name}flop_solver.h
+    COMMAND ${CMAKE_COMMAND} -DIN_DIR=${gen} -DNAME=${name} -DOUT_DIR=${out} -P ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
+    DEPENDS ${gen}/${name}_model.c ${gen}/${name}_qp.c ${gen}/${name}_solver.c ${gen}/${name}_model.h ${gen}/${name}_qp.h
+            ${gen}/${name}_solver.h ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
+    COMMENT "operation-counting copy of ${name}" VERBATIM)
+  string(TOUPPER ${name} NAME_UPPER)
+  set(NAME ${name})
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/flop_adapter.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_flop.cpp @ONLY)
+  set(srcs ${out}/${name}flop_model.cpp ${out}/${name}flop_qp.cpp ${out}/${name}flop_solver.cpp ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_flop.cpp)
+  set_source_files_properties(${srcs} PROPERTIES INCLUDE_DIRECTORIES "${out};${CMAKE_CURRENT_SOURCE_DIR}")
+  list(APPEND BENCH_FLOP_SOURCES ${srcs})
+endforeach()
+# the copies are C compiled as C++ with a class type: quiet about what is fine there
+set_source_files_properties(${BENCH_FLOP_SOURCES} PROPERTIES COMPILE_OPTIONS "-O1;-w")
+
+add_executable(nmpc_bench nmpc_bench.cpp ${BENCH_ADAPTERS} ${BENCH_FLOP_SOURCES})
+target_include_directories(nmpc_bench PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/adapters)
+target_link_libraries(nmpc_bench PRIVATE ${BENCH_LIBS} benchmark::benchmark nlohmann_json::nlohmann_json)
+# what the benchmark prints about the build (a header: the texts hold parentheses and quotes)
+file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/adapters/bench_config.h CONTENT
+"#define NMPCGEN_BENCH_SPEC \"${HCCI_SPEC}\"
+#define NMPCGEN_BENCH_NMPCGEN \"$<TARGET_FILE:nmpcgen>\"
+#define NMPCGEN_BENCH_CC \"${CMAKE_C_COMPILER}\"
+#define NMPCGEN_BENCH_COMPILER \"${CMAKE_C_COMPILER_ID} ${CMAKE_C_COMPILER_VERSION} (${CMAKE_C_COMPILER})\"
+#define NMPCGEN_BENCH_C_FLAGS_TEXT \"${bench_c_flags_text}\"
+#define NMPCGEN_BENCH_CXX_FLAGS_TEXT \"${bench_cxx_flags_text}\"
+")
+
+add_test(NAME nmpc_bench_smoke COMMAND nmpc_bench --smoke --benchmark_min_time=0.001)
+set_tests_properties(nmpc_bench_smoke PROPERTIES TIMEOUT 600)

@@ -1,0 +1,765 @@
+// nmpc_bench: timing of the generated HCCI solvers (docs/performance.md is made from its output).
+//
+//   nmpc_bench [google benchmark flags]   Google Benchmark: NMPC cycle, QP, model step, RTI phases
+//   nmpc_bench --latency N                latency distribution of N solves (>= 100000 for the table)
+//   nmpc_bench --scaling M [--csv FILE]   time against the horizon, M solves per variant
+//   nmpc_bench --info                     machine, flags, struct/code/stack sizes, generation and
+//                                         compile times, operation counts and achieved GFLOP/s
+//   nmpc_bench --all N                    --info, --latency N and --scaling N/20: the full report
+//   nmpc_bench --smoke                    everything, briefly (the CTest test: no timing is judged)
+// Options: --variant NAME (latency mode, repeatable; default the N = 3 variants), --cpu K (pin to core K,
+// default: the last core), --cycles K (length of the recorded scenario, default 2000).
+//
+// Every solve runs on a recorded closed loop: the generated solver "hcci" (specs/hcci.json, double)
+// controls the network model itself with measurement noise, IMEP reference steps every 50 cycles and a
+// CA50 reference; per cycle the observer memory, the observer update's data and the references are
+// recorded. The timed cycle is what the controller does once per engine cycle: the observer update,
+// z0, references, solve. The scenario is cycled through; at its start each solver is re-initialised, as
+// it was when the scenario was recorded.
+#include <benchmark/benchmark.h>
+
+#include <sched.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <numeric>
+#include <random>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "bench_config.h"  // NMPCGEN_BENCH_*: spec, tools and flags of this build (tests/bench/CMakeLists.txt)
+#include "bench_registry.hpp"
+
+namespace nb = nmpc_bench;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr const char* kPrimary = "hcci";  // records the scenario; specs/hcci.json as it is
+
+double now_s() { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); }
+
+const nb::Variant* find_variant(const std::string& name) {
+    for (const auto& v : nb::variants())
+        if (v.name == name) return &v;
+    return nullptr;
+}
+
+// ---------------------------------------------------------------- the recorded closed loop
+
+struct SpecInfo {
+    std::vector<double> y_lo, y_hi;
+    std::vector<std::string> y_names;
+};
+
+SpecInfo read_spec_info(const std::string& path) {
+    std::ifstream f(path);
+    const nlohmann::json j = nlohmann::json::parse(f);
+    SpecInfo s;
+    for (const auto& o : j["outputs"]) {
+        s.y_names.push_back(o["name"].get<std::string>());
+        s.y_lo.push_back(o["range"][0].get<double>());
+        s.y_hi.push_back(o["range"][1].get<double>());
+    }
+    return s;
+}
+
+// output 0 (HCCI: IMEP) steps between these fractions of its range every 50 cycles (the HCCI example's
+// 2.0 .. 5.0 bar profile on the 1 .. 6 bar range), output 1 (CA50) is held at 6/17 of its range, the
+// other outputs keep the spec's reference (NOx: 0, minimised).
+const double kLevels[] = {0.2, 0.5, 0.3, 0.7, 0.4, 0.8, 0.2, 0.6, 0.4, 0.8, 0.3, 0.6, 0.4};
+constexpr int kSegment = 50;
+
+nb::Scenario record_scenario(const nb::Variant& v, const SpecInfo& si, int cycles, unsigned seed) {
+    const int nx = v.nx, ny = v.ny, nu = v.nu;
+    auto inst = v.make();
+    nb::Scenario sc;
+    sc.nx = nx;
+    sc.ny = ny;
+    sc.nu = nu;
+    std::vector<double> y_def(ny), ulo(nu), uhi(nu);
+    inst->defaults(y_def.data(), ulo.data(), uhi.data());
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> n01(0, 1);
+    std::vector<double> xp(nx), ypp(ny), y(ny), u(nu);
+    inst->plant_init(xp.data(), ypp.data());
+    auto measure = [&](const std::vector<double>& u_applied) {
+        inst->plant_step(xp.data(), ypp.data(), u_applied.data(), y.data());
+        std::vector<double> m = y;
+        for (int o = 0; o < ny; ++o) m[o] += 0.01 * (si.y_hi[o] - si.y_lo[o]) * n01(rng);  // 1 % of the range
+        return m;
+    };
+    // observer: the model from x = 0, as hcci_model_warmup() does; memory (x, y_prev) in double
+    std::vector<double> ox(nx, 0.0), oy(ny), tmp(ny);
+    {
+        std::vector<double> dummy(nx);
+        inst->plant_init(dummy.data(), oy.data());
+    }
+    auto observe = [&](std::vector<double>& x, std::vector<double>& yprev, const std::vector<double>& ua,
+                       const std::vector<double>& ym) {
+        inst->plant_step(x.data(), yprev.data(), ua.data(), tmp.data());
+        yprev = ym;
+    };
+    for (int j = 0; j < nu; ++j) u[j] = 0.5 * (ulo[j] + uhi[j]);
+    std::vector<double> pend_x, pend_y, pend_u = u, pend_m;
+    for (int w = 0; w < 30; ++w) {
+        const std::vector<double> m = measure(u);
+        if (w == 0) oy = m;
+        pend_x = ox;
+        pend_y = oy;
+        pend_m = m;
+        observe(ox, oy, u, m);
+    }
+    // the last warm-up update is the first timed cycle's observer update
+    ox = pend_x;
+    oy = pend_y;
+    for (int k = 0; k < cycles; ++k) {
+        sc.obs_x.insert(sc.obs_x.end(), ox.begin(), ox.end());
+        sc.obs_y_prev.insert(sc.obs_y_prev.end(), oy.begin(), oy.end());
+        sc.u_obs.insert(sc.u_obs.end(), pend_u.begin(), pend_u.end());
+        sc.y_obs.insert(sc.y_obs.end(), pend_m.begin(), pend_m.end());
+        std::vector<double> r = y_def;
+        if (ny > 0) r[0] = si.y_lo[0] + kLevels[(k / kSegment) % 13] * (si.y_hi[0] - si.y_lo[0]);
+        if (ny > 1) r[1] = si.y_lo[1] + 6.0 / 17.0 * (si.y_hi[1] - si.y_lo[1]);
+        sc.ref.insert(sc.ref.end(), r.begin(), r.end());
+        sc.cycles = k + 1;
+        const int st = inst->cycle(sc, k);
+        if (std::getenv("NMPC_BENCH_DEBUG")) {
+            const nb::SolveStats t = inst->stats();
+            std::printf("record %d: status %d sqp %d qp_it %d ref0 %.3f u", k, st, t.sqp_iterations, t.qp_iterations, r[0]);
+            std::vector<double> uu(nu);
+            inst->control(uu.data());
+            for (double x : uu) std::printf(" %.4f", x);
+            std::printf(" y");
+            for (int o = 0; o < ny; ++o) std::printf(" %.3f", pend_m[o]);
+            std::printf("\n");
+        }
+        observe(ox, oy, pend_u, pend_m);  // the update the solver just did, in double
+        inst->control(u.data());
+        pend_u = u;
+        pend_m = measure(u);
+    }
+    return sc;
+}
+
+// ---------------------------------------------------------------- statistics
+
+struct Dist {
+    std::vector<double> v;
+    double q(double p) const {  // p-quantile (nearest rank)
+        if (v.empty()) return NAN;
+        std::vector<double> s = v;
+        const size_t i = std::min(s.size() - 1, static_cast<size_t>(std::ceil(p * static_cast<double>(s.size()))) - (p > 0 ? 1 : 0));
+        std::nth_element(s.begin(), s.begin() + static_cast<long>(i), s.end());
+        return s[i];
+    }
+    double median() const { return q(0.5); }
+    double max() const { return v.empty() ? NAN : *std::max_element(v.begin(), v.end()); }
+    double min() const { return v.empty() ? NAN : *std::min_element(v.begin(), v.end()); }
+    double mean() const { return v.empty() ? NAN : std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size()); }
+};
+
+std::string us(double s) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.2f", s * 1e6);
+    return b;
+}
+
+void print_dist_row(const std::string& what, const Dist& d) {
+    std::printf("  %-34s %9s %9s %9s %9s %9s %9s\n", what.c_str(), us(d.min()).c_str(), us(d.median()).c_str(),
+                us(d.q(0.99)).c_str(), us(d.q(0.999)).c_str(), us(d.max()).c_str(), us(d.mean()).c_str());
+}
+
+void print_dist_header(const std::string& title, size_t n) {
+    std::printf("\n%s (%zu samples, microseconds)\n", title.c_str(), n);
+    std::printf("  %-34s %9s %9s %9s %9s %9s %9s\n", "", "min", "median", "p99", "p99.9", "max", "mean");
+}
+
+// ---------------------------------------------------------------- latency mode
+
+struct LatencyResult {
+    Dist total, lin, qp, per_qp, ls, qp_iter, sqp_iter;
+    std::map<int, long> status;
+};
+
+LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, bool warm_up = true) {
+    auto inst = v.make();
+    LatencyResult r;
+    r.total.v.reserve(static_cast<size_t>(n));
+    const long warm = warm_up ? std::min<long>(sc.cycles, 1000) : 0;
+    for (long it = -warm; it < n; ++it) {
+        const int k = static_cast<int>(((it % sc.cycles) + sc.cycles) % sc.cycles);
+        if (k == 0) inst->reset();
+        const auto t0 = Clock::now();
+        const int st = inst->cycle(sc, k);
+        const auto t1 = Clock::now();
+        if (it < 0) continue;
+        const nb::SolveStats s = inst->stats();
+        r.total.v.push_back(std::chrono::duration<double>(t1 - t0).count());
+        r.lin.v.push_back(s.time_linearize);
+        r.qp.v.push_back(s.time_qp);
+        r.per_qp.v.push_back(s.sqp_iterations > 0 ? s.time_qp / s.sqp_iterations : 0.0);
+        r.ls.v.push_back(s.time_line_search);
+        r.qp_iter.v.push_back(s.sqp_iterations > 0 ? static_cast<double>(s.qp_iterations) / s.sqp_iterations : 0.0);
+        r.sqp_iter.v.push_back(s.sqp_iterations);
+        ++r.status[st];
+    }
+    return r;
+}
+
+struct RtiResult {
+    Dist prepare, feedback, step, qp_iter;
+};
+
+RtiResult run_rti(const nb::Variant& v, const nb::Scenario& sc, long n) {
+    auto inst = v.make();
+    RtiResult r;
+    const long warm = std::min<long>(sc.cycles, 1000);
+    for (long it = -warm; it < n; ++it) {
+        const int k = static_cast<int>(((it % sc.cycles) + sc.cycles) % sc.cycles);
+        if (k == 0) {  // re-initialised: the first feedback prepares at the measured z0 (untimed)
+            inst->reset();
+            inst->set_rti(true);
+            inst->rti_feedback(sc, 0);
+            continue;
+        }
+        const auto t0 = Clock::now();
+        inst->rti_prepare(sc, k);
+        const auto t1 = Clock::now();
+        inst->rti_feedback(sc, k);
+        const auto t2 = Clock::now();
+        if (it < 0) continue;
+        r.prepare.v.push_back(std::chrono::duration<double>(t1 - t0).count());
+        r.feedback.v.push_back(std::chrono::duration<double>(t2 - t1).count());
+        r.step.v.push_back(std::chrono::duration<double>(t2 - t0).count());
+        r.qp_iter.v.push_back(inst->stats().qp_iterations);
+    }
+    return r;
+}
+
+// QP snapshots taken along the scenario (the last QP of each solve), then solved in turn
+std::unique_ptr<nb::Instance> qp_instance(const nb::Variant& v, const nb::Scenario& sc, size_t max_snapshots) {
+    auto inst = v.make();
+    const size_t budget = std::max<size_t>(16, (64u << 20) / std::max<size_t>(1, v.qp_bytes));  // <= 64 MB
+    const size_t want = std::min(max_snapshots, budget);
+    const int stride = std::max(1, static_cast<int>(sc.cycles / static_cast<int>(want)));
+    for (int k = 0; k < sc.cycles && inst->qp_snapshots() < want; ++k) {
+        inst->cycle(sc, k);
+        if (k % stride == 0) inst->snapshot_qp();
+    }
+    return inst;
+}
+
+struct QpResultDist {
+    Dist time, iter;
+    long failures = 0;
+};
+
+QpResultDist run_qp(nb::Instance& inst, long n) {
+    QpResultDist r;
+    const size_t m = inst.qp_snapshots();
+    for (long it = -static_cast<long>(std::min<size_t>(m, 200)); it < n; ++it) {
+        const size_t j = static_cast<size_t>((it + static_cast<long>(m) * 1000) % static_cast<long>(m));
+        const auto t0 = Clock::now();
+        const int st = inst.solve_qp_snapshot(j);
+        const auto t1 = Clock::now();
+        if (it < 0) continue;
+        r.time.v.push_back(std::chrono::duration<double>(t1 - t0).count());
+        r.iter.v.push_back(inst.last_qp_iterations());
+        r.failures += st != 0;
+    }
+    return r;
+}
+
+Dist run_model(const nb::Variant& v, const nb::Scenario& sc, long n, int what) {
+    auto inst = v.make();
+    Dist d;
+    // batches of 16 calls: one call (~1-3 us) is close to the clock's resolution and overhead
+    constexpr int kBatch = 16;
+    for (long it = -200; it < n; ++it) {
+        const int k0 = static_cast<int>((it + 1000L * sc.cycles) % sc.cycles);
+        const auto t0 = Clock::now();
+        for (int b = 0; b < kBatch; ++b) {
+            const int k = (k0 + b) % sc.cycles;
+            if (what == 0) inst->model_step_jac(sc, k);
+            else if (what == 1) inst->model_step(sc, k);
+            else inst->model_observe(sc, k);
+        }
+        const auto t1 = Clock::now();
+        if (it >= 0) d.v.push_back(std::chrono::duration<double>(t1 - t0).count() / kBatch);
+    }
+    return d;
+}
+
+std::vector<const nb::Variant*> primary_variants() {
+    std::vector<const nb::Variant*> out;
+    for (const auto& v : nb::variants())
+        if (v.N == 3) out.push_back(&v);
+    return out;
+}
+
+void latency_report(const nb::Scenario& sc, long n, const std::vector<std::string>& names) {
+    std::vector<const nb::Variant*> vs;
+    if (names.empty()) vs = primary_variants();
+    for (const auto& name : names) {
+        const nb::Variant* v = find_variant(name);
+        if (!v) { std::fprintf(stderr, "nmpc_bench: no variant %s\n", name.c_str()); std::exit(2); }
+        vs.push_back(v);
+    }
+    for (const nb::Variant* v : vs) {
+        std::printf("\n==== %s: N = %d, NZ = %d, NU = %d, NG = %d, %s, QP %s ====\n", v->name.c_str(), v->N, v->nz, v->nu,
+                    v->ng, v->is_float ? "float" : "double", v->qp_method.c_str());
+        const LatencyResult r = run_full(*v, sc, n);
+        print_dist_header("full NMPC cycle: observer update + solve (" + std::to_string(static_cast<int>(r.sqp_iter.max())) +
+                              " SQP iterations at most)", r.total.v.size());
+        print_dist_row("cycle (observer + SQP solve)", r.total);
+        print_dist_row("  linearisation (all iterations)", r.lin);
+        print_dist_row("  QP (all iterations)", r.qp);
+        print_dist_row("  QP per SQP iteration", r.per_qp);
+        print_dist_row("  line search", r.ls);
+        std::printf("  SQP iterations per solve: mean %.2f, max %.0f; IPM iterations per QP: median %.1f, mean %.2f, min %.0f, max %.1f\n",
+                    r.sqp_iter.mean(), r.sqp_iter.max(), r.qp_iter.median(), r.qp_iter.mean(), r.qp_iter.min(), r.qp_iter.max());
+        std::printf("  status counts:");
+        for (const auto& [st, c] : r.status) std::printf(" %d: %ld", st, c);
+        std::printf("\n");
+        {
+            auto inst = qp_instance(*v, sc, 512);
+            const QpResultDist q = run_qp(*inst, n);
+            print_dist_header("one QP (recorded QPs of the scenario, " + std::to_string(inst->qp_snapshots()) + " distinct)", q.time.v.size());
+            print_dist_row("QP solve", q.time);
+            std::printf("  IPM iterations: median %.0f, mean %.2f, min %.0f, max %.0f; failures %ld\n", q.iter.median(), q.iter.mean(),
+                        q.iter.min(), q.iter.max(), q.failures);
+        }
+        {
+            const RtiResult r2 = run_rti(*v, sc, n);
+            print_dist_header("RTI (prepare before the measurement, feedback after it)", r2.step.v.size());
+            print_dist_row("preparation (shift, linearise)", r2.prepare);
+            print_dist_row("feedback (observer + QP + plan)", r2.feedback);
+            print_dist_row("whole RTI step", r2.step);
+            std::printf("  IPM iterations per feedback QP: median %.0f, mean %.2f, max %.0f\n", r2.qp_iter.median(), r2.qp_iter.mean(),
+                        r2.qp_iter.max());
+        }
+        {
+            const long m = std::max<long>(1000, n / 10);
+            print_dist_header("model (batches of 16 calls; per call)", static_cast<size_t>(m));
+            print_dist_row("model step with Jacobians", run_model(*v, sc, m, 0));
+            print_dist_row("model step (forward only)", run_model(*v, sc, m, 1));
+            print_dist_row("observer update", run_model(*v, sc, m, 2));
+        }
+    }
+}
+
+// ---------------------------------------------------------------- time against N
+
+void scaling_report(const nb::Scenario& sc, long n, const std::string& csv) {
+    std::vector<const nb::Variant*> vs;
+    for (const auto& v : nb::variants()) vs.push_back(&v);
+    std::sort(vs.begin(), vs.end(), [](const nb::Variant* a, const nb::Variant* b) {
+        return std::make_tuple(a->is_float, a->qp_method, a->N, a->name) < std::make_tuple(b->is_float, b->qp_method, b->N, b->name);
+    });
+    std::ofstream f;
+    if (!csv.empty()) {
+        f.open(csv);
+        f << "variant,precision,qp_method,N,solve_median_us,solve_p99_us,qp_median_us,qp_iterations_mean,qp_us_per_iteration,"
+             "qp_us_per_iteration_per_stage,qp_us_per_stage,lin_median_us\n";
+    }
+    std::printf("\ntime against the horizon (%ld solves and %ld QPs per variant; QP: recorded QPs of the scenario)\n", n, n);
+    std::printf("  %-14s %-6s %-9s %4s %10s %10s %10s %8s %10s %12s %10s\n", "variant", "prec", "qp", "N", "solve med", "solve p99",
+                "QP med", "IPM it", "us/it", "us/it/stage", "lin med");
+    for (const nb::Variant* v : vs) {
+        const LatencyResult r = run_full(*v, sc, n);
+        auto inst = qp_instance(*v, sc, 256);
+        const QpResultDist q = run_qp(*inst, n);
+        const double qmed = q.time.median(), it = q.iter.mean();
+        // per iteration: the QP time over its iteration count, median over the recorded QPs
+        Dist per_it;
+        for (size_t i = 0; i < q.time.v.size(); ++i) per_it.v.push_back(q.time.v[i] / std::max(1.0, q.iter.v[i]));
+        const double pit = per_it.median();
+        std::printf("  %-14s %-6s %-9s %4d %10s %10s %10s %8.2f %10s %12s %10s\n", v->name.c_str(), v->is_float ? "float" : "double",
+                    v->qp_method.c_str(), v->N, us(r.total.median()).c_str(), us(r.total.q(0.99)).c_str(), us(qmed).c_str(), it,
+                    us(pit).c_str(), us(pit / v->N).c_str(), us(r.lin.median()).c_str());
+        if (f)
+            f << v->name << ',' << (v->is_float ? "float" : "double") << ',' << v->qp_method << ',' << v->N << ',' << r.total.median() * 1e6
+              << ',' << r.total.q(0.99) * 1e6 << ',' << qmed * 1e6 << ',' << it << ',' << pit * 1e6 << ',' << pit / v->N * 1e6 << ','
+              << qmed / v->N * 1e6 << ',' << r.lin.median() * 1e6 << '\n';
+    }
+}
+
+// ---------------------------------------------------------------- machine, sizes, stack, flops
+
+std::string cpu_model() {
+    std::ifstream f("/proc/cpuinfo");
+    std::string line, model = "unknown", mhz, flags;
+    int cpus = 0;
+    while (std::getline(f, line)) {
+        auto val = [&] { auto p = line.find(':'); return p == std::string::npos ? std::string() : line.substr(p + 2); };
+        if (line.rfind("model name", 0) == 0) { model = val(); ++cpus; }
+        else if (line.rfind("cpu MHz", 0) == 0 && mhz.empty()) mhz = val();
+        else if (line.rfind("flags", 0) == 0 && flags.empty()) flags = val();
+    }
+    std::string simd;
+    for (const char* x : {"sse2", "avx", "avx2", "fma", "avx512f"})
+        if ((" " + flags + " ").find(std::string(" ") + x + " ") != std::string::npos) simd += std::string(simd.empty() ? "" : " ") + x;
+    return model + " (" + std::to_string(cpus) + " logical CPUs, " + (mhz.empty() ? "?" : mhz) + " MHz reported, " + simd + ")";
+}
+
+std::string run_capture(const std::string& cmd) {
+    std::string out;
+    if (FILE* p = popen(cmd.c_str(), "r")) {
+        char buf[4096];
+        size_t k;
+        while ((k = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, k);
+        pclose(p);
+    }
+    return out;
+}
+
+std::string replace_suffix(const std::string& s, const std::string& from, const std::string& to) {
+    return s.size() >= from.size() && s.compare(s.size() - from.size(), from.size(), from) == 0 ? s.substr(0, s.size() - from.size()) + to : s;
+}
+
+// worst static stack depth from -fcallgraph-info=su: the longest path through the call graph, each
+// function weighted with its frame; calls into libm count 0 (not measured here)
+struct StackInfo {
+    long worst = -1;
+    std::string path;
+    long largest_frame = 0;
+    std::string largest_name;
+};
+
+StackInfo stack_info(const std::vector<std::string>& objects, const std::string& root) {
+    std::map<std::string, long> frame;
+    std::map<std::string, std::string> label;
+    std::map<std::string, std::set<std::string>> calls;
+    for (const auto& o : objects) {
+        std::ifstream f(replace_suffix(o, ".o", ".ci"));
+        std::string line;
+        while (std::getline(f, line)) {
+            auto field = [&](const std::string& key) {
+                const auto p = line.find(key + ": \"");
+                if (p == std::string::npos) return std::string();
+                const auto b = p + key.size() + 3, e = line.find('"', b);
+                return line.substr(b, e - b);
+            };
+            if (line.rfind("node:", 0) == 0) {
+                const std::string t = field("title"), l = field("label");
+                const auto nl = l.find("\\n");
+                label[t] = l.substr(0, nl);
+                const auto by = l.find(" bytes");
+                if (by != std::string::npos) {
+                    auto b = l.rfind("\\n", by);
+                    frame[t] = std::atol(l.substr(b + 2, by - b - 2).c_str());
+                }
+            } else if (line.rfind("edge:", 0) == 0) {
+                calls[field("sourcename")].insert(field("targetname"));
+            }
+        }
+    }
+    StackInfo s;
+    for (const auto& [t, fr] : frame)
+        if (fr > s.largest_frame) { s.largest_frame = fr; s.largest_name = label[t]; }
+    // titles of external functions are their plain names; resolve root by label
+    std::string root_title;
+    for (const auto& [t, l] : label)
+        if (l == root) root_title = t;
+    if (root_title.empty()) return s;
+    std::map<std::string, std::pair<long, std::string>> memo;
+    std::function<std::pair<long, std::string>(const std::string&, int)> depth = [&](const std::string& t, int guard) -> std::pair<long, std::string> {
+        if (guard > 64) return {0, "(recursion?)"};
+        auto m = memo.find(t);
+        if (m != memo.end()) return m->second;
+        std::pair<long, std::string> best{0, ""};
+        for (const auto& c : calls[t]) {
+            auto d = depth(c, guard + 1);
+            if (d.first > best.first || best.second.empty()) best = d;
+        }
+        const long own = frame.count(t) ? frame[t] : 0;
+        std::pair<long, std::string> r{own + best.first, label[t] + (best.second.empty() ? "" : " > " + best.second)};
+        memo[t] = r;
+        return r;
+    };
+    const auto d = depth(root_title, 0);
+    s.worst = d.first;
+    s.path = d.second;
+    return s;
+}
+
+// The core's scalar floating-point rate: 16 independent multiply-add chains, not vectorised. Without
+// -mfma the compiler issues a separate multiply and add (2 flops); with it one FMA (2 flops).
+__attribute__((noinline, optimize("no-tree-vectorize", "no-tree-slp-vectorize"))) double scalar_peak_kernel(long n, double a, double b) {
+    double x0 = 1, x1 = 2, x2 = 3, x3 = 4, x4 = 5, x5 = 6, x6 = 7, x7 = 8, x8 = 9, x9 = 10, x10 = 11, x11 = 12, x12 = 13, x13 = 14,
+           x14 = 15, x15 = 16;
+    for (long i = 0; i < n; ++i) {
+        x0 = x0 * a + b; x1 = x1 * a + b; x2 = x2 * a + b; x3 = x3 * a + b;
+        x4 = x4 * a + b; x5 = x5 * a + b; x6 = x6 * a + b; x7 = x7 * a + b;
+        x8 = x8 * a + b; x9 = x9 * a + b; x10 = x10 * a + b; x11 = x11 * a + b;
+        x12 = x12 * a + b; x13 = x13 * a + b; x14 = x14 * a + b; x15 = x15 * a + b;
+    }
+    return x0 + x1 + x2 + x3 + x4 + x5 + x6 + x7 + x8 + x9 + x10 + x11 + x12 + x13 + x14 + x15;
+}
+
+double scalar_peak_gflops() {
+    volatile double a = 0.999999, b = 1e-7;
+    double best = 0;
+    for (int rep = 0; rep < 5; ++rep) {
+        const long n = 20'000'000;
+        const double t0 = now_s();
+        volatile double r = scalar_peak_kernel(n, a, b);
+        (void)r;
+        const double t = now_s() - t0;
+        best = std::max(best, 32.0 * static_cast<double>(n) / t / 1e9);
+    }
+    return best;
+}
+
+void info_report(const nb::Scenario& sc, bool timing_of_tools) {
+    std::printf("==== machine and build ====\n");
+    std::printf("  CPU: %s\n", cpu_model().c_str());
+    std::printf("  compiler: %s\n", NMPCGEN_BENCH_COMPILER);
+    std::printf("  flags of the generated C: %s\n", NMPCGEN_BENCH_C_FLAGS_TEXT);
+    std::printf("  flags of this benchmark: %s\n", NMPCGEN_BENCH_CXX_FLAGS_TEXT);
+    {
+        cpu_set_t set;
+        if (sched_getaffinity(0, sizeof set, &set) == 0) {
+            std::printf("  pinned to CPU(s):");
+            for (int c = 0; c < CPU_SETSIZE; ++c)
+                if (CPU_ISSET(c, &set)) std::printf(" %d", c);
+            std::printf("\n");
+        }
+    }
+    const double peak = scalar_peak_gflops();
+    std::printf("  scalar multiply-add rate (16 independent chains, measured): %.2f GFLOP/s\n", peak);
+
+    std::printf("\n==== sizes (struct, code of the generated library, worst static stack depth) ====\n");
+    std::printf("  %-14s %4s %-6s %-9s %12s %10s %10s %10s %12s  %s\n", "variant", "N", "prec", "qp", "solver B", "qp B", "text B",
+                "data+bss B", "stack B", "deepest path");
+    for (const auto& v : nb::variants()) {
+        long text = 0, data = 0;
+        std::string cmd = "size";
+        for (const auto& o : v.objects) cmd += " '" + o + "'";
+        std::istringstream out(run_capture(cmd + " 2>/dev/null"));
+        std::string line;
+        std::getline(out, line);  // header
+        while (std::getline(out, line)) {
+            long t, d, b;
+            if (std::sscanf(line.c_str(), "%ld %ld %ld", &t, &d, &b) == 3) { text += t; data += d + b; }
+        }
+        const StackInfo st = stack_info(v.objects, v.name + "_solver_solve");
+        std::printf("  %-14s %4d %-6s %-9s %12zu %10zu %10ld %10ld %12ld  %s\n", v.name.c_str(), v.N, v.is_float ? "float" : "double",
+                    v.qp_method.c_str(), v.solver_bytes, v.qp_bytes, text, data, st.worst, st.path.c_str());
+    }
+    std::printf("  (stack: -fcallgraph-info=su of the generated library, longest call path from <name>_solver_solve;\n"
+                "   libm calls such as exp/tanh are not included)\n");
+
+    if (timing_of_tools) {
+        std::printf("\n==== generation and compilation of %s ====\n", NMPCGEN_BENCH_SPEC);
+        char tmpl[] = "/tmp/nmpc_bench_XXXXXX";
+        if (char* dir = mkdtemp(tmpl)) {
+            const std::string d = dir;
+            const double t0 = now_s();
+            const int rc = std::system((std::string("'") + NMPCGEN_BENCH_NMPCGEN + "' generate '" + NMPCGEN_BENCH_SPEC + "' -o '" + d +
+                                        "/gen' -q").c_str());
+            const double t1 = now_s();
+            std::printf("  nmpcgen generate: %.3f s (exit %d)\n", t1 - t0, rc);
+            double total = 0;
+            for (const char* part : {"model", "qp", "solver"}) {
+                const std::string c = std::string("'") + NMPCGEN_BENCH_CC + "' " + NMPCGEN_BENCH_C_FLAGS_TEXT + " -std=c99 -c '" + d + "/gen/" +
+                                      kPrimary + "_" + part + ".c' -o '" + d + "/" + part + ".o'";
+                const double c0 = now_s();
+                const int r2 = std::system(c.c_str());
+                const double c1 = now_s();
+                total += c1 - c0;
+                std::printf("  compile %s_%s.c: %.3f s (exit %d)\n", kPrimary, part, c1 - c0, r2);
+            }
+            std::printf("  compile, all generated sources (one after the other): %.3f s\n", total);
+            std::system(("rm -rf '" + d + "'").c_str());
+        }
+    }
+
+    std::printf("\n==== operation counts (C++ copy of the generated code with counting reals) ====\n");
+    for (const auto& fr : nb::flop_reporters()) {
+        const nb::Variant* v = find_variant(fr.name);
+        if (!v) continue;
+        const int k = std::min(sc.cycles - 1, 200);
+        const nb::FlopReport r = fr.report(sc, k);
+        const Dist tj = run_model(*v, sc, 20000, 0), tf = run_model(*v, sc, 20000, 1);
+        const double gj = static_cast<double>(r.step_jac.flops()) / tj.median() / 1e9;
+        const double gf = static_cast<double>(r.step.flops()) / tf.median() / 1e9;
+        std::printf("  %s (%s QP):\n", v->name.c_str(), v->qp_method.c_str());
+        std::printf("    model step with Jacobians: %lld flops (+ %lld exp/tanh), %s us median -> %.2f GFLOP/s = %.2f x the scalar rate's time\n",
+                    r.step_jac.flops(), r.step_jac.transcendental, us(tj.median()).c_str(), gj, peak / gj);
+        std::printf("    model step (forward only): %lld flops (+ %lld exp/tanh), %s us median -> %.2f GFLOP/s\n", r.step.flops(),
+                    r.step.transcendental, us(tf.median()).c_str(), gf);
+        std::printf("    one full cycle (cycle %d of the scenario): %lld flops (+ %lld exp/tanh, %lld sqrt); its last QP: %lld flops in %d IPM iterations (%lld per iteration)\n",
+                    k, r.cycle.flops(), r.cycle.transcendental, r.cycle.sqrt, r.qp.flops(), r.qp_iterations,
+                    r.qp_iterations > 0 ? r.qp.flops() / r.qp_iterations : 0LL);
+    }
+}
+
+// ---------------------------------------------------------------- Google Benchmark
+
+nb::Scenario* g_scenario = nullptr;
+
+void register_benchmarks() {
+    for (const auto& vref : nb::variants()) {
+        const nb::Variant* v = &vref;
+        const std::string tag = v->name;
+        benchmark::RegisterBenchmark(("nmpc_cycle/" + tag).c_str(), [v](benchmark::State& state) {
+            auto inst = v->make();
+            const nb::Scenario& sc = *g_scenario;
+            int k = 0;
+            double lin = 0, qp = 0, it = 0;
+            for (auto _ : state) {
+                if (k == 0) {
+                    state.PauseTiming();
+                    inst->reset();
+                    state.ResumeTiming();
+                }
+                benchmark::DoNotOptimize(inst->cycle(sc, k));
+                const nb::SolveStats s = inst->stats();
+                lin += s.time_linearize;
+                qp += s.time_qp;
+                it += s.qp_iterations;
+                k = (k + 1) % sc.cycles;
+            }
+            const double n = static_cast<double>(state.iterations());
+            state.counters["lin_us"] = lin / n * 1e6;
+            state.counters["qp_us"] = qp / n * 1e6;
+            state.counters["ipm_it"] = it / n;
+        })->Unit(benchmark::kMicrosecond);
+        benchmark::RegisterBenchmark(("qp/" + tag).c_str(), [v](benchmark::State& state) {
+            auto inst = qp_instance(*v, *g_scenario, 256);
+            size_t j = 0;
+            double it = 0;
+            for (auto _ : state) {
+                benchmark::DoNotOptimize(inst->solve_qp_snapshot(j));
+                it += inst->last_qp_iterations();
+                j = (j + 1) % inst->qp_snapshots();
+            }
+            state.counters["ipm_it"] = it / static_cast<double>(state.iterations());
+        })->Unit(benchmark::kMicrosecond);
+        if (v->N != 3) continue;  // the rest only for the N = 3 variants
+        benchmark::RegisterBenchmark(("model_step_jac/" + tag).c_str(), [v](benchmark::State& state) {
+            auto inst = v->make();
+            int k = 0;
+            for (auto _ : state) {
+                inst->model_step_jac(*g_scenario, k);
+                benchmark::ClobberMemory();
+                k = (k + 1) % g_scenario->cycles;
+            }
+        })->Unit(benchmark::kMicrosecond);
+        benchmark::RegisterBenchmark(("model_step/" + tag).c_str(), [v](benchmark::State& state) {
+            auto inst = v->make();
+            int k = 0;
+            for (auto _ : state) {
+                inst->model_step(*g_scenario, k);
+                benchmark::ClobberMemory();
+                k = (k + 1) % g_scenario->cycles;
+            }
+        })->Unit(benchmark::kMicrosecond);
+        // RTI phases, timed by hand (manual time): preparation, feedback, both
+        for (int phase = 0; phase < 3; ++phase) {
+            static const char* names[] = {"rti_prepare/", "rti_feedback/", "rti_step/"};
+            benchmark::RegisterBenchmark((names[phase] + tag).c_str(), [v, phase](benchmark::State& state) {
+                auto inst = v->make();
+                const nb::Scenario& sc = *g_scenario;
+                int k = 0;
+                for (auto _ : state) {
+                    if (k == 0) {
+                        inst->reset();
+                        inst->set_rti(true);
+                        inst->rti_feedback(sc, 0);
+                        k = 1;
+                    }
+                    const auto t0 = Clock::now();
+                    inst->rti_prepare(sc, k);
+                    const auto t1 = Clock::now();
+                    inst->rti_feedback(sc, k);
+                    const auto t2 = Clock::now();
+                    const auto d = phase == 0 ? t1 - t0 : phase == 1 ? t2 - t1 : t2 - t0;
+                    state.SetIterationTime(std::chrono::duration<double>(d).count());
+                    k = (k + 1) % sc.cycles;
+                }
+            })->UseManualTime()->Unit(benchmark::kMicrosecond);
+        }
+    }
+}
+
+void pin_to(int cpu) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(cpu, &set);
+    if (sched_setaffinity(0, sizeof set, &set) != 0) std::fprintf(stderr, "nmpc_bench: could not pin to CPU %d\n", cpu);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    benchmark::Initialize(&argc, argv);
+    long latency = 0, scaling = 0;
+    bool info = false, smoke = false, gbench = true;
+    int cpu = -1, cycles = 2000;
+    std::string csv;
+    std::vector<std::string> names;
+    for (int i = 1; i < argc; ++i) {
+        const std::string a = argv[i];
+        auto next = [&]() -> std::string {
+            if (i + 1 >= argc) { std::fprintf(stderr, "nmpc_bench: %s needs a value\n", a.c_str()); std::exit(2); }
+            return argv[++i];
+        };
+        if (a == "--latency") { latency = std::stol(next()); gbench = false; }
+        else if (a == "--scaling") { scaling = std::stol(next()); gbench = false; }
+        else if (a == "--info") { info = true; gbench = false; }
+        else if (a == "--all") { latency = std::stol(next()); scaling = std::max(1000L, latency / 20); info = true; gbench = false; }
+        else if (a == "--smoke") { smoke = true; }
+        else if (a == "--csv") csv = next();
+        else if (a == "--variant") names.push_back(next());
+        else if (a == "--cpu") cpu = std::stoi(next());
+        else if (a == "--cycles") cycles = std::stoi(next());
+        else if (a == "--help" || a == "-h") {
+            std::printf("see the comment at the top of tests/bench/nmpc_bench.cpp and docs/performance.md\n");
+            return 0;
+        } else {
+            std::fprintf(stderr, "nmpc_bench: unknown option %s\n", a.c_str());
+            return 2;
+        }
+    }
+    if (cpu < 0) cpu = static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN)) - 1;
+    pin_to(cpu);
+    if (smoke) {
+        latency = 2000;
+        scaling = 100;
+        info = true;
+        cycles = std::min(cycles, 300);
+    }
+    const nb::Variant* primary = find_variant(kPrimary);
+    if (!primary) { std::fprintf(stderr, "nmpc_bench: variant %s not compiled in\n", kPrimary); return 2; }
+    const SpecInfo si = read_spec_info(NMPCGEN_BENCH_SPEC);
+    nb::Scenario sc = record_scenario(*primary, si, cycles, 12345);
+    g_scenario = &sc;
+    std::printf("nmpc_bench: scenario of %d closed-loop cycles recorded with %s (%s)\n", sc.cycles, kPrimary, NMPCGEN_BENCH_SPEC);
+    if (info) info_report(sc, true);
+    if (latency > 0) latency_report(sc, latency, names);
+    if (scaling > 0) scaling_report(sc, scaling, csv);
+    if (gbench || smoke) {
+        register_benchmarks();
+        benchmark::RunSpecifiedBenchmarks();
+        benchmark::Shutdown();
+    }
+    return 0;
+}

@@ -1,0 +1,54 @@
+// Writes a variant of a spec for the benchmark: another name, horizon, QP method or precision, the
+// network and everything else unchanged.
+//   spec_variant --in SPEC --out FILE --name NAME [--horizon N] [--qp-method auto|riccati|condensed]
+//                [--precision double|float]
+#include <fstream>
+#include <iostream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+using json = nlohmann::json;
+
+int main(int argc, char** argv) {
+    std::string in, out, name, method, precision;
+    int horizon = 0;
+    for (int i = 1; i + 1 < argc; i += 2) {
+        const std::string k = argv[i], v = argv[i + 1];
+        if (k == "--in") in = v;
+        else if (k == "--out") out = v;
+        else if (k == "--name") name = v;
+        else if (k == "--horizon") horizon = std::stoi(v);
+        else if (k == "--qp-method") method = v;
+        else if (k == "--precision") precision = v;
+        else { std::cerr << "spec_variant: unknown option " << k << "\n"; return 2; }
+    }
+    if (in.empty() || out.empty() || name.empty()) {
+        std::cerr << "spec_variant: --in, --out and --name are required\n";
+        return 2;
+    }
+    std::ifstream f(in);
+    json spec = json::parse(f);
+    spec["name"] = name;
+    spec["description"] = "benchmark variant of " + in;
+    if (!spec.contains("mpc")) { std::cerr << "spec_variant: " << in << " has no mpc section\n"; return 1; }
+    json& mpc = spec["mpc"];
+    if (horizon > 0) {
+        mpc["horizon"] = horizon;
+        // a per-stage reference of the old length does not fit the new horizon: its first value holds
+        for (json& o : mpc["outputs"])
+            if (o.contains("reference") && o["reference"].is_array() && o["reference"].size() > 1)
+                o["reference"] = json::array({o["reference"][0]});
+    }
+    if (!method.empty()) mpc["solver"]["qp"]["method"] = method;
+    if (!precision.empty()) {
+        spec["precision"] = precision;
+        if (precision == "float") {
+            json& qp = mpc["solver"]["qp"];
+            if (qp.contains("tolerance") && qp["tolerance"].get<double>() < 1e-6) qp["tolerance"] = 1e-6;
+        }
+    }
+    std::ofstream o(out);
+    o << spec.dump(1) << "\n";
+    return o ? 0 : 1;
+}
