@@ -241,3 +241,7 @@ endforeach()
 add_test(NAME qp_method_specs_match_json_schema
   COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_schema.py ${PROJECT_SOURCE_DIR}/specs/nmpcgen-spec.schema.json
           ${QP_METHOD_SPECS})
+# (and both QP methods forced, without the heap)
+foreach(name IN ITEMS rqc10 rqr3)
+  nmpcgen_no_heap_test(${name} ${NMPCGEN_TEST_GEN}/ocp_${name})
+endforeach()
