@@ -111,11 +111,14 @@ void validate_mpc(Spec& s, Diagnostics& d) {
     if (so.qp_max_iterations < 1 || so.qp_max_iterations > 1000) d.error("mpc.solver.qp.max_iterations", "expected 1..1000, got " + std::to_string(so.qp_max_iterations));
     if (!(so.qp_tolerance > 0)) d.error("mpc.solver.qp.tolerance", "must be > 0");
     if (s.precision == Precision::Float) {
-        // single precision resolves about 1e-7 relative; interior-point residuals stall above 1e-6
+        // single precision resolves about 1e-7 relative; interior-point residuals stall above 1e-6. The
+        // residuals are absolute, in the signals' units (an NVO of 200 CAD rounds at 1e-5), so the default
+        // is 1e-4: at 1e-6, 11-49 % of the HCCI benchmark's float QPs end at the iteration limit
+        // (docs/performance.md, "float builds")
         if (so.qp_tolerance_given && so.qp_tolerance < 1e-6)
             d.error("mpc.solver.qp.tolerance", num(so.qp_tolerance) + " is below what float arithmetic reaches (use >= 1e-6 with precision float)");
         else if (!so.qp_tolerance_given)
-            m.solver.qp_tolerance = 1e-6;
+            m.solver.qp_tolerance = 1e-4;
     }
 }
 

@@ -151,6 +151,20 @@ TEST(SpecValidation, FloatSpecsNeedAReachableQpTolerance) {
     EXPECT_EQ(errors_of(j), Errors{"mpc.solver.qp.tolerance: 1e-09 is below what float arithmetic reaches (use >= 1e-6 with precision float)"});
 }
 
+TEST(SpecValidation, FloatSpecsDefaultToAQpToleranceOf1e4) {
+    json j = valid_spec();
+    j["precision"] = "float";
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}]})");
+    Diagnostics d;
+    auto spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_EQ(spec->mpc->solver.qp_tolerance, 1e-4);
+    j["precision"] = "double";
+    spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_EQ(spec->mpc->solver.qp_tolerance, 1e-8);
+}
+
 TEST(SpecValidation, LowerAboveUpper) {
     json j = valid_spec();
     j["outputs"][0]["range"] = {5, 0};
