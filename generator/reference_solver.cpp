@@ -941,6 +941,30 @@ double ReferenceSolver::merit(const Eigen::MatrixXd& dU, double mu_h) const {
     return cost(dU, Z) + soft_penalty(dU, Z) + mu_h * hard_output_violation(dU, Z);
 }
 
+double ReferenceSolver::predicted_merit_decrease(const RefQp& qp, const RefQpSolution& sol, double mu_h) const {
+    // penalty of output row k in φ at the margins cl = value − lower, cu = upper − value
+    auto penalty = [&](int k, double cl, double cu) {
+        const Row& r = rows_[k];
+        const double vl = r.has_lower ? std::max(0.0, -cl) : 0.0, vu = r.has_upper ? std::max(0.0, -cu) : 0.0;
+        if (r.soft) return zl_(r.index) * vl + 0.5 * Zl_(r.index) * vl * vl + zu_(r.index) * vu + 0.5 * Zu_(r.index) * vu * vu;
+        return mu_h * (vl + vu);
+    };
+    double pred = -qp_model_decrease(qp, sol);
+    for (int i = 0; i < N_; ++i)
+        for (int k = 0; k < ng(); ++k) {
+            if (rows_[k].kind != Row::Kind::Output) continue;
+            const double d = qp.C[i].row(k).dot(sol.dz[i]) + qp.D[i].row(k).dot(sol.du[i]);
+            pred += penalty(k, -qp.lg[i](k), qp.ug[i](k)) - penalty(k, d - qp.lg[i](k), qp.ug[i](k) - d);
+        }
+    return pred;
+}
+
+double ReferenceSolver::merit_resolution(double phi0) const {
+    const double eps = spec_.precision == Precision::Float ? static_cast<double>(std::numeric_limits<float>::epsilon())
+                                                           : std::numeric_limits<double>::epsilon();
+    return 1000 * eps * phi0;
+}
+
 // ---- plans ----
 
 Eigen::MatrixXd ReferenceSolver::plan_to_du(const Eigen::MatrixXd& plan, const Eigen::VectorXd& u_prev) const {
@@ -1064,15 +1088,21 @@ RefResult ReferenceSolver::solve() {
             mu_h = std::max({mu_h, 10.0, 1.1 * lam_hard});
             rec.mu_h = mu_h;
             rec.model_decrease = qp_model_decrease(it.qp, d);
+            rec.predicted_decrease = predicted_merit_decrease(it.qp, d, mu_h);
             rec.merit_0 = merit(dU, mu_h);
             rec.merit_accepted = rec.merit_0;
+            if (rec.predicted_decrease <= merit_resolution(rec.merit_0)) {
+                // converged: no decrease of φ the line search could resolve is predicted
+                status = it.constraint_residual <= options.tol_constraint ? RefStatus::Success : RefStatus::MinStep;
+                break;
+            }
             double alpha = 1.0;
             bool accepted = false;
             for (int t = 0; t < options.max_line_search_steps; ++t, alpha *= 0.5) {
                 const Eigen::MatrixXd trial = dU + alpha * step;
                 const double phi = merit(trial, mu_h);
                 rec.line_search_trials = t + 1;
-                if (std::isfinite(phi) && phi <= rec.merit_0 - 1e-4 * alpha * std::abs(rec.model_decrease)) {
+                if (std::isfinite(phi) && phi <= rec.merit_0 - 1e-4 * alpha * rec.predicted_decrease) {
                     accepted = true;
                     rec.alpha = alpha;
                     rec.merit_accepted = phi;

@@ -26,9 +26,14 @@
 //   - SQP iteration k: build the QP at the iterate, solve it, compute ‖H d‖∞ and the constraint
 //     residual at the iterate; SUCCESS (no step) if both are below tolerance, else step. sqp_iterations
 //     counts the QPs solved; MAXITER after max_iterations QPs and steps, without a further QP.
-//   - The line search's gᵀd + ½dᵀHd is over the (dz, du) blocks only, slack terms excluded (it can be
-//     positive when the soft penalties fall; the formulation takes its absolute value). μ_h starts each
-//     solve at 10 and is max(μ_h, 10, 1.1·max λ) over the hard OUTPUT sides of the current QP.
+//   - The line search's predicted reduction is that of the merit function φ itself (an ℓ1-penalty SQP):
+//     pred = −(gᵀd + ½dᵀHd) over the (dz, du) blocks + Σ_output rows [P(c) − P(c + C dz + D du)], with P
+//     the row's penalty in φ (soft: zl·v + ½Zl·v², hard: μ_h·v, v the violation) and c the margins at the
+//     iterate (−lg, ug of the QP); input and rate rows are left out as in φ. μ_h starts each solve at 10
+//     and is max(μ_h, 10, 1.1·max λ) over the hard OUTPUT sides of the current QP, updated before pred.
+//     pred ≤ 1000·ε·φ(0) (ε the unit roundoff of the spec's precision; pred < 0 only from the QP's own
+//     inaccuracy) ends the solve without a step: SUCCESS when the constraint residual is within
+//     tol_constraint, else MINSTEP. Otherwise α = 1, ½, … until φ(α) ≤ φ(0) − 10⁻⁴·α·pred.
 //     A trial with a non-finite φ is rejected like one without decrease.
 //   - Warm start: the shifted plan is clamped like the fallback (rate bounds relative to the previous
 //     input, then hardware bounds). The first solve holds u_prev unclamped (Δu = 0), as specified.
@@ -144,7 +149,8 @@ struct RefIteration {
     double mu_h = 0;                 // hard-output penalty weight used in φ
     double merit_0 = 0;              // φ at the iterate
     double merit_accepted = 0;       // φ after the accepted step (φ(0) when none was accepted)
-    double model_decrease = 0;       // gᵀd + ½dᵀHd
+    double model_decrease = 0;       // gᵀd + ½dᵀHd (least-squares part of the QP model only)
+    double predicted_decrease = 0;   // predicted reduction of φ by the QP step (see the choices above)
     int line_search_trials = 0;      // φ evaluations
     double alpha = 0;                // step taken: 1 in fixed_step and RTI, a power of ½ in merit;
                                      // 0 when the iterate converged or no step was accepted
@@ -255,6 +261,12 @@ public:
     double max_defect(const Eigen::MatrixXd& dU, const Eigen::MatrixXd& Z) const;
     // φ(dU) of merit_backtracking: simulate from z_0, then J + soft penalties + mu_h · hard output violation.
     double merit(const Eigen::MatrixXd& dU, double mu_h) const;
+    // Predicted reduction of φ by the QP step (qp built at the iterate, sol its solution), penalty mu_h:
+    // the least-squares model decrease plus the output rows' penalties at the iterate minus those of the
+    // linearised rows at the step.
+    double predicted_merit_decrease(const RefQp& qp, const RefQpSolution& sol, double mu_h) const;
+    // Below this pred the line search cannot resolve a decrease of φ(0) = phi0: 1000·ε·phi0.
+    double merit_resolution(double phi0) const;
 
     // Plans (absolute inputs) and input changes, relative to u_prev.
     Eigen::MatrixXd plan_to_du(const Eigen::MatrixXd& plan, const Eigen::VectorXd& u_prev) const;

@@ -169,7 +169,7 @@ add_custom_command(OUTPUT ${HCCI_TEST_SPEC}
   COMMAND ${PYTHON3_DEBIAN} ${PROJECT_SOURCE_DIR}/generator/importers/torch_to_spec.py --demo-hcci ${HCCI_TEST_SPEC} --seed 0
   DEPENDS ${PROJECT_SOURCE_DIR}/generator/importers/torch_to_spec.py VERBATIM)
 add_custom_target(hcci_test_spec DEPENDS ${HCCI_TEST_SPEC})
-add_executable(reference_solver_tests test_reference_solver.cpp)
+add_executable(reference_solver_tests test_reference_solver.cpp test_merit_line_search.cpp)
 add_dependencies(reference_solver_tests hcci_test_spec)
 target_link_libraries(reference_solver_tests PRIVATE nmpcgen_core GTest::gtest_main)
 target_compile_definitions(reference_solver_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NMPCGEN_HCCI_TEST_SPEC="${HCCI_TEST_SPEC}")

@@ -686,7 +686,8 @@ TEST(ReferenceSolver, FixedStepConvergesToTheSameSolution) {
 
 TEST(ReferenceSolver, MeritLineSearchFollowsTheFormulation) {
     // Every iteration: the QP was built at the simulated trajectory (zero defects, dz_0 = 0); the step
-    // is α·du with α a power of ½ meeting φ(α) ≤ φ(0) − 1e-4·α·|gᵀd + ½dᵀHd|; μ_h ≥ 10, above 1.1 x the
+    // is α·du with α a power of ½ meeting φ(α) ≤ φ(0) − 1e-4·α·pred (pred: the merit's predicted
+    // reduction, predicted_merit_decrease); μ_h ≥ 10, above 1.1 x the
     // hard multipliers, never decreasing; the next iterate is the simulation of the new controls.
     ReferenceSolver s = make_solver();
     converge_options(s);
@@ -712,11 +713,13 @@ TEST(ReferenceSolver, MeritLineSearchFollowsTheFormulation) {
         for (int i = 0; i < s.N(); ++i) EXPECT_GE(it.mu_h, 1.1 * it.qp_solution.lam_ug[i](4 + kMprr) - 1e-12);
         EXPECT_NEAR(it.merit_0, s.merit(it.dU, it.mu_h), 1e-12 * std::abs(it.merit_0));
         EXPECT_NEAR(it.model_decrease, qp_model_decrease(it.qp, it.qp_solution), 1e-12);
-        if (it.alpha == 0) continue;  // MINSTEP: covered by the status
+        EXPECT_NEAR(it.predicted_decrease, s.predicted_merit_decrease(it.qp, it.qp_solution, it.mu_h), 1e-12);
+        if (it.alpha == 0) continue;  // converged or MINSTEP: covered by the status
         EXPECT_EQ(std::exp2(std::round(std::log2(it.alpha))), it.alpha);
         EXPECT_EQ(it.line_search_trials, 1 - static_cast<int>(std::round(std::log2(it.alpha))));
         some_backtracking |= it.alpha < 1;
-        EXPECT_LE(it.merit_accepted, it.merit_0 - 1e-4 * it.alpha * std::abs(it.model_decrease));
+        EXPECT_GT(it.predicted_decrease, s.merit_resolution(it.merit_0));
+        EXPECT_LE(it.merit_accepted, it.merit_0 - 1e-4 * it.alpha * it.predicted_decrease);
         Eigen::MatrixXd step(s.N(), s.nu());
         for (int i = 0; i < s.N(); ++i) step.row(i) = it.qp_solution.du[i].transpose();
         EXPECT_LE((it.dU_after - (it.dU + it.alpha * step)).cwiseAbs().maxCoeff(), 1e-15);
