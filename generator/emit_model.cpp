@@ -66,6 +66,13 @@ std::string activation_text(const Activation& a) {
     }
 }
 
+// Rows a Jacobian kernel sums at a time (a divisor of `rows`): two in double, four in float (measured
+// with nmpc_bench, gcc 12 -O3 SSE2: more rows are slower in double, fewer in float).
+int row_block(const ModelIR& ir, int rows) {
+    if (ir.precision == Precision::Float && rows % 4 == 0) return 4;
+    return rows % 2 == 0 ? 2 : 1;
+}
+
 std::string upper(std::string s) {
     for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
     return s;
@@ -83,6 +90,10 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
     d.set("parameter_count", std::to_string(ir.parameter_count));
     d.set("max_width", std::to_string(ir.max_width));
     d.set("max_jac_cells", std::to_string(ir.max_jac_cells));
+    d.set("reseed", ir.reseed_layer >= 0);
+    d.set("reseed_layer", std::to_string(ir.reseed_layer));
+    d.set("reseed_width", std::to_string(ir.reseed_width));
+    d.set("reseed_cols", std::to_string(ir.reseed_cols));
 
     std::vector<double> inv_scale;
     for (double s : ir.input_scale) inv_scale.push_back(1.0 / s);
@@ -94,33 +105,43 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
     // Activations used, so that only their functions are emitted (no unused static functions).
     for (const char* k : {"linear", "tanh", "sigmoid", "relu", "elu", "softplus", "hard_sigmoid"}) d.set(std::string("use_") + k, false);
 
-    // Layer blocks, and the calls that chain them with two ping-pong buffers.
+    // Layer blocks, and the calls that chain them with two ping-pong buffers: a/b for the values (step),
+    // Ta/Tb for the (value | Jacobian) rows (step_jac); the re-seed layer's rows go aside into Jh, and a
+    // seeded layer reads plain values from `seed`.
     data layers{data::type::list};
     std::string architecture = std::to_string(ir.nv);
-    bool in_a = true;  // the current activation lives in buffer a (else b)
+    bool in_a = true;          // the current activation lives in buffer a (else b)
+    std::string t_cur = "Ta";  // the buffer holding the current (value | Jacobian) rows
     int cols = ir.nv;
     for (const LayerIR& l : ir.layers) {
         const std::string in_buf = in_a ? "a" : "b", out_buf = in_a ? "b" : "a";
-        const std::string in_jac = in_a ? "Ja" : "Jb", out_jac = in_a ? "Jb" : "Ja";
+        const std::string t_out = l.index == ir.reseed_layer ? "Jh" : t_cur == "Ta" ? "Tb" : "Ta";
         data ld = common_data(ir, info);
         ld.set("index", std::to_string(l.index));
         ld.set("in", std::to_string(l.in));
         ld.set("out", std::to_string(l.out));
         const std::string fn = ir.name + "_l" + std::to_string(l.index);
         data layer_entry;
+        std::string jac_call;
         if (l.kind == Layer::Kind::Dense) {
             d.set("use_" + activation_name(l.activation.kind), true);
             ld.set("cols", std::to_string(l.jac_cols_in));
+            ld.set("seeded", l.seeded);
+            ld.set("row_block", std::to_string(row_block(ir, l.out)));
+            ld.set("seed_text", l.index == 0 ? std::string("the normalised network inputs")
+                                             : "h, the outputs of layer " + std::to_string(ir.reseed_layer));
             ld.set("weights", c_rows(l.weights, p));
             ld.set("bias", c_list(l.bias, p));
             ld.set("activation_call", activation_call(ir, l.activation));
             ld.set("activation_text", activation_text(l.activation));
             layer_entry.set("kernel", render_template("dense_layer.c.mustache", ld));
             layer_entry.set("forward_call", fn + "_forward(" + in_buf + ", " + out_buf + ");");
-            layer_entry.set("jac_call", fn + "_forward_jac(" + in_buf + ", " + in_jac + ", " + out_buf + ", " + out_jac + ");");
+            if (l.seeded && l.index > 0)
+                jac_call = "for (i = 0; i < " + ir.name_upper + "_RESEED_W; ++i) /* re-seed: the values of h */\n"
+                           "        seed[i] = Jh[i * (" + ir.name_upper + "_RESEED_COLS + 1)];\n    ";
+            jac_call += fn + "_forward_jac(" + (l.seeded ? "seed" : t_cur) + ", " + t_out + ");";
             architecture += " -> dense " + std::to_string(l.out) + " " + activation_text(l.activation);
         } else {
-            const std::string NAMEL = ir.name_upper + "_L" + std::to_string(l.index);
             ld.set("units", std::to_string(l.units));
             ld.set("state_offset", std::to_string(l.state_offset));
             ld.set("cols_in", std::to_string(l.jac_cols_in));
@@ -132,22 +153,27 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             ld.set("recurrent_weights", c_rows(l.recurrent_weights, p));
             ld.set("bias", c_list(l.lstm_bias, p));
             ld.set("updated", l.output_updated_hidden);
+            ld.set("row_block", std::to_string(row_block(ir, 4 * l.units)));
             ld.set("output_text", l.output_updated_hidden ? "the updated hidden state h(k)" : "the previous hidden state h(k-1)");
+            const std::string NAMEL = ir.name_upper + "_L" + std::to_string(l.index);
             ld.set("output_source", l.output_updated_hidden ? "(x_next + " + NAMEL + "_X0 + " + NAMEL + "_H)" : std::string("h"));
             layer_entry.set("kernel", render_template("lstm_layer.c.mustache", ld));
             layer_entry.set("forward_call", fn + "_forward(" + in_buf + ", x, x_next, " + out_buf + ");");
-            layer_entry.set("jac_call", fn + "_forward_jac(" + in_buf + ", " + in_jac + ", x, x_next, " + out_buf + ", " + out_jac + ", A, B);");
+            jac_call = fn + "_forward_jac(" + t_cur + ", x, x_next, " + t_out + ", A, B);";
             architecture += " -> LSTM " + std::to_string(l.units);
         }
+        layer_entry.set("jac_call", jac_call);
         layers.push_back(layer_entry);
         in_a = !in_a;
+        t_cur = t_out;
         cols = l.jac_cols_out;
     }
     d.set("layers", layers);
     d.set("architecture", architecture);
     d.set("last_buf", in_a ? "a" : "b");
-    d.set("last_jac", in_a ? "Ja" : "Jb");
+    d.set("last_jac", t_cur);
     d.set("last_cols", std::to_string(cols));
+    d.set("seed_input", ir.layers.empty() || !ir.layers.front().seeded);
 
     data nis{data::type::list};
     for (size_t i = 0; i < ir.network_inputs.size(); ++i) {

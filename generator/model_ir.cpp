@@ -24,6 +24,55 @@ Matrix reorder_rows(const Matrix& m, const std::vector<std::string>& order, int 
     return r;
 }
 
+// Multiply-adds of the Jacobian propagation through the (dense) layers after layer `first`, the chain
+// rule at the end included, when re-seeding after layer r >= first (r < 0: no re-seeding).
+long dense_jac_cost(const ModelIR& ir, int first, int r) {
+    const int cols = ir.layers[static_cast<size_t>(first)].jac_cols_out;  // [v|x] columns after `first`
+    const int w = r >= 0 ? ir.layers[static_cast<size_t>(r)].out : 0;      // columns after the re-seed
+    long cost = r >= 0 ? static_cast<long>(ir.ny) * w * cols : 0;           // (dy/dh)(dh/d[v|x])
+    for (int i = first + 1; i < static_cast<int>(ir.layers.size()); ++i) {
+        const LayerIR& l = ir.layers[static_cast<size_t>(i)];
+        const int c = r < 0 || i <= r ? cols : i == r + 1 ? 1 : w;  // seeded: J = diag(act') W
+        cost += static_cast<long>(l.out) * l.in * c;
+    }
+    return cost;
+}
+
+// Re-seeding. Forward mode costs (columns carried) x (multiply-adds of the layer) per layer. The dense
+// layers after the last LSTM depend on [v|x] only through the output h of the layer before them, so
+// dh/d[v|x] can be kept aside, the later layers seeded with the identity on h (width(h) columns instead
+// of NV + NX; the first of them then needs no product at all: J = diag(act') W) and J_y = (dy/dh)(dh/d[v|x])
+// formed once at the end. It pays when h is narrower than the columns it carries: HCCI's LSTM(4) carries
+// 13, and 4 -> 32 -> 16 -> 4 follow. Candidates are the last LSTM and the dense layers after it (only dense
+// layers may follow: an LSTM after the point would need its own state columns again); the cheapest wins,
+// and none is used unless it saves work.
+void choose_reseed(ModelIR& ir) {
+    const int n = static_cast<int>(ir.layers.size());
+    int first = -1;  // the last LSTM (there always is one after validation)
+    for (int i = 0; i < n; ++i)
+        if (ir.layers[static_cast<size_t>(i)].kind == Layer::Kind::Lstm) first = i;
+    if (first < 0) return;
+    long best = dense_jac_cost(ir, first, -1);
+    for (int r = first; r + 1 < n; ++r) {
+        const LayerIR& l = ir.layers[static_cast<size_t>(r)];
+        if (l.out >= l.jac_cols_out) continue;
+        const long cost = dense_jac_cost(ir, first, r);
+        if (cost < best) {
+            best = cost;
+            ir.reseed_layer = r;
+        }
+    }
+    if (ir.reseed_layer < 0) return;
+    const LayerIR& seed = ir.layers[static_cast<size_t>(ir.reseed_layer)];
+    ir.reseed_width = seed.out;
+    ir.reseed_cols = seed.jac_cols_out;
+    for (int i = ir.reseed_layer + 1; i < n; ++i) {
+        LayerIR& l = ir.layers[static_cast<size_t>(i)];
+        l.seeded = i == ir.reseed_layer + 1;
+        l.jac_cols_in = l.jac_cols_out = seed.out;
+    }
+}
+
 }  // namespace
 
 ModelIR build_model_ir(const Spec& s) {
@@ -46,7 +95,6 @@ ModelIR build_model_ir(const Spec& s) {
 
     int width = ir.nv, cols = ir.nv, nx = 0;
     ir.max_width = width;
-    ir.max_jac_cells = width * cols;
     for (size_t i = 0; i < s.layers.size(); ++i) {
         const Layer& L = s.layers[i];
         LayerIR l;
@@ -77,11 +125,19 @@ ModelIR build_model_ir(const Spec& s) {
         l.jac_cols_out = cols;
         width = l.out;
         ir.max_width = std::max(ir.max_width, width);
-        // an LSTM also holds its 4*units gate pre-activations; those live in the kernel's own locals
-        ir.max_jac_cells = std::max(ir.max_jac_cells, width * cols);
         ir.layers.push_back(l);
     }
     ir.nx = nx;
+    // The columns of v are those of the normalised inputs (B and D are scaled once at the end), so a dense
+    // first layer starts from the identity like the layer after the re-seed point.
+    if (!ir.layers.empty() && ir.layers.front().kind == Layer::Kind::Dense) ir.layers.front().seeded = true;
+    choose_reseed(ir);
+    // The ping-pong buffers hold (value | Jacobian) rows of every layer but the re-seed layer's (kept
+    // aside), and (v | identity) when the first layer is an LSTM; an LSTM also holds its 4*units gate
+    // pre-activations in the kernel's own locals.
+    ir.max_jac_cells = ir.layers.empty() || ir.layers.front().seeded ? 0 : ir.nv * (ir.nv + 1);
+    for (const LayerIR& l : ir.layers)
+        if (l.index != ir.reseed_layer) ir.max_jac_cells = std::max(ir.max_jac_cells, l.out * (l.jac_cols_out + 1));
     return ir;
 }
 

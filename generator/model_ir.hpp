@@ -12,11 +12,16 @@ namespace nmpcgen {
 // Jacobian columns are ordered [network inputs v (NV) | model state x (NX)]. A layer's activations depend
 // only on v and on the states of the LSTM layers before and including it, so each layer carries only
 // `jac_cols` columns: NV before the first LSTM, NV + (states so far) after each LSTM.
+// After the re-seed point (ModelIR::reseed_layer) the columns are instead the re-seed layer's outputs h:
+// the layers there carry dh'/dh, and the model chains (dy/dh)(dh/d[v|x]) once at the end.
 struct LayerIR {
     Layer::Kind kind = Layer::Kind::Dense;
     int index = 0;       // position in network.layers
     int in = 0, out = 0; // activation widths
     int jac_cols_in = 0, jac_cols_out = 0;
+    // a dense layer whose inputs are the columns (the first layer, or the first after the re-seed point):
+    // its J_in is the identity and is not stored
+    bool seeded = false;
     // dense
     Matrix weights;
     std::vector<double> bias;
@@ -41,7 +46,10 @@ struct ModelIR {
     Precision precision = Precision::Double;
     int nu = 0, ny = 0, nv = 0, nx = 0;
     int max_width = 0;      // widest activation vector
-    int max_jac_cells = 0;  // largest width * jac_cols of any layer's Jacobian
+    int max_jac_cells = 0;  // largest width * (jac_cols + 1) of the (value | Jacobian) ping-pong buffers
+    // Re-seed point: the Jacobian of layer `reseed_layer`'s output h (reseed_width x reseed_cols columns of
+    // [v|x]) is kept aside and the layers after it propagate d/dh instead (reseed_width columns). -1: none.
+    int reseed_layer = -1, reseed_width = 0, reseed_cols = 0;
     std::vector<Signal> inputs, outputs;  // names, units and nominal ranges
     std::vector<NetworkInputIR> network_inputs;
     std::vector<double> input_offset, input_scale;    // x_n = (x - offset) / scale
