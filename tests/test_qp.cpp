@@ -215,3 +215,29 @@ TEST(GeneratedQp, CondensedQpIsExactWithoutRows) {
         EXPECT_LE(k.stationarity, 1e-8);
     }
 }
+
+TEST(GeneratedQp, PreparedSolveUsesTheVectorsGivenAfterPrepare) {
+    // qp_prepare reads the matrices only; qp_solve_prepared must use the dz0, b, q, r and bounds set
+    // after it. Prepared on a problem with other vectors, it must give what qp_solve gives on the
+    // final problem: the same arithmetic up to the order of the condensed gradient's sums, so the
+    // solutions agree to 1e-9 (double; residual tolerance 1e-11) and the iteration counts exactly.
+    for (const char* method : {"rqr", "rqc"})
+        for (const char* tag : {"1", "3", "10"}) {
+            const GeneratedQp* g = find_qp(std::string(method) + tag);
+            ASSERT_NE(g, nullptr) << method << tag;
+            SCOPED_TRACE(g->name);
+            std::mt19937 rng(4242);
+            const QpProblem p = random_qp(g->N, g->nz, g->nu, g->ng, rng);
+            QpProblem other = random_qp(g->N, g->nz, g->nu, g->ng, rng);
+            other.A = p.A, other.B = p.B, other.Q = p.Q, other.S = p.S, other.R = p.R, other.C = p.C, other.D = p.D;
+            other.dz0 = Eigen::VectorXd::Random(g->nz);
+            const QpResult a = g->solve(p, 100, 1e-11), b = g->solve_prepared(other, p, 100, 1e-11);
+            ASSERT_EQ(a.status, 0);
+            ASSERT_EQ(b.status, 0);
+            EXPECT_EQ(a.iterations, b.iterations);
+            double d = 0;
+            for (int i = 0; i < g->N; ++i) d = std::max(d, (a.du[i] - b.du[i]).cwiseAbs().maxCoeff());
+            for (int i = 0; i <= g->N; ++i) d = std::max(d, (a.dz[i] - b.dz[i]).cwiseAbs().maxCoeff());
+            EXPECT_LE(d, 1e-9);
+        }
+}

@@ -5,7 +5,13 @@
  * Each layer is one block below: its sizes as constants, its weights as const tables, a forward kernel
  * and a forward kernel with the Jacobian (chain rule, derived by hand). Jacobian columns are ordered
  * [v (NV) | x (NX)]; a layer carries only the columns its activations can depend on (HCCI_Lk_COLS),
- * so the dense layers before the first LSTM propagate just NV directions.
+ * so the dense layers before the first LSTM propagate just NV directions. The Jacobian kernels pass rows
+ * (a_i, d a_i / d columns) from layer to layer, the value in front, so that one loop forms both. The v
+ * columns are those of the normalised inputs (B and D are scaled at the end): a dense first layer starts
+ * from the identity and forms no product.
+ * Re-seeding: after layer 3 only dense layers follow, and its output h is narrower than the
+ * columns it carries. Its rows (h, dh/d[v|x]) are kept aside (Jh), the layers after it propagate d/dh
+ * (HCCI_RESEED_W columns) and dy/d[v|x] = (dy/dh)(dh/d[v|x]) is formed once at the end.
  */
 #include <math.h>
 #include <stddef.h>
@@ -17,7 +23,9 @@
 #define HCCI_TANH tanh
 #define HCCI_LOG1P log1p
 #define HCCI_MAX_WIDTH 32 /* widest activation vector */
-#define HCCI_MAX_JAC 416 /* largest (width x columns) layer Jacobian */
+#define HCCI_MAX_JAC 192 /* largest (value | Jacobian) rows of a layer: width x (columns + 1) */
+#define HCCI_RESEED_W 4 /* width of h, the output of layer 3: columns after it */
+#define HCCI_RESEED_COLS 13 /* columns of dh/d[v|x] */
 
 /* ---- Scaling (part of the model) ---- */
 /* v_n = (v - offset) / scale, stored as (offset, 1/scale) */
@@ -141,29 +149,23 @@ static void hcci_l0_forward(const hcci_real in[HCCI_L0_IN], hcci_real out[HCCI_L
     }
 }
 
-/* and J_out = diag(act'(W in + b)) W J_in, over the layer's columns */
+/* and T_out = (out, J_out) with J_out = diag(act'(W in + b)) W: this layer's inputs are the columns
+ * (the normalised network inputs), so J_in is the identity and there is no product to form */
 static void hcci_l0_forward_jac(const hcci_real in[HCCI_L0_IN],
-                                   const hcci_real J_in[HCCI_L0_IN * HCCI_L0_COLS],
-                                   hcci_real out[HCCI_L0_OUT],
-                                   hcci_real J_out[HCCI_L0_OUT * HCCI_L0_COLS])
+                                   hcci_real T_out[HCCI_L0_OUT * (HCCI_L0_COLS + 1)])
 {
-    int i, j, c;
+    enum { T = HCCI_L0_COLS + 1 };
+    int i, j;
     for (i = 0; i < HCCI_L0_OUT; ++i) {
         hcci_real s = hcci_l0_bias[i], d;
-        hcci_real acc[HCCI_L0_COLS];
-        for (c = 0; c < HCCI_L0_COLS; ++c)
-            acc[c] = 0;
-        for (j = 0; j < HCCI_L0_IN; ++j) {
-            const hcci_real w = hcci_l0_weight[i][j];
-            s += w * in[j];
-            for (c = 0; c < HCCI_L0_COLS; ++c)
-                acc[c] += w * J_in[j * HCCI_L0_COLS + c];
-        }
-        out[i] = hcci_act_relu(s, &d);
-        for (c = 0; c < HCCI_L0_COLS; ++c)
-            J_out[i * HCCI_L0_COLS + c] = d * acc[c];
+        for (j = 0; j < HCCI_L0_IN; ++j)
+            s += hcci_l0_weight[i][j] * in[j];
+        T_out[i * T] = hcci_act_relu(s, &d);
+        for (j = 0; j < HCCI_L0_IN; ++j)
+            T_out[i * T + 1 + j] = d * hcci_l0_weight[i][j];
     }
 }
+
 
 
 /* ---- Layer 1: dense 16 -> 16, relu ---- */
@@ -288,27 +290,38 @@ static void hcci_l1_forward(const hcci_real in[HCCI_L1_IN], hcci_real out[HCCI_L
     }
 }
 
-/* and J_out = diag(act'(W in + b)) W J_in, over the layer's columns */
-static void hcci_l1_forward_jac(const hcci_real in[HCCI_L1_IN],
-                                   const hcci_real J_in[HCCI_L1_IN * HCCI_L1_COLS],
-                                   hcci_real out[HCCI_L1_OUT],
-                                   hcci_real J_out[HCCI_L1_OUT * HCCI_L1_COLS])
+
+/* and with the Jacobian: row k of T_in is (in_k, d in_k / d columns), T_out likewise:
+ * T_out = (act(W in + b), diag(act'(W in + b)) W J_in). The value is column 0 of acc = (b, 0) + W T_in,
+ * so that each weight meets one run of COLS + 1 identical multiply-adds, which compilers vectorise, and
+ * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
+ * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
+ * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
+static void hcci_l1_forward_jac(const hcci_real T_in[HCCI_L1_IN * (HCCI_L1_COLS + 1)],
+                                   hcci_real T_out[HCCI_L1_OUT * (HCCI_L1_COLS + 1)])
 {
-    int i, j, c;
-    for (i = 0; i < HCCI_L1_OUT; ++i) {
-        hcci_real s = hcci_l1_bias[i], d;
-        hcci_real acc[HCCI_L1_COLS];
-        for (c = 0; c < HCCI_L1_COLS; ++c)
-            acc[c] = 0;
-        for (j = 0; j < HCCI_L1_IN; ++j) {
-            const hcci_real w = hcci_l1_weight[i][j];
-            s += w * in[j];
-            for (c = 0; c < HCCI_L1_COLS; ++c)
-                acc[c] += w * J_in[j * HCCI_L1_COLS + c];
+    enum { T = HCCI_L1_COLS + 1, RB = 2 };
+    int i, j, r, c;
+    for (i = 0; i < HCCI_L1_OUT; i += RB) {
+        hcci_real acc[RB][T];
+        for (r = 0; r < RB; ++r) {
+            for (c = 0; c < T; ++c)
+                acc[r][c] = 0;
+            acc[r][0] = hcci_l1_bias[i + r];
         }
-        out[i] = hcci_act_relu(s, &d);
-        for (c = 0; c < HCCI_L1_COLS; ++c)
-            J_out[i * HCCI_L1_COLS + c] = d * acc[c];
+        for (j = 0; j < HCCI_L1_IN; ++j)
+            for (r = 0; r < RB; ++r) {
+                const hcci_real w = hcci_l1_weight[i + r][j];
+                for (c = 0; c < T; ++c)
+                    acc[r][c] += w * T_in[j * T + c];
+            }
+        for (r = 0; r < RB; ++r) {
+            const hcci_real s = acc[r][0];
+            hcci_real d;
+            T_out[(i + r) * T] = hcci_act_relu(s, &d);
+            for (c = 1; c < T; ++c)
+                T_out[(i + r) * T + c] = d * acc[r][c];
+        }
     }
 }
 
@@ -535,27 +548,38 @@ static void hcci_l2_forward(const hcci_real in[HCCI_L2_IN], hcci_real out[HCCI_L
     }
 }
 
-/* and J_out = diag(act'(W in + b)) W J_in, over the layer's columns */
-static void hcci_l2_forward_jac(const hcci_real in[HCCI_L2_IN],
-                                   const hcci_real J_in[HCCI_L2_IN * HCCI_L2_COLS],
-                                   hcci_real out[HCCI_L2_OUT],
-                                   hcci_real J_out[HCCI_L2_OUT * HCCI_L2_COLS])
+
+/* and with the Jacobian: row k of T_in is (in_k, d in_k / d columns), T_out likewise:
+ * T_out = (act(W in + b), diag(act'(W in + b)) W J_in). The value is column 0 of acc = (b, 0) + W T_in,
+ * so that each weight meets one run of COLS + 1 identical multiply-adds, which compilers vectorise, and
+ * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
+ * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
+ * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
+static void hcci_l2_forward_jac(const hcci_real T_in[HCCI_L2_IN * (HCCI_L2_COLS + 1)],
+                                   hcci_real T_out[HCCI_L2_OUT * (HCCI_L2_COLS + 1)])
 {
-    int i, j, c;
-    for (i = 0; i < HCCI_L2_OUT; ++i) {
-        hcci_real s = hcci_l2_bias[i], d;
-        hcci_real acc[HCCI_L2_COLS];
-        for (c = 0; c < HCCI_L2_COLS; ++c)
-            acc[c] = 0;
-        for (j = 0; j < HCCI_L2_IN; ++j) {
-            const hcci_real w = hcci_l2_weight[i][j];
-            s += w * in[j];
-            for (c = 0; c < HCCI_L2_COLS; ++c)
-                acc[c] += w * J_in[j * HCCI_L2_COLS + c];
+    enum { T = HCCI_L2_COLS + 1, RB = 2 };
+    int i, j, r, c;
+    for (i = 0; i < HCCI_L2_OUT; i += RB) {
+        hcci_real acc[RB][T];
+        for (r = 0; r < RB; ++r) {
+            for (c = 0; c < T; ++c)
+                acc[r][c] = 0;
+            acc[r][0] = hcci_l2_bias[i + r];
         }
-        out[i] = hcci_act_relu(s, &d);
-        for (c = 0; c < HCCI_L2_COLS; ++c)
-            J_out[i * HCCI_L2_COLS + c] = d * acc[c];
+        for (j = 0; j < HCCI_L2_IN; ++j)
+            for (r = 0; r < RB; ++r) {
+                const hcci_real w = hcci_l2_weight[i + r][j];
+                for (c = 0; c < T; ++c)
+                    acc[r][c] += w * T_in[j * T + c];
+            }
+        for (r = 0; r < RB; ++r) {
+            const hcci_real s = acc[r][0];
+            hcci_real d;
+            T_out[(i + r) * T] = hcci_act_relu(s, &d);
+            for (c = 1; c < T; ++c)
+                T_out[(i + r) * T + c] = d * acc[r][c];
+        }
     }
 }
 
@@ -823,32 +847,44 @@ static void hcci_l3_forward(const hcci_real in[HCCI_L3_IN], const hcci_real x[HC
         out[j] = (x_next + HCCI_L3_X0 + HCCI_L3_H)[j];
 }
 
-/* The same with Jacobians. Jz = dz/d(columns): Wi J_in on the columns of J_in, Wr on this layer's h columns.
+/* The same with Jacobians. Row k of T_in is (in_k, d in_k / d columns) over the CI columns of J_in, T_out
+ * likewise over CO. zt = (b, 0) + Wi T_in: row r is (Wi in + b, Wi J_in) for gate row r, so that the value
+ * rides along with its derivatives as in the dense layers; then z = zt[.][0] + Wr h. The columns of
+ * Jz = dz/d(columns) are Wi J_in (those of J_in), 0 (this layer's c) and Wr (its h):
  * dc' = f dc + c df + i dg + g di  (dc: identity on this layer's c columns)
  * dh' = tanh(c') do + o (1 - tanh(c')^2) dc'
  * Rows of c' and h' go straight into A (state columns) and B (input columns). */
-static void hcci_l3_forward_jac(const hcci_real in[HCCI_L3_IN],
-                                     const hcci_real J_in[HCCI_L3_IN * HCCI_L3_COLS_IN],
+static void hcci_l3_forward_jac(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_IN + 1)],
                                      const hcci_real x[HCCI_NX], hcci_real x_next[HCCI_NX],
-                                     hcci_real out[HCCI_L3_H],
-                                     hcci_real J_out[HCCI_L3_H * HCCI_L3_COLS],
+                                     hcci_real T_out[HCCI_L3_H * (HCCI_L3_COLS + 1)],
                                      hcci_real A[HCCI_NX][HCCI_NX], hcci_real B[HCCI_NX][HCCI_NV])
 {
-    enum { H = HCCI_L3_H, CI = HCCI_L3_COLS_IN, CO = HCCI_L3_COLS };
+    enum { H = HCCI_L3_H, CI = HCCI_L3_COLS_IN, CO = HCCI_L3_COLS, TI = CI + 1, TO = CO + 1, RB = 2 };
     const hcci_real *c = x + HCCI_L3_X0, *h = x + HCCI_L3_X0 + H;
-    hcci_real z[4 * H], Jz[4 * H][CO];
-    int r, j, k;
-    hcci_l3_gates(in, h, z);
-    for (r = 0; r < 4 * H; ++r) {
-        for (k = 0; k < CO; ++k)
-            Jz[r][k] = 0;
-        for (j = 0; j < HCCI_L3_IN; ++j) {
-            const hcci_real w = hcci_l3_input_weight[r][j];
-            for (k = 0; k < CI; ++k)
-                Jz[r][k] += w * J_in[j * CI + k];
+    const hcci_real (*wr)[H] = hcci_l3_recurrent_weight;
+    hcci_real zt[4 * H][TI], z[4 * H];
+    int r, q, j, k;
+    for (r = 0; r < 4 * H; r += RB) { /* RB gate rows at a time, as in the dense layers */
+        hcci_real acc[RB][TI];
+        for (q = 0; q < RB; ++q) {
+            for (k = 0; k < TI; ++k)
+                acc[q][k] = 0;
+            acc[q][0] = hcci_l3_bias[r + q];
         }
+        for (j = 0; j < HCCI_L3_IN; ++j)
+            for (q = 0; q < RB; ++q) {
+                const hcci_real w = hcci_l3_input_weight[r + q][j];
+                for (k = 0; k < TI; ++k)
+                    acc[q][k] += w * T_in[j * TI + k];
+            }
+        for (q = 0; q < RB; ++q)
+            for (k = 0; k < TI; ++k)
+                zt[r + q][k] = acc[q][k];
+    }
+    for (r = 0; r < 4 * H; ++r) {
+        z[r] = zt[r][0];
         for (j = 0; j < H; ++j)
-            Jz[r][CI + H + j] = hcci_l3_recurrent_weight[r][j];
+            z[r] += wr[r][j] * h[j];
     }
     for (j = 0; j < H; ++j) {
         const hcci_real ig = hcci_sigmoid(z[j]);
@@ -859,39 +895,49 @@ static void hcci_l3_forward_jac(const hcci_real in[HCCI_L3_IN],
         const hcci_real tc = HCCI_TANH(cn);
         /* derivatives of the gate activations with respect to their pre-activations */
         const hcci_real di = ig * (1 - ig), df = fg * (1 - fg), dg = 1 - gg * gg, dout = og * (1 - og);
+        /* dc' = kf dzf + ki dzi + kg dzg (+ f dc), dh' = ko dzo + kc dc' */
+        const hcci_real kf = c[j] * df, ki = gg * di, kg = ig * dg, ko = tc * dout, kc = og * (1 - tc * tc);
+        const hcci_real *zi = zt[j] + 1, *zf = zt[H + j] + 1, *zg = zt[2 * H + j] + 1, *zo = zt[3 * H + j] + 1;
         const int rc = HCCI_L3_X0 + j, rh = HCCI_L3_X0 + H + j;
+        hcci_real dc[CO], dh[CO];
         x_next[rc] = cn;
         x_next[rh] = og * tc;
-        for (k = 0; k < CO; ++k) {
-            hcci_real dc = c[j] * df * Jz[H + j][k] + gg * di * Jz[j][k] + ig * dg * Jz[2 * H + j][k];
-            hcci_real dh;
-            if (k == CI + j)
-                dc += fg;
-            dh = tc * dout * Jz[3 * H + j][k] + og * (1 - tc * tc) * dc;
-            if (k < HCCI_NV) {
-                B[rc][k] = dc;
-                B[rh][k] = dh;
-            } else {
-                A[rc][k - HCCI_NV] = dc;
-                A[rh][k - HCCI_NV] = dh;
-            }
-            J_out[j * CO + k] = dh;
-
+        for (k = 0; k < CI; ++k) { /* the columns of J_in */
+            dc[k] = kf * zf[k] + ki * zi[k] + kg * zg[k];
+            dh[k] = ko * zo[k] + kc * dc[k];
+        }
+        for (k = 0; k < H; ++k) { /* this layer's c columns: dz = 0, dc = identity */
+            dc[CI + k] = k == j ? fg : 0;
+            dh[CI + k] = kc * dc[CI + k];
+        }
+        for (k = 0; k < H; ++k) { /* this layer's h columns: dz = Wr */
+            dc[CI + H + k] = kf * wr[H + j][k] + ki * wr[j][k] + kg * wr[2 * H + j][k];
+            dh[CI + H + k] = ko * wr[3 * H + j][k] + kc * dc[CI + H + k];
+        }
+        for (k = 0; k < HCCI_NV; ++k) {
+            B[rc][k] = dc[k];
+            B[rh][k] = dh[k];
+        }
+        for (k = HCCI_NV; k < CO; ++k) {
+            A[rc][k - HCCI_NV] = dc[k];
+            A[rh][k - HCCI_NV] = dh[k];
         }
         for (k = CO; k < HCCI_NV + HCCI_NX; ++k) {
             A[rc][k - HCCI_NV] = 0;
             A[rh][k - HCCI_NV] = 0;
         }
+        T_out[j * TO] = x_next[rh];
+        for (k = 0; k < CO; ++k)
+            T_out[j * TO + 1 + k] = dh[k];
+
     }
-    for (j = 0; j < H; ++j)
-        out[j] = (x_next + HCCI_L3_X0 + HCCI_L3_H)[j];
 }
 
 
 /* ---- Layer 4: dense 4 -> 32, relu ---- */
 #define HCCI_L4_IN 4
 #define HCCI_L4_OUT 32
-#define HCCI_L4_COLS 13 /* Jacobian columns carried */
+#define HCCI_L4_COLS 4 /* Jacobian columns carried */
 static const hcci_real hcci_l4_weight[HCCI_L4_OUT][HCCI_L4_IN] = {
     {
         0.32333222031593323, -0.28448766469955444, 0.5357741117477417, -0.2480284720659256
@@ -1014,35 +1060,29 @@ static void hcci_l4_forward(const hcci_real in[HCCI_L4_IN], hcci_real out[HCCI_L
     }
 }
 
-/* and J_out = diag(act'(W in + b)) W J_in, over the layer's columns */
+/* and T_out = (out, J_out) with J_out = diag(act'(W in + b)) W: this layer's inputs are the columns
+ * (h, the outputs of layer 3), so J_in is the identity and there is no product to form */
 static void hcci_l4_forward_jac(const hcci_real in[HCCI_L4_IN],
-                                   const hcci_real J_in[HCCI_L4_IN * HCCI_L4_COLS],
-                                   hcci_real out[HCCI_L4_OUT],
-                                   hcci_real J_out[HCCI_L4_OUT * HCCI_L4_COLS])
+                                   hcci_real T_out[HCCI_L4_OUT * (HCCI_L4_COLS + 1)])
 {
-    int i, j, c;
+    enum { T = HCCI_L4_COLS + 1 };
+    int i, j;
     for (i = 0; i < HCCI_L4_OUT; ++i) {
         hcci_real s = hcci_l4_bias[i], d;
-        hcci_real acc[HCCI_L4_COLS];
-        for (c = 0; c < HCCI_L4_COLS; ++c)
-            acc[c] = 0;
-        for (j = 0; j < HCCI_L4_IN; ++j) {
-            const hcci_real w = hcci_l4_weight[i][j];
-            s += w * in[j];
-            for (c = 0; c < HCCI_L4_COLS; ++c)
-                acc[c] += w * J_in[j * HCCI_L4_COLS + c];
-        }
-        out[i] = hcci_act_relu(s, &d);
-        for (c = 0; c < HCCI_L4_COLS; ++c)
-            J_out[i * HCCI_L4_COLS + c] = d * acc[c];
+        for (j = 0; j < HCCI_L4_IN; ++j)
+            s += hcci_l4_weight[i][j] * in[j];
+        T_out[i * T] = hcci_act_relu(s, &d);
+        for (j = 0; j < HCCI_L4_IN; ++j)
+            T_out[i * T + 1 + j] = d * hcci_l4_weight[i][j];
     }
 }
+
 
 
 /* ---- Layer 5: dense 32 -> 16, relu ---- */
 #define HCCI_L5_IN 32
 #define HCCI_L5_OUT 16
-#define HCCI_L5_COLS 13 /* Jacobian columns carried */
+#define HCCI_L5_COLS 4 /* Jacobian columns carried */
 static const hcci_real hcci_l5_weight[HCCI_L5_OUT][HCCI_L5_IN] = {
     {
         0.5060497522354126, 0.21279746294021606, 0.40156185626983643, 0.41781875491142273,
@@ -1225,27 +1265,38 @@ static void hcci_l5_forward(const hcci_real in[HCCI_L5_IN], hcci_real out[HCCI_L
     }
 }
 
-/* and J_out = diag(act'(W in + b)) W J_in, over the layer's columns */
-static void hcci_l5_forward_jac(const hcci_real in[HCCI_L5_IN],
-                                   const hcci_real J_in[HCCI_L5_IN * HCCI_L5_COLS],
-                                   hcci_real out[HCCI_L5_OUT],
-                                   hcci_real J_out[HCCI_L5_OUT * HCCI_L5_COLS])
+
+/* and with the Jacobian: row k of T_in is (in_k, d in_k / d columns), T_out likewise:
+ * T_out = (act(W in + b), diag(act'(W in + b)) W J_in). The value is column 0 of acc = (b, 0) + W T_in,
+ * so that each weight meets one run of COLS + 1 identical multiply-adds, which compilers vectorise, and
+ * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
+ * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
+ * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
+static void hcci_l5_forward_jac(const hcci_real T_in[HCCI_L5_IN * (HCCI_L5_COLS + 1)],
+                                   hcci_real T_out[HCCI_L5_OUT * (HCCI_L5_COLS + 1)])
 {
-    int i, j, c;
-    for (i = 0; i < HCCI_L5_OUT; ++i) {
-        hcci_real s = hcci_l5_bias[i], d;
-        hcci_real acc[HCCI_L5_COLS];
-        for (c = 0; c < HCCI_L5_COLS; ++c)
-            acc[c] = 0;
-        for (j = 0; j < HCCI_L5_IN; ++j) {
-            const hcci_real w = hcci_l5_weight[i][j];
-            s += w * in[j];
-            for (c = 0; c < HCCI_L5_COLS; ++c)
-                acc[c] += w * J_in[j * HCCI_L5_COLS + c];
+    enum { T = HCCI_L5_COLS + 1, RB = 2 };
+    int i, j, r, c;
+    for (i = 0; i < HCCI_L5_OUT; i += RB) {
+        hcci_real acc[RB][T];
+        for (r = 0; r < RB; ++r) {
+            for (c = 0; c < T; ++c)
+                acc[r][c] = 0;
+            acc[r][0] = hcci_l5_bias[i + r];
         }
-        out[i] = hcci_act_relu(s, &d);
-        for (c = 0; c < HCCI_L5_COLS; ++c)
-            J_out[i * HCCI_L5_COLS + c] = d * acc[c];
+        for (j = 0; j < HCCI_L5_IN; ++j)
+            for (r = 0; r < RB; ++r) {
+                const hcci_real w = hcci_l5_weight[i + r][j];
+                for (c = 0; c < T; ++c)
+                    acc[r][c] += w * T_in[j * T + c];
+            }
+        for (r = 0; r < RB; ++r) {
+            const hcci_real s = acc[r][0];
+            hcci_real d;
+            T_out[(i + r) * T] = hcci_act_relu(s, &d);
+            for (c = 1; c < T; ++c)
+                T_out[(i + r) * T + c] = d * acc[r][c];
+        }
     }
 }
 
@@ -1253,7 +1304,7 @@ static void hcci_l5_forward_jac(const hcci_real in[HCCI_L5_IN],
 /* ---- Layer 6: dense 16 -> 4, linear ---- */
 #define HCCI_L6_IN 16
 #define HCCI_L6_OUT 4
-#define HCCI_L6_COLS 13 /* Jacobian columns carried */
+#define HCCI_L6_COLS 4 /* Jacobian columns carried */
 static const hcci_real hcci_l6_weight[HCCI_L6_OUT][HCCI_L6_IN] = {
     {
         -0.77486801147460938, 0.00020194549870211631, -0.13889864087104797, -0.24478493630886078,
@@ -1297,27 +1348,38 @@ static void hcci_l6_forward(const hcci_real in[HCCI_L6_IN], hcci_real out[HCCI_L
     }
 }
 
-/* and J_out = diag(act'(W in + b)) W J_in, over the layer's columns */
-static void hcci_l6_forward_jac(const hcci_real in[HCCI_L6_IN],
-                                   const hcci_real J_in[HCCI_L6_IN * HCCI_L6_COLS],
-                                   hcci_real out[HCCI_L6_OUT],
-                                   hcci_real J_out[HCCI_L6_OUT * HCCI_L6_COLS])
+
+/* and with the Jacobian: row k of T_in is (in_k, d in_k / d columns), T_out likewise:
+ * T_out = (act(W in + b), diag(act'(W in + b)) W J_in). The value is column 0 of acc = (b, 0) + W T_in,
+ * so that each weight meets one run of COLS + 1 identical multiply-adds, which compilers vectorise, and
+ * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
+ * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
+ * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
+static void hcci_l6_forward_jac(const hcci_real T_in[HCCI_L6_IN * (HCCI_L6_COLS + 1)],
+                                   hcci_real T_out[HCCI_L6_OUT * (HCCI_L6_COLS + 1)])
 {
-    int i, j, c;
-    for (i = 0; i < HCCI_L6_OUT; ++i) {
-        hcci_real s = hcci_l6_bias[i], d;
-        hcci_real acc[HCCI_L6_COLS];
-        for (c = 0; c < HCCI_L6_COLS; ++c)
-            acc[c] = 0;
-        for (j = 0; j < HCCI_L6_IN; ++j) {
-            const hcci_real w = hcci_l6_weight[i][j];
-            s += w * in[j];
-            for (c = 0; c < HCCI_L6_COLS; ++c)
-                acc[c] += w * J_in[j * HCCI_L6_COLS + c];
+    enum { T = HCCI_L6_COLS + 1, RB = 2 };
+    int i, j, r, c;
+    for (i = 0; i < HCCI_L6_OUT; i += RB) {
+        hcci_real acc[RB][T];
+        for (r = 0; r < RB; ++r) {
+            for (c = 0; c < T; ++c)
+                acc[r][c] = 0;
+            acc[r][0] = hcci_l6_bias[i + r];
         }
-        out[i] = hcci_act_linear(s, &d);
-        for (c = 0; c < HCCI_L6_COLS; ++c)
-            J_out[i * HCCI_L6_COLS + c] = d * acc[c];
+        for (j = 0; j < HCCI_L6_IN; ++j)
+            for (r = 0; r < RB; ++r) {
+                const hcci_real w = hcci_l6_weight[i + r][j];
+                for (c = 0; c < T; ++c)
+                    acc[r][c] += w * T_in[j * T + c];
+            }
+        for (r = 0; r < RB; ++r) {
+            const hcci_real s = acc[r][0];
+            hcci_real d;
+            T_out[(i + r) * T] = hcci_act_linear(s, &d);
+            for (c = 1; c < T; ++c)
+                T_out[(i + r) * T + c] = d * acc[r][c];
+        }
     }
 }
 
@@ -1368,30 +1430,51 @@ void hcci_model_step_jac(const hcci_real x[HCCI_NX], const hcci_real v[HCCI_NV],
                              hcci_real A[HCCI_NX][HCCI_NX], hcci_real B[HCCI_NX][HCCI_NV],
                              hcci_real C[HCCI_NY][HCCI_NX], hcci_real D[HCCI_NY][HCCI_NV])
 {
-    hcci_real a[HCCI_MAX_WIDTH], b[HCCI_MAX_WIDTH];
-    hcci_real Ja[HCCI_MAX_JAC], Jb[HCCI_MAX_JAC];
+    /* Ta, Tb: a layer's activations with their Jacobian, row i = (a_i, d a_i / d columns); the v columns
+     * are those of the normalised inputs until B and D are scaled at the end */
+    hcci_real seed[HCCI_MAX_WIDTH]; /* the plain input of a layer that starts from the identity */
+    hcci_real Ta[HCCI_MAX_JAC], Tb[HCCI_MAX_JAC];
+    hcci_real Jh[HCCI_RESEED_W * (HCCI_RESEED_COLS + 1)]; /* rows (h_k, dh_k/d[v|x]) of layer 3 */
+    int k;
     int i, c;
-    /* input scaling: a = diag(1/scale) (v - offset), so J = diag(1/scale) over the NV columns */
-    for (i = 0; i < HCCI_NV; ++i) {
-        a[i] = (v[i] - hcci_input_offset[i]) * hcci_input_inv_scale[i];
-        for (c = 0; c < HCCI_NV; ++c)
-            Ja[i * HCCI_NV + c] = c == i ? hcci_input_inv_scale[i] : (hcci_real)0;
-    }
-    hcci_l0_forward_jac(a, Ja, b, Jb);
-    hcci_l1_forward_jac(b, Jb, a, Ja);
-    hcci_l2_forward_jac(a, Ja, b, Jb);
-    hcci_l3_forward_jac(b, Jb, x, x_next, a, Ja, A, B);
-    hcci_l4_forward_jac(a, Ja, b, Jb);
-    hcci_l5_forward_jac(b, Jb, a, Ja);
-    hcci_l6_forward_jac(a, Ja, b, Jb);
-    /* output scaling; columns [0, NV) are D, the rest C; columns the last layer does not carry are 0 */
+    for (i = 0; i < HCCI_NV; ++i)
+        seed[i] = (v[i] - hcci_input_offset[i]) * hcci_input_inv_scale[i];
+
+    hcci_l0_forward_jac(seed, Tb);
+    hcci_l1_forward_jac(Tb, Ta);
+    hcci_l2_forward_jac(Ta, Tb);
+    hcci_l3_forward_jac(Tb, x, x_next, Jh, A, B);
+    for (i = 0; i < HCCI_RESEED_W; ++i) /* re-seed: the values of h */
+        seed[i] = Jh[i * (HCCI_RESEED_COLS + 1)];
+    hcci_l4_forward_jac(seed, Ta);
+    hcci_l5_forward_jac(Ta, Tb);
+    hcci_l6_forward_jac(Tb, Ta);
+
+    /* output scaling and the chain rule: [D C] = diag(scale) (dy/dh) (dh/d[v|x]), dy/dh from Ta;
+     * columns dh/d[v|x] does not carry are 0 */
     for (i = 0; i < HCCI_NY; ++i) {
         const hcci_real s = hcci_output_scale[i];
-        y[i] = hcci_output_offset[i] + s * b[i];
+        const hcci_real *t = Ta + i * (HCCI_RESEED_W + 1);
+        y[i] = hcci_output_offset[i] + s * t[0];
         for (c = 0; c < HCCI_NV; ++c)
-            D[i][c] = s * Jb[i * 13 + c];
+            D[i][c] = 0;
         for (c = 0; c < HCCI_NX; ++c)
-            C[i][c] = HCCI_NV + c < 13 ? s * Jb[i * 13 + HCCI_NV + c] : (hcci_real)0;
+            C[i][c] = 0;
+        for (k = 0; k < HCCI_RESEED_W; ++k) {
+            const hcci_real w = s * t[1 + k];
+            const hcci_real *jh = Jh + k * (HCCI_RESEED_COLS + 1) + 1;
+            for (c = 0; c < HCCI_NV; ++c)
+                D[i][c] += w * jh[c];
+            for (c = HCCI_NV; c < HCCI_RESEED_COLS; ++c)
+                C[i][c - HCCI_NV] += w * jh[c];
+        }
+    }
+    /* from the normalised inputs' columns to v's: times diag(1/scale) */
+    for (c = 0; c < HCCI_NV; ++c) {
+        for (i = 0; i < HCCI_NX; ++i)
+            B[i][c] *= hcci_input_inv_scale[c];
+        for (i = 0; i < HCCI_NY; ++i)
+            D[i][c] *= hcci_input_inv_scale[c];
     }
 }
 

@@ -28,97 +28,84 @@
  * floored there turns the rest of the factor into overflow) */
 
 #define HCCI_QP_PIVOT_FLOOR ((hcci_real)1e-14)
+
+#define HCCI_QP_FABS(x) ((hcci_real)fabs((double)(x)))
 #define HCCI_QP_NCOL(i) (((i) + 1) * HCCI_NU)  /* the rows of stage i depend on du_0..du_i only */
 
 /* ---- 1. condensing ----
- * Gam_0 = 0, gam_0 = dz0;  Gam_{i+1} = A_i Gam_i + [0 .. B_i .. 0],  gam_{i+1} = A_i gam_i + b_i.
- * Stage cost in U (E_i U = du_i):  Hc += Gam'Q Gam + E'S Gam + Gam'S'E + E'R E,
- *                                  gc += Gam'(Q gam + q) + E'(S gam + r);  the terminal stage alike.
- * Rows: G_i = C_i Gam_i + D_i E_i,  gcon_i = C_i gam_i. Gam_i has n_i = i NU nonzero columns, the
- * others are kept 0: every inner loop runs along a whole row of HCCI_QP_NW entries, a fixed trip
- * count the compiler vectorises (measured: 40 % faster than loops over the n_i nonzero columns, although
- * it multiplies zeros). Hc is exact in its lower triangle and mirrored at the end. */
-static void hcci_qp_condense(hcci_qp *qp)
+ * Gam_0 = 0;  Gam_{i+1} = A_i Gam_i + [0 .. B_i .. 0]: the states' dependence on U. The matrices
+ * (condense_matrices, from A, B, C, D, Q, S, R) and the vectors (condense_vectors, from dz0, b, q, r)
+ * are separate, so that real-time iterations condense the matrices before the measurement and only
+ * the vectors after it (hcci_qp_prepare / hcci_qp_solve_prepared).
+ * Stage cost in U (E_i U = du_i):  Hc += Gam'Q Gam + E'S Gam + Gam'S'E + E'R E;  the terminal stage alike.
+ * Rows: G_i = C_i Gam_i + D_i E_i. Gam_i has n_i = i NU nonzero columns, the others are kept 0: every
+ * inner loop runs along a whole row of HCCI_QP_NW entries, a fixed trip count the compiler
+ * vectorises (measured: 40 % faster than loops over the n_i nonzero columns, although it multiplies
+ * zeros). Hc is exact in its lower triangle and mirrored at the end. */
+static void hcci_qp_condense_matrices(hcci_qp *qp)
 {
     int i, a, c, e, j;
-    for (a = 0; a < HCCI_QP_NW; ++a) {
-        qp->gc[a] = 0;
+    for (a = 0; a < HCCI_QP_NW; ++a)
         for (c = 0; c < HCCI_QP_NW; ++c)
             qp->Hc[a][c] = 0;
-    }
-    for (a = 0; a < HCCI_NZ; ++a) {
-        qp->gam[0][a] = qp->dz0[a];
+    for (a = 0; a < HCCI_NZ; ++a)
         for (c = 0; c < HCCI_QP_NW; ++c)
             qp->Gam[0][a][c] = 0;
-    }
     for (i = 0; i <= HCCI_N; ++i) {
         const int n = i * HCCI_NU;
-        hcci_real W[HCCI_NZ][HCCI_QP_NW], w[HCCI_NZ];
-        /* W = Q Gam, w = Q gam + q */
+        hcci_real W[HCCI_NZ][HCCI_QP_NW];
+        /* W = Q Gam */
         for (a = 0; a < HCCI_NZ; ++a) {
-            hcci_real s = qp->q[i][a];
             for (c = 0; c < HCCI_QP_NW; ++c)
                 W[a][c] = 0;
             for (e = 0; e < HCCI_NZ; ++e) {
                 const hcci_real qe = qp->Q[i][a][e];
-                s += qe * qp->gam[i][e];
                 for (c = 0; c < HCCI_QP_NW; ++c)
                     W[a][c] += qe * qp->Gam[i][e][c];
             }
-            w[a] = s;
         }
-        /* Hc += Gam'W, gc += Gam'w: one row of Gam at a time */
+        /* Hc += Gam'W: one row of Gam at a time */
         for (e = 0; e < HCCI_NZ; ++e)
             for (a = 0; a < n; ++a) {
                 const hcci_real g = qp->Gam[i][e][a];
-                qp->gc[a] += g * w[e];
                 for (c = 0; c < HCCI_QP_NW; ++c)
                     qp->Hc[a][c] += g * W[e][c];
             }
         if (i == HCCI_N)
             break;
-        /* the rows of du_i (U index n + a): S Gam left of the diagonal block, R, S gam + r */
+        /* the rows of du_i (U index n + a): S Gam left of the diagonal block, and R */
         for (a = 0; a < HCCI_NU; ++a) {
-            hcci_real s = qp->r[i][a];
             for (e = 0; e < HCCI_NZ; ++e) {
                 const hcci_real se = qp->S[i][a][e];
-                s += se * qp->gam[i][e];
                 for (c = 0; c < HCCI_QP_NW; ++c)
                     qp->Hc[n + a][c] += se * qp->Gam[i][e][c]; /* (0 from column n on) */
             }
-            qp->gc[n + a] += s;
             for (c = 0; c <= a; ++c)
                 qp->Hc[n + a][n + c] += qp->R[i][a][c];
         }
         /* constraint rows of stage i */
         for (j = 0; j < HCCI_NG; ++j) {
-            hcci_real s = 0;
             for (c = 0; c < HCCI_QP_NW; ++c)
                 qp->G[i][j][c] = 0;
             for (e = 0; e < HCCI_NZ; ++e) {
                 const hcci_real ce = qp->C[i][j][e];
-                s += ce * qp->gam[i][e];
                 for (c = 0; c < HCCI_QP_NW; ++c)
                     qp->G[i][j][c] += ce * qp->Gam[i][e][c];
             }
             for (c = 0; c < HCCI_NU; ++c)
                 qp->G[i][j][n + c] = qp->D[i][j][c];
-            qp->gcon[i][j] = s;
         }
-        /* next stage: Gam_{i+1} = A Gam_i + B E_i, gam_{i+1} = A gam_i + b */
+        /* next stage: Gam_{i+1} = A Gam_i + B E_i */
         for (a = 0; a < HCCI_NZ; ++a) {
-            hcci_real s = qp->b[i][a];
             for (c = 0; c < HCCI_QP_NW; ++c)
                 qp->Gam[i + 1][a][c] = 0;
             for (e = 0; e < HCCI_NZ; ++e) {
                 const hcci_real ae = qp->A[i][a][e];
-                s += ae * qp->gam[i][e];
                 for (c = 0; c < HCCI_QP_NW; ++c)
                     qp->Gam[i + 1][a][c] += ae * qp->Gam[i][e][c];
             }
             for (c = 0; c < HCCI_NU; ++c)
                 qp->Gam[i + 1][a][n + c] = qp->B[i][a][c];
-            qp->gam[i + 1][a] = s;
         }
     }
     for (a = 0; a < HCCI_QP_NW; ++a)
@@ -126,169 +113,325 @@ static void hcci_qp_condense(hcci_qp *qp)
             qp->Hc[a][c] = qp->Hc[c][a];
 }
 
-/* row value G_r x (+ gcon_r) */
-static hcci_real hcci_qp_row(const hcci_qp *qp, int i, int j, const hcci_real x[HCCI_QP_NW], int with_constant)
+/* The vectors: the free response gam_0 = dz0, gam_{i+1} = A_i gam_i + b_i, the rows' constants
+ * gcon_i = C_i gam_i, and the condensed gradient gc = sum_i Gam_i'(Q_i gam_i + q_i) + E_i'(S_i gam_i + r_i)
+ * by its adjoint recursion (no Gam needed):
+ *   lam_N = Q_N gam_N + q_N;  gc_k = S_k gam_k + r_k + B_k' lam_{k+1},  lam_k = Q_k gam_k + q_k + A_k' lam_{k+1}. */
+static void hcci_qp_condense_vectors(hcci_qp *qp)
 {
-    int c;
-    hcci_real s = with_constant ? qp->gcon[i][j] : (hcci_real)0;
-    for (c = 0; c < HCCI_QP_NCOL(i); ++c)
-        s += qp->G[i][j][c] * x[c];
-    return s;
+    int i, a, c, j;
+    hcci_real lam[HCCI_NZ], next[HCCI_NZ];
+    for (a = 0; a < HCCI_NZ; ++a)
+        qp->gam[0][a] = qp->dz0[a];
+    for (i = 0; i < HCCI_N; ++i) {
+        for (j = 0; j < HCCI_NG; ++j) {
+            hcci_real s = 0;
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->C[i][j][c] * qp->gam[i][c];
+            qp->gcon[i][j] = s;
+        }
+        for (a = 0; a < HCCI_NZ; ++a) {
+            hcci_real s = qp->b[i][a];
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->A[i][a][c] * qp->gam[i][c];
+            qp->gam[i + 1][a] = s;
+        }
+    }
+    for (a = 0; a < HCCI_NZ; ++a) {
+        hcci_real s = qp->q[HCCI_N][a];
+        for (c = 0; c < HCCI_NZ; ++c)
+            s += qp->Q[HCCI_N][a][c] * qp->gam[HCCI_N][c];
+        lam[a] = s;
+    }
+    for (i = HCCI_N - 1; i >= 0; --i) {
+        for (a = 0; a < HCCI_NU; ++a) {
+            hcci_real s = qp->r[i][a];
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->S[i][a][c] * qp->gam[i][c] + qp->B[i][c][a] * lam[c];
+            qp->gc[i * HCCI_NU + a] = s;
+        }
+        if (i == 0)
+            break;
+        for (a = 0; a < HCCI_NZ; ++a) {
+            hcci_real s = qp->q[i][a];
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->Q[i][a][c] * qp->gam[i][c] + qp->A[i][c][a] * lam[c];
+            next[a] = s;
+        }
+        for (a = 0; a < HCCI_NZ; ++a)
+            lam[a] = next[a];
+    }
 }
 
+/* ---- 2. the inequality sides ----
+ * Every existing side of every row is one inequality in a flat list, soft sides first:
+ *   side k of row r = (i, j):  c_k = sign_k (G_r U + gcon_r) - b_k  >= -s_k,   s_k >= 0 (soft only),
+ * sign +1 and b = lg for a lower side, sign -1 and b = -ug for an upper one. Its slack t_k = c_k + s_k
+ * >= 0 and multiplier lam_k >= 0, and for a soft side the slack s_k with multiplier lams_k >= 0. The
+ * list is built once per QP from has_lg/has_ug/soft, so the interior-point loops below are the same
+ * formulas for every side, without branches on the row structure. Hard sides keep s = lams = 0. */
+static void hcci_qp_sides(hcci_qp *qp)
+{
+    int i, j, side, k = 0, pass;
+    /* pass 0 lists the soft sides, pass 1 the hard ones */
+    for (pass = 0; pass < 2; ++pass) {
+        for (i = 0; i < HCCI_N; ++i)
+            for (j = 0; j < HCCI_NG; ++j)
+                for (side = 0; side < 2; ++side) {
+                    const int exists = side == 0 ? qp->has_lg[i][j] : qp->has_ug[i][j];
+                    const int soft = qp->soft[i][j] != 0;
+                    if (!exists || soft != (pass == 0))
+                        continue;
+                    qp->side_row[k] = i * HCCI_NG + j;
+                    qp->side_sign[k] = side == 0 ? (hcci_real)1 : (hcci_real)-1;
+                    qp->side_b[k] = side == 0 ? qp->lg[i][j] : -qp->ug[i][j];
+                    qp->side_Z[k] = soft ? (side == 0 ? qp->Zl[i][j] : qp->Zu[i][j]) : (hcci_real)0;
+                    qp->side_z[k] = soft ? (side == 0 ? qp->zl[i][j] : qp->zu[i][j]) : (hcci_real)0;
+                    ++k;
+                }
+        if (pass == 0)
+            qp->n_soft = k;
+    }
+    qp->n_sides = k;
+}
+
+/* gx = G x + (gcon if with_constant) for every row. G is zero right of each stage's columns
+ * (condense() fills whole rows), so the inner loop has one fixed trip count the compiler vectorises. */
+static void hcci_qp_rows_times(hcci_qp *qp, const hcci_real x[HCCI_QP_NW], int with_constant)
+{
+    int i, j, c;
+    for (i = 0; i < HCCI_N; ++i)
+        for (j = 0; j < HCCI_NG; ++j) {
+            hcci_real s = with_constant ? qp->gcon[i][j] : (hcci_real)0;
+            for (c = 0; c < HCCI_QP_NW; ++c)
+                s += qp->G[i][j][c] * x[c];
+            qp->gx[i * HCCI_NG + j] = s;
+        }
+}
+
+/* out += G' w for a per-row vector w, one row of G at a time (an axpy along the row) */
+static void hcci_qp_rows_transpose_add(const hcci_qp *qp, const hcci_real w[HCCI_N * HCCI_NG], hcci_real out[HCCI_QP_NW])
+{
+    int i, j, c;
+    for (i = 0; i < HCCI_N; ++i)
+        for (j = 0; j < HCCI_NG; ++j) {
+            const hcci_real wr = w[i * HCCI_NG + j];
+            for (c = 0; c < HCCI_QP_NW; ++c)
+                out[c] += qp->G[i][j][c] * wr;
+        }
+}
+
+/* max(m, |x|) without a branch: the signs of residuals are random, and a mispredicted branch per
+ * entry cost more than the rest of residuals() (measured) */
 static hcci_real hcci_qp_max_abs(hcci_real m, hcci_real x)
 {
-    x = x < 0 ? -x : x;
-    return x > m ? x : m; /* NaN propagates through the comparisons below */
+    x = HCCI_QP_FABS(x);
+    return x > m ? x : m;
 }
 
 /* ---- residuals of the KKT conditions at the current iterate ----
- * rU = Hc U + gc - G'(lam_lg - lam_ug); rows as in qp.c. Returns mu. */
+ *   rU = Hc U + gc - sum_k sign_k lam_k G_r(k)'          (stationarity in U)
+ *   rp_k = c_k + s_k - t_k                                (primal)
+ *   rs_k = Z_k s_k + z_k - lam_k - lams_k                 (stationarity in a soft slack)
+ * Returns mu = (sum t lam + sum s lams) / m over the m complementarity pairs. */
 static hcci_real hcci_qp_residuals(hcci_qp *qp, int *n_ineq)
 {
-    int i, j, a, c, m = 0;
+    int k, a, c;
+    const int ns = qp->n_sides, nsoft = qp->n_soft;
     hcci_real comp = 0, rd = 0, rp = 0;
+    for (a = 0; a < HCCI_N * HCCI_NG; ++a)
+        qp->roww[a] = 0;
+    for (k = 0; k < ns; ++k)
+        qp->roww[qp->side_row[k]] -= qp->side_sign[k] * qp->lam[k];
     for (a = 0; a < HCCI_QP_NW; ++a) {
         hcci_real s = qp->gc[a];
         for (c = 0; c < HCCI_QP_NW; ++c)
             s += qp->Hc[a][c] * qp->U[c];
         qp->rU[a] = s;
     }
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            const hcci_real l = qp->lam_lg[i][j] - qp->lam_ug[i][j];
-            const hcci_real v = hcci_qp_row(qp, i, j, qp->U, 1);
-            for (c = 0; c < HCCI_QP_NCOL(i); ++c)
-                qp->rU[c] -= qp->G[i][j][c] * l;
-            qp->rp_lg[i][j] = qp->rp_ug[i][j] = qp->rs_l[i][j] = qp->rs_u[i][j] = 0;
-            if (qp->has_lg[i][j]) {
-                qp->rp_lg[i][j] = v - qp->lg[i][j] + qp->sl[i][j] - qp->t_lg[i][j];
-                rp = hcci_qp_max_abs(rp, qp->rp_lg[i][j]);
-                comp += qp->t_lg[i][j] * qp->lam_lg[i][j];
-                ++m;
-                if (qp->soft[i][j]) {
-                    qp->rs_l[i][j] = qp->Zl[i][j] * qp->sl[i][j] + qp->zl[i][j] - qp->lam_lg[i][j] - qp->lam_sl[i][j];
-                    rd = hcci_qp_max_abs(rd, qp->rs_l[i][j]);
-                    comp += qp->sl[i][j] * qp->lam_sl[i][j];
-                    ++m;
-                }
-            }
-            if (qp->has_ug[i][j]) {
-                qp->rp_ug[i][j] = qp->ug[i][j] - v + qp->su[i][j] - qp->t_ug[i][j];
-                rp = hcci_qp_max_abs(rp, qp->rp_ug[i][j]);
-                comp += qp->t_ug[i][j] * qp->lam_ug[i][j];
-                ++m;
-                if (qp->soft[i][j]) {
-                    qp->rs_u[i][j] = qp->Zu[i][j] * qp->su[i][j] + qp->zu[i][j] - qp->lam_ug[i][j] - qp->lam_su[i][j];
-                    rd = hcci_qp_max_abs(rd, qp->rs_u[i][j]);
-                    comp += qp->su[i][j] * qp->lam_su[i][j];
-                    ++m;
-                }
-            }
-        }
+    hcci_qp_rows_transpose_add(qp, qp->roww, qp->rU);
+    hcci_qp_rows_times(qp, qp->U, 1);
+    for (k = 0; k < ns; ++k) {
+        const hcci_real ck = qp->side_sign[k] * qp->gx[qp->side_row[k]] - qp->side_b[k];
+        qp->rp[k] = ck + qp->s[k] - qp->t[k];
+        rp = hcci_qp_max_abs(rp, qp->rp[k]);
+        comp += qp->t[k] * qp->lam[k];
+    }
+    for (k = 0; k < nsoft; ++k) {
+        qp->rs[k] = qp->side_Z[k] * qp->s[k] + qp->side_z[k] - qp->lam[k] - qp->lams[k];
+        rd = hcci_qp_max_abs(rd, qp->rs[k]);
+        comp += qp->s[k] * qp->lams[k];
+    }
     for (a = 0; a < HCCI_QP_NW; ++a)
         rd = hcci_qp_max_abs(rd, qp->rU[a]);
     qp->res_dual = rd;
     qp->res_primal = rp;
     qp->res_dynamics = 0; /* the states are eliminated: the dynamics hold exactly (see finish) */
-    *n_ineq = m;
-    qp->mu = m > 0 ? comp / m : 0;
+    *n_ineq = ns + nsoft;
+    qp->mu = *n_ineq > 0 ? comp / *n_ineq : 0;
     return qp->mu;
 }
 
-/* ---- 2. elimination of the inequality variables (the formulas of qp.c) ----
- * Lower side of row j (upper: the same with a -> -a, lg -> ug, sl -> su), d = lam/t:
- *   dt = a'dU + ds + rp,  dlam = -(rc + lam dt) / t,  ds = -(d a'dU + e) / den,
- *   den = Z + d + lam_s/s,  e = rs + rc/t + d rp + rc_s/s.
- * The row adds d_eff a a' (d_eff = d (Z + lam_s/s) / den; d for hard rows) to the Hessian and a h
- * (h = rc/t + d rp - d e/den; rc/t + d rp for hard rows) to the gradient. t, s and lam are the same
- * for predictor and corrector: their reciprocals are taken once per iteration (weights()), so the
- * rest multiplies. */
+/* ---- 3. elimination of the inequality variables (the formulas of qp.c, per side) ----
+ * With a = sign G_r (the side's row), dd = lam / t:
+ *   dt = a'dU + ds + rp,  dlam = -(rc + lam dt) / t,  ds = -(dd a'dU + e) / den (soft; 0 for hard),
+ *   den = Z + dd + lams/s,  e = rs + rc/t + dd rp + rcs/s.
+ * The side adds d_eff a a' (d_eff = dd (Z + lams/s) / den; dd for hard sides) to the Hessian and a h
+ * (h = rc/t + dd rp - dd e / den; rc/t + dd rp for hard sides) to the gradient. t, s and lam are the
+ * same for predictor and corrector: their reciprocals are taken once per iteration (weights()), so the
+ * rest multiplies. The row weights (sum of d_eff over a row's sides) go to rowd. */
 static void hcci_qp_weights(hcci_qp *qp)
 {
-    int i, j;
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            qp->d_lg[i][j] = qp->d_ug[i][j] = 0;
-            if (qp->has_lg[i][j]) {
-                const hcci_real it = 1 / qp->t_lg[i][j], d = qp->lam_lg[i][j] * it;
-                qp->it_lg[i][j] = it;
-                qp->d_lg[i][j] = d;
-                if (qp->soft[i][j]) {
-                    const hcci_real is = 1 / qp->sl[i][j], ds = qp->lam_sl[i][j] * is;
-                    const hcci_real iden = 1 / (qp->Zl[i][j] + d + ds);
-                    qp->is_l[i][j] = is;
-                    qp->iden_l[i][j] = iden;
-                    qp->d_lg[i][j] = d * (qp->Zl[i][j] + ds) * iden;
-                }
-            }
-            if (qp->has_ug[i][j]) {
-                const hcci_real it = 1 / qp->t_ug[i][j], d = qp->lam_ug[i][j] * it;
-                qp->it_ug[i][j] = it;
-                qp->d_ug[i][j] = d;
-                if (qp->soft[i][j]) {
-                    const hcci_real is = 1 / qp->su[i][j], ds = qp->lam_su[i][j] * is;
-                    const hcci_real iden = 1 / (qp->Zu[i][j] + d + ds);
-                    qp->is_u[i][j] = is;
-                    qp->iden_u[i][j] = iden;
-                    qp->d_ug[i][j] = d * (qp->Zu[i][j] + ds) * iden;
-                }
-            }
-        }
+    int k, a;
+    const int ns = qp->n_sides, nsoft = qp->n_soft;
+    for (k = 0; k < ns; ++k) {
+        qp->it[k] = 1 / qp->t[k];
+        qp->ilam[k] = 1 / qp->lam[k];
+        qp->dd[k] = qp->lam[k] * qp->it[k];
+        qp->deff[k] = qp->dd[k];
+    }
+    for (k = 0; k < nsoft; ++k) {
+        const hcci_real is = 1 / qp->s[k], dsl = qp->lams[k] * is;
+        const hcci_real iden = 1 / (qp->side_Z[k] + qp->dd[k] + dsl);
+        qp->is[k] = is;
+        qp->ilams[k] = 1 / qp->lams[k];
+        qp->iden[k] = iden;
+        qp->deff[k] = qp->dd[k] * (qp->side_Z[k] + dsl) * iden;
+    }
+    for (a = 0; a < HCCI_N * HCCI_NG; ++a)
+        qp->rowd[a] = 0;
+    for (k = 0; k < ns; ++k)
+        qp->rowd[qp->side_row[k]] += qp->deff[k];
 }
 
-/* right-hand side of the Newton system: rhs = rU + G'(h_lg - h_ug) */
+/* right-hand side of the Newton system: rhs = rU + sum_k sign_k h_k G_r(k)' */
 static void hcci_qp_eliminate(hcci_qp *qp)
 {
-    int i, j, c;
-    for (c = 0; c < HCCI_QP_NW; ++c)
-        qp->rhs[c] = qp->rU[c];
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            hcci_real hsum;
-            qp->h_lg[i][j] = qp->h_ug[i][j] = 0;
-            if (qp->has_lg[i][j]) {
-                const hcci_real it = qp->it_lg[i][j], d = qp->lam_lg[i][j] * it;
-                hcci_real h = qp->rc_lg[i][j] * it + d * qp->rp_lg[i][j];
-                if (qp->soft[i][j]) {
-                    const hcci_real e = qp->rs_l[i][j] + h + qp->rc_sl[i][j] * qp->is_l[i][j];
-                    qp->e_l[i][j] = e;
-                    h -= d * e * qp->iden_l[i][j];
-                }
-                qp->h_lg[i][j] = h;
-            }
-            if (qp->has_ug[i][j]) {
-                const hcci_real it = qp->it_ug[i][j], d = qp->lam_ug[i][j] * it;
-                hcci_real h = qp->rc_ug[i][j] * it + d * qp->rp_ug[i][j];
-                if (qp->soft[i][j]) {
-                    const hcci_real e = qp->rs_u[i][j] + h + qp->rc_su[i][j] * qp->is_u[i][j];
-                    qp->e_u[i][j] = e;
-                    h -= d * e * qp->iden_u[i][j];
-                }
-                qp->h_ug[i][j] = h;
-            }
-            hsum = qp->h_lg[i][j] - qp->h_ug[i][j];
-            for (c = 0; c < HCCI_QP_NCOL(i); ++c)
-                qp->rhs[c] += qp->G[i][j][c] * hsum;
-        }
+    int k, a;
+    const int ns = qp->n_sides, nsoft = qp->n_soft;
+    hcci_real hrow[HCCI_N * HCCI_NG];
+    for (k = 0; k < ns; ++k)
+        qp->h[k] = qp->rc[k] * qp->it[k] + qp->dd[k] * qp->rp[k];
+    for (k = 0; k < nsoft; ++k) {
+        const hcci_real e = qp->rs[k] + qp->h[k] + qp->rcs[k] * qp->is[k];
+        qp->e[k] = e;
+        qp->h[k] -= qp->dd[k] * e * qp->iden[k];
+    }
+    for (a = 0; a < HCCI_N * HCCI_NG; ++a)
+        hrow[a] = 0;
+    for (k = 0; k < ns; ++k)
+        hrow[qp->side_row[k]] += qp->side_sign[k] * qp->h[k];
+    for (a = 0; a < HCCI_QP_NW; ++a)
+        qp->rhs[a] = qp->rU[a];
+    hcci_qp_rows_transpose_add(qp, hrow, qp->rhs);
 }
 
-/* Factorises the Newton matrix Hc + G' diag(d_lg + d_ug) G (once per iteration).
+/* Recover the inequality variables from dU and return the largest step in (0, 1] that keeps t, lam,
+ * s, lams positive: alpha = min(1, tau x / -dx over dx < 0) = 1 / max(1, max -dx / (tau x)). With the
+ * reciprocals of x from weights() this is a multiply and a max per variable, without branches (the
+ * signs of dx are random; a branch per variable was the most expensive part of the iteration). */
+static hcci_real hcci_qp_recover(hcci_qp *qp)
+{
+    int k;
+    const int ns = qp->n_sides, nsoft = qp->n_soft;
+    const hcci_real itau = 1 / HCCI_QP_TAU;
+    hcci_real inv_alpha = 0, r;
+    hcci_qp_rows_times(qp, qp->dU, 0);
+    for (k = 0; k < ns; ++k)
+        qp->ad[k] = qp->side_sign[k] * qp->gx[qp->side_row[k]];
+    for (k = 0; k < nsoft; ++k) {
+        qp->ds[k] = -(qp->dd[k] * qp->ad[k] + qp->e[k]) * qp->iden[k];
+        qp->dlams[k] = -(qp->rcs[k] + qp->lams[k] * qp->ds[k]) * qp->is[k];
+        r = -qp->ds[k] * qp->is[k];
+        inv_alpha = r > inv_alpha ? r : inv_alpha;
+        r = -qp->dlams[k] * qp->ilams[k];
+        inv_alpha = r > inv_alpha ? r : inv_alpha;
+    }
+    for (k = 0; k < ns; ++k) {
+        qp->dt[k] = qp->ad[k] + qp->ds[k] + qp->rp[k];
+        qp->dlam[k] = -(qp->rc[k] + qp->lam[k] * qp->dt[k]) * qp->it[k];
+        r = -qp->dt[k] * qp->it[k];
+        inv_alpha = r > inv_alpha ? r : inv_alpha;
+        r = -qp->dlam[k] * qp->ilam[k];
+        inv_alpha = r > inv_alpha ? r : inv_alpha;
+    }
+    return 1 / (inv_alpha * itau > 1 ? inv_alpha * itau : 1);
+}
+
+/* complementarity targets: rc = t lam + (second-order term) - sigma mu, rcs likewise for s lams */
+static void hcci_qp_set_rc(hcci_qp *qp, hcci_real sigma_mu, int corrector)
+{
+    int k;
+    const int ns = qp->n_sides, nsoft = qp->n_soft;
+    for (k = 0; k < ns; ++k)
+        qp->rc[k] = qp->t[k] * qp->lam[k] - sigma_mu + (corrector ? qp->dt[k] * qp->dlam[k] : (hcci_real)0);
+    for (k = 0; k < nsoft; ++k)
+        qp->rcs[k] = qp->s[k] * qp->lams[k] - sigma_mu + (corrector ? qp->ds[k] * qp->dlams[k] : (hcci_real)0);
+}
+
+/* complementarity after a step alpha along the current direction */
+static hcci_real hcci_qp_mu_after(const hcci_qp *qp, hcci_real alpha, int m)
+{
+    int k;
+    hcci_real sum = 0;
+    for (k = 0; k < qp->n_sides; ++k)
+        sum += (qp->t[k] + alpha * qp->dt[k]) * (qp->lam[k] + alpha * qp->dlam[k]);
+    for (k = 0; k < qp->n_soft; ++k)
+        sum += (qp->s[k] + alpha * qp->ds[k]) * (qp->lams[k] + alpha * qp->dlams[k]);
+    return m > 0 ? sum / m : 0;
+}
+
+static void hcci_qp_take_step(hcci_qp *qp, hcci_real alpha)
+{
+    int a, k;
+    for (a = 0; a < HCCI_QP_NW; ++a)
+        qp->U[a] += alpha * qp->dU[a];
+    for (k = 0; k < qp->n_sides; ++k) {
+        qp->t[k] += alpha * qp->dt[k];
+        qp->lam[k] += alpha * qp->dlam[k];
+    }
+    for (k = 0; k < qp->n_soft; ++k) {
+        qp->s[k] += alpha * qp->ds[k];
+        qp->lams[k] += alpha * qp->dlams[k];
+    }
+}
+
+/* Start: U = 0 (the states then follow the free response gam_i), slacks t at max(1, margin) (the
+ * margin of a soft side counts its slack s = 1), multipliers 1. */
+static void hcci_qp_start(hcci_qp *qp)
+{
+    int a, k;
+    for (a = 0; a < HCCI_QP_NW; ++a)
+        qp->U[a] = qp->dU[a] = 0;
+    for (k = 0; k < HCCI_QP_NS; ++k)
+        qp->s[k] = qp->lams[k] = qp->ds[k] = qp->dlams[k] = qp->dt[k] = qp->dlam[k] = 0;
+    for (k = 0; k < qp->n_sides; ++k) {
+        const int r = qp->side_row[k];
+        const hcci_real margin = qp->side_sign[k] * qp->gcon[r / HCCI_NG][r % HCCI_NG] - qp->side_b[k] + (k < qp->n_soft ? 1 : 0);
+        qp->t[k] = margin > 1 ? margin : 1;
+        qp->lam[k] = 1;
+        if (k < qp->n_soft)
+            qp->s[k] = qp->lams[k] = 1;
+    }
+}
+
+/* Factorises the Newton matrix Hc + G' diag(rowd) G (once per iteration).
  * Near the solution the weights of active rows reach 1e12 and more. Added to Hc explicitly, their
  * rounding error (1e-16 of d G_r'G_r) swamps Hc itself and the factorisation breaks down; so only rows
  * with d <= HCCI_QP_DSPLIT are added explicitly, and each heavier row enters as a rank-one update of
- * the Cholesky factor by Givens rotations (L L' + x x', x = sqrt(d) G_r'), which is backward stable in
- * x: the square-root form of the Riccati path (qp.c), here for the few active rows. */
+ * the Cholesky factor by orthogonal transformations (L L' + x x', x = sqrt(d) G_r'), which is backward
+ * stable in x: the square-root form of the Riccati path (qp.c), here for the few active rows. */
 #define HCCI_QP_DSPLIT ((hcci_real)100)
 static int hcci_qp_factor(hcci_qp *qp)
 {
-    int i, j, a, c, e;
+    int i, j, a, c, e, k, h, nh = 0;
+    hcci_real X[HCCI_N * HCCI_NG][HCCI_QP_NW]; /* the heavy rows */
     for (a = 0; a < HCCI_QP_NW; ++a)
         for (c = 0; c <= a; ++c)
             qp->Lc[a][c] = qp->Hc[a][c];
     for (i = 0; i < HCCI_N; ++i)
         for (j = 0; j < HCCI_NG; ++j) {
-            const hcci_real d = qp->d_lg[i][j] + qp->d_ug[i][j];
+            const hcci_real d = qp->rowd[i * HCCI_NG + j];
             if (d != 0 && d <= HCCI_QP_DSPLIT)
                 for (a = 0; a < HCCI_QP_NCOL(i); ++a) {
                     const hcci_real ga = d * qp->G[i][j][a];
@@ -316,36 +459,44 @@ static int hcci_qp_factor(hcci_qp *qp)
             qp->Lc[a][c] = s * ip;
         }
     }
-    /* the heavy rows: L L' + x x' by one Givens rotation per column (c = L_kk / r, s = x_k / r) */
+    /* the heavy rows: L L' + X'X, X = the rows sqrt(d) G_r, by a QR factorisation of [L'; X] with one
+     * Householder reflection per column: one square root and one division per column for all heavy
+     * rows together (a Givens rotation per row and column needs one of each per rotation, a chain of
+     * latencies that dominated the iteration). Column k: v = [L_kk + n; X(:,k)], n = |[L_kk; X(:,k)]|,
+     * maps [L_kk; X(:,k)] to [-n; 0]; the row of L' is then negated to keep the diagonal positive. */
     for (i = 0; i < HCCI_N; ++i)
         for (j = 0; j < HCCI_NG; ++j) {
-            const hcci_real d = qp->d_lg[i][j] + qp->d_ug[i][j];
-            hcci_real x[HCCI_QP_NW], sd;
-            int k;
+            const hcci_real d = qp->rowd[i * HCCI_NG + j];
+            hcci_real sd;
             if (!(d > HCCI_QP_DSPLIT))
                 continue;
             if (!(d - d == 0))
                 return 0;
             sd = (hcci_real)sqrt((double)d);
             for (a = 0; a < HCCI_QP_NW; ++a)
-                x[a] = a < HCCI_QP_NCOL(i) ? sd * qp->G[i][j][a] : (hcci_real)0;
-            for (k = 0; k < HCCI_QP_NW; ++k) {
-                const hcci_real lk = qp->Lc[k][k], xk = x[k];
-                hcci_real r, ir, cr, sr;
-                if (xk == 0)
-                    continue; /* nothing to rotate in: column k and x stay */
-                r = (hcci_real)sqrt((double)(lk * lk + xk * xk));
-                ir = 1 / r;
-                cr = lk * ir;
-                sr = xk * ir;
-                qp->Lc[k][k] = r;
-                for (a = k + 1; a < HCCI_QP_NW; ++a) {
-                    const hcci_real l = qp->Lc[a][k];
-                    qp->Lc[a][k] = cr * l + sr * x[a];
-                    x[a] = cr * x[a] - sr * l;
-                }
-            }
+                X[nh][a] = sd * qp->G[i][j][a];
+            ++nh;
         }
+    for (k = 0; k < HCCI_QP_NW && nh > 0; ++k) {
+        hcci_real sigma = 0, lk = qp->Lc[k][k], n, v0, tau;
+        for (h = 0; h < nh; ++h)
+            sigma += X[h][k] * X[h][k];
+        if (sigma == 0)
+            continue; /* nothing below the diagonal in this column */
+        n = (hcci_real)sqrt((double)(lk * lk + sigma));
+        v0 = lk + n;
+        tau = 2 / (v0 * v0 + sigma);
+        for (a = k + 1; a < HCCI_QP_NW; ++a) {
+            hcci_real w = v0 * qp->Lc[a][k], f;
+            for (h = 0; h < nh; ++h)
+                w += X[h][a] * X[h][k];
+            f = tau * w;
+            qp->Lc[a][k] = f * v0 - qp->Lc[a][k]; /* reflected and negated */
+            for (h = 0; h < nh; ++h)
+                X[h][a] -= f * X[h][k];
+        }
+        qp->Lc[k][k] = n;
+    }
     /* the reciprocal diagonal, for the two solves of the iteration */
     for (a = 0; a < HCCI_QP_NW; ++a)
         qp->iLd[a] = 1 / qp->Lc[a][a];
@@ -370,144 +521,7 @@ static void hcci_qp_newton_solve(hcci_qp *qp)
     }
 }
 
-/* Recover the inequality variables from dU and return the largest step in (0, 1] that keeps t, lam,
- * s, lam_s positive (a division only where a variable limits the step further). */
-static hcci_real hcci_qp_recover(hcci_qp *qp)
-{
-    int i, j;
-    hcci_real alpha = 1;
-#define HCCI_QP_LIMIT(x, dx)                                   \
-    do {                                                           \
-        if ((dx) < 0 && HCCI_QP_TAU * (x) < alpha * -(dx))      \
-            alpha = HCCI_QP_TAU * (x) / -(dx);                 \
-    } while (0)
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            const hcci_real ad = hcci_qp_row(qp, i, j, qp->dU, 0);
-            if (qp->has_lg[i][j]) {
-                const hcci_real it = qp->it_lg[i][j], d = qp->lam_lg[i][j] * it;
-                qp->dsl[i][j] = 0;
-                if (qp->soft[i][j]) {
-                    qp->dsl[i][j] = -(d * ad + qp->e_l[i][j]) * qp->iden_l[i][j];
-                    qp->dlam_sl[i][j] = -(qp->rc_sl[i][j] + qp->lam_sl[i][j] * qp->dsl[i][j]) * qp->is_l[i][j];
-                    HCCI_QP_LIMIT(qp->sl[i][j], qp->dsl[i][j]);
-                    HCCI_QP_LIMIT(qp->lam_sl[i][j], qp->dlam_sl[i][j]);
-                }
-                qp->dt_lg[i][j] = ad + qp->dsl[i][j] + qp->rp_lg[i][j];
-                qp->dlam_lg[i][j] = -(qp->rc_lg[i][j] + qp->lam_lg[i][j] * qp->dt_lg[i][j]) * it;
-                HCCI_QP_LIMIT(qp->t_lg[i][j], qp->dt_lg[i][j]);
-                HCCI_QP_LIMIT(qp->lam_lg[i][j], qp->dlam_lg[i][j]);
-            }
-            if (qp->has_ug[i][j]) {
-                const hcci_real it = qp->it_ug[i][j], d = qp->lam_ug[i][j] * it;
-                qp->dsu[i][j] = 0;
-                if (qp->soft[i][j]) {
-                    qp->dsu[i][j] = -(d * (-ad) + qp->e_u[i][j]) * qp->iden_u[i][j];
-                    qp->dlam_su[i][j] = -(qp->rc_su[i][j] + qp->lam_su[i][j] * qp->dsu[i][j]) * qp->is_u[i][j];
-                    HCCI_QP_LIMIT(qp->su[i][j], qp->dsu[i][j]);
-                    HCCI_QP_LIMIT(qp->lam_su[i][j], qp->dlam_su[i][j]);
-                }
-                qp->dt_ug[i][j] = -ad + qp->dsu[i][j] + qp->rp_ug[i][j];
-                qp->dlam_ug[i][j] = -(qp->rc_ug[i][j] + qp->lam_ug[i][j] * qp->dt_ug[i][j]) * it;
-                HCCI_QP_LIMIT(qp->t_ug[i][j], qp->dt_ug[i][j]);
-                HCCI_QP_LIMIT(qp->lam_ug[i][j], qp->dlam_ug[i][j]);
-            }
-        }
-#undef HCCI_QP_LIMIT
-    return alpha;
-}
-
-/* complementarity targets: rc = t lam + (second-order term) - sigma mu */
-static void hcci_qp_set_rc(hcci_qp *qp, hcci_real sigma_mu, int corrector)
-{
-    int i, j;
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            qp->rc_lg[i][j] = qp->t_lg[i][j] * qp->lam_lg[i][j] - sigma_mu;
-            qp->rc_ug[i][j] = qp->t_ug[i][j] * qp->lam_ug[i][j] - sigma_mu;
-            qp->rc_sl[i][j] = qp->sl[i][j] * qp->lam_sl[i][j] - sigma_mu;
-            qp->rc_su[i][j] = qp->su[i][j] * qp->lam_su[i][j] - sigma_mu;
-            if (corrector) {
-                qp->rc_lg[i][j] += qp->dt_lg[i][j] * qp->dlam_lg[i][j];
-                qp->rc_ug[i][j] += qp->dt_ug[i][j] * qp->dlam_ug[i][j];
-                qp->rc_sl[i][j] += qp->dsl[i][j] * qp->dlam_sl[i][j];
-                qp->rc_su[i][j] += qp->dsu[i][j] * qp->dlam_su[i][j];
-            }
-        }
-}
-
-/* complementarity after a step alpha along the current direction */
-static hcci_real hcci_qp_mu_after(hcci_qp *qp, hcci_real alpha, int m)
-{
-    int i, j;
-    hcci_real s = 0;
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            if (qp->has_lg[i][j]) {
-                s += (qp->t_lg[i][j] + alpha * qp->dt_lg[i][j]) * (qp->lam_lg[i][j] + alpha * qp->dlam_lg[i][j]);
-                if (qp->soft[i][j])
-                    s += (qp->sl[i][j] + alpha * qp->dsl[i][j]) * (qp->lam_sl[i][j] + alpha * qp->dlam_sl[i][j]);
-            }
-            if (qp->has_ug[i][j]) {
-                s += (qp->t_ug[i][j] + alpha * qp->dt_ug[i][j]) * (qp->lam_ug[i][j] + alpha * qp->dlam_ug[i][j]);
-                if (qp->soft[i][j])
-                    s += (qp->su[i][j] + alpha * qp->dsu[i][j]) * (qp->lam_su[i][j] + alpha * qp->dlam_su[i][j]);
-            }
-        }
-    return m > 0 ? s / m : 0;
-}
-
-static void hcci_qp_take_step(hcci_qp *qp, hcci_real alpha)
-{
-    int i, j, a;
-    for (a = 0; a < HCCI_QP_NW; ++a)
-        qp->U[a] += alpha * qp->dU[a];
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            qp->t_lg[i][j] += alpha * qp->dt_lg[i][j];
-            qp->lam_lg[i][j] += alpha * qp->dlam_lg[i][j];
-            qp->t_ug[i][j] += alpha * qp->dt_ug[i][j];
-            qp->lam_ug[i][j] += alpha * qp->dlam_ug[i][j];
-            qp->sl[i][j] += alpha * qp->dsl[i][j];
-            qp->lam_sl[i][j] += alpha * qp->dlam_sl[i][j];
-            qp->su[i][j] += alpha * qp->dsu[i][j];
-            qp->lam_su[i][j] += alpha * qp->dlam_su[i][j];
-        }
-}
-
-/* Start: U = 0 (the states then follow the free response gam_i), slacks at max(1, margin), multipliers
- * 1; sides that do not exist keep t = lam = 0 and are skipped everywhere. */
-static void hcci_qp_start(hcci_qp *qp)
-{
-    int i, j, a;
-    for (a = 0; a < HCCI_QP_NW; ++a)
-        qp->U[a] = qp->dU[a] = 0;
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            const hcci_real v = qp->gcon[i][j];
-            const int soft = qp->soft[i][j];
-            qp->t_lg[i][j] = qp->lam_lg[i][j] = qp->t_ug[i][j] = qp->lam_ug[i][j] = 0;
-            qp->sl[i][j] = qp->su[i][j] = qp->lam_sl[i][j] = qp->lam_su[i][j] = 0;
-            qp->dt_lg[i][j] = qp->dlam_lg[i][j] = qp->dt_ug[i][j] = qp->dlam_ug[i][j] = 0;
-            qp->dsl[i][j] = qp->dsu[i][j] = qp->dlam_sl[i][j] = qp->dlam_su[i][j] = 0;
-            if (qp->has_lg[i][j]) {
-                const hcci_real margin = v - qp->lg[i][j] + (soft ? 1 : 0);
-                qp->t_lg[i][j] = margin > 1 ? margin : 1;
-                qp->lam_lg[i][j] = 1;
-                if (soft)
-                    qp->sl[i][j] = qp->lam_sl[i][j] = 1;
-            }
-            if (qp->has_ug[i][j]) {
-                const hcci_real margin = qp->ug[i][j] - v + (soft ? 1 : 0);
-                qp->t_ug[i][j] = margin > 1 ? margin : 1;
-                qp->lam_ug[i][j] = 1;
-                if (soft)
-                    qp->su[i][j] = qp->lam_su[i][j] = 1;
-            }
-        }
-}
-
-/* ---- 3. the OCP solution from U ----
+/* ---- 4. the OCP solution from U ----
  * du_i = U's block i; dz by the dynamics from dz0; the dynamics multipliers by the adjoint recursion
  *   pi_{N-1} = Q_N dz_N + q_N,
  *   pi_{i-1} = Q_i dz_i + q_i + S_i'du_i + A_i'pi_i - C_i'(lam_lg_i - lam_ug_i)   (i = N-1..1),
@@ -515,7 +529,21 @@ static void hcci_qp_start(hcci_qp *qp)
  * primal entry becomes 0 (failed solves), so no NaN leaves. */
 static void hcci_qp_finish(hcci_qp *qp, int sanitize)
 {
-    int i, j, a, c;
+    int i, j, a, c, k;
+    /* the sides' multipliers and soft slacks back to the rows (0 where a side does not exist) */
+    for (i = 0; i < HCCI_N; ++i)
+        for (j = 0; j < HCCI_NG; ++j)
+            qp->lam_lg[i][j] = qp->lam_ug[i][j] = qp->sl[i][j] = qp->su[i][j] = 0;
+    for (k = 0; k < qp->n_sides; ++k) {
+        const int r = qp->side_row[k];
+        if (qp->side_sign[k] > 0) {
+            qp->lam_lg[r / HCCI_NG][r % HCCI_NG] = qp->lam[k];
+            qp->sl[r / HCCI_NG][r % HCCI_NG] = qp->s[k];
+        } else {
+            qp->lam_ug[r / HCCI_NG][r % HCCI_NG] = qp->lam[k];
+            qp->su[r / HCCI_NG][r % HCCI_NG] = qp->s[k];
+        }
+    }
     for (i = 0; i < HCCI_N; ++i)
         for (a = 0; a < HCCI_NU; ++a) {
             hcci_real x = qp->U[i * HCCI_NU + a];
@@ -552,22 +580,30 @@ static void hcci_qp_finish(hcci_qp *qp, int sanitize)
 /* largest multiplier: grows without bound on an infeasible problem */
 static hcci_real hcci_qp_lam_max(const hcci_qp *qp)
 {
-    int i, j;
+    int k;
     hcci_real m = 0;
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            if (qp->lam_lg[i][j] > m)
-                m = qp->lam_lg[i][j];
-            if (qp->lam_ug[i][j] > m)
-                m = qp->lam_ug[i][j];
-        }
+    for (k = 0; k < qp->n_sides; ++k)
+        if (qp->lam[k] > m)
+            m = qp->lam[k];
     return m;
+}
+
+void hcci_qp_prepare(hcci_qp *qp)
+{
+    hcci_qp_condense_matrices(qp);
 }
 
 int hcci_qp_solve(hcci_qp *qp)
 {
+    hcci_qp_prepare(qp);
+    return hcci_qp_solve_prepared(qp);
+}
+
+int hcci_qp_solve_prepared(hcci_qp *qp)
+{
     int it, m = 0;
-    hcci_qp_condense(qp);
+    hcci_qp_condense_vectors(qp);
+    hcci_qp_sides(qp);
     hcci_qp_start(qp);
     for (it = 0; it < qp->max_iterations; ++it) {
         hcci_real mu = hcci_qp_residuals(qp, &m), alpha, mu_aff, sigma;

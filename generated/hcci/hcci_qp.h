@@ -26,6 +26,7 @@ extern "C" {
 /* QP method (hcci_qp.c): mpc.solver.qp.method = auto: N NU = 9 <= 40, condensed */
 #define HCCI_QP_METHOD "condensed"
 #define HCCI_QP_NW (HCCI_N * HCCI_NU) /* unknowns of the condensed QP: du_0..du_{N-1} */
+#define HCCI_QP_NS (2 * HCCI_N * HCCI_NG) /* inequality sides, at most */
 
 /* QP status codes (the SQP maps them to its own) */
 #define HCCI_QP_SUCCESS 0
@@ -55,32 +56,39 @@ typedef struct {
     int iterations;
     hcci_real res_dual, res_primal, res_dynamics, mu;
 
-    /* ---- interior-point workspace (the rows' variables: the same for both methods) ---- */
-    hcci_real t_lg[HCCI_N][HCCI_NG], t_ug[HCCI_N][HCCI_NG];     /* inequality slacks */
-    hcci_real lam_sl[HCCI_N][HCCI_NG], lam_su[HCCI_N][HCCI_NG]; /* multipliers of sl, su >= 0 */
-    hcci_real d_lg[HCCI_N][HCCI_NG], d_ug[HCCI_N][HCCI_NG];     /* lambda / t after slack elimination */
-    hcci_real h_lg[HCCI_N][HCCI_NG], h_ug[HCCI_N][HCCI_NG];     /* constant parts of the eliminated rows */
-    hcci_real rc_lg[HCCI_N][HCCI_NG], rc_ug[HCCI_N][HCCI_NG], rc_sl[HCCI_N][HCCI_NG], rc_su[HCCI_N][HCCI_NG];
-    hcci_real rp_lg[HCCI_N][HCCI_NG], rp_ug[HCCI_N][HCCI_NG], rs_l[HCCI_N][HCCI_NG], rs_u[HCCI_N][HCCI_NG];
-    hcci_real dt_lg[HCCI_N][HCCI_NG], dt_ug[HCCI_N][HCCI_NG], dlam_lg[HCCI_N][HCCI_NG], dlam_ug[HCCI_N][HCCI_NG];
-    hcci_real dsl[HCCI_N][HCCI_NG], dsu[HCCI_N][HCCI_NG], dlam_sl[HCCI_N][HCCI_NG], dlam_su[HCCI_N][HCCI_NG];
-    /* reciprocals of one iteration (t, s and lam are the same for predictor and corrector): 1/t, 1/s,
-     * 1/den of the soft-slack elimination, and its constant e */
-    hcci_real it_lg[HCCI_N][HCCI_NG], it_ug[HCCI_N][HCCI_NG], is_l[HCCI_N][HCCI_NG], is_u[HCCI_N][HCCI_NG];
-    hcci_real iden_l[HCCI_N][HCCI_NG], iden_u[HCCI_N][HCCI_NG], e_l[HCCI_N][HCCI_NG], e_u[HCCI_N][HCCI_NG];
 
     /* ---- condensed path: dz_i = Gam_i U + gam_i with U = (du_0, .., du_{N-1}) ---- */
     hcci_real Gam[HCCI_N + 1][HCCI_NZ][HCCI_QP_NW], gam[HCCI_N + 1][HCCI_NZ];
     hcci_real Hc[HCCI_QP_NW][HCCI_QP_NW], gc[HCCI_QP_NW];       /* condensed cost (symmetric) */
     hcci_real G[HCCI_N][HCCI_NG][HCCI_QP_NW], gcon[HCCI_N][HCCI_NG]; /* rows = G U + gcon */
-    hcci_real Lc[HCCI_QP_NW][HCCI_QP_NW];  /* Cholesky factor of Hc + G' diag(d) G (one per iteration) */
+    hcci_real Lc[HCCI_QP_NW][HCCI_QP_NW];  /* Cholesky factor of Hc + G' diag(rowd) G (one per iteration) */
     hcci_real iLd[HCCI_QP_NW];                 /* 1 / its diagonal */
     hcci_real U[HCCI_QP_NW], dU[HCCI_QP_NW], rU[HCCI_QP_NW], rhs[HCCI_QP_NW];
+    /* the inequality sides, soft ones first (qp_condensed.c, "the inequality sides"): row, sign, bound,
+     * soft penalty; their slacks t, multipliers lam, soft slacks s with multipliers lams; steps,
+     * residuals and the per-iteration terms of the elimination */
+    int n_sides, n_soft, side_row[HCCI_QP_NS];
+    hcci_real side_sign[HCCI_QP_NS], side_b[HCCI_QP_NS], side_Z[HCCI_QP_NS], side_z[HCCI_QP_NS];
+    hcci_real t[HCCI_QP_NS], lam[HCCI_QP_NS], s[HCCI_QP_NS], lams[HCCI_QP_NS];
+    hcci_real dt[HCCI_QP_NS], dlam[HCCI_QP_NS], ds[HCCI_QP_NS], dlams[HCCI_QP_NS];
+    hcci_real rp[HCCI_QP_NS], rs[HCCI_QP_NS], rc[HCCI_QP_NS], rcs[HCCI_QP_NS];
+    hcci_real it[HCCI_QP_NS], is[HCCI_QP_NS], ilam[HCCI_QP_NS], ilams[HCCI_QP_NS]; /* 1/t, 1/s, 1/lam, 1/lams */
+    hcci_real dd[HCCI_QP_NS], deff[HCCI_QP_NS], iden[HCCI_QP_NS];
+    hcci_real e[HCCI_QP_NS], h[HCCI_QP_NS], ad[HCCI_QP_NS];
+    hcci_real gx[HCCI_N * HCCI_NG], roww[HCCI_N * HCCI_NG], rowd[HCCI_N * HCCI_NG]; /* per row: G x, G' weights, Newton weights */
 } hcci_qp;
 
 /* Solves the QP in place; returns a HCCI_QP_* status. Reads only the data part and writes the
  * solution and workspace. Deterministic; no allocation. */
 int hcci_qp_solve(hcci_qp *qp);
+
+/* The same in two parts, for real-time iterations: hcci_qp_prepare reads only the matrices A, B,
+ * C, D, Q, S, R (the condensed method condenses them; the Riccati method has nothing to do), and
+ * hcci_qp_solve_prepared then solves with the current vectors and bounds (dz0, b, q, r, lg, ug,
+ * has_lg, has_ug, soft, zl, zu, Zl, Zu, max_iterations, tolerance), which may change in between.
+ * hcci_qp_solve(qp) is hcci_qp_prepare(qp) followed by hcci_qp_solve_prepared(qp). */
+void hcci_qp_prepare(hcci_qp *qp);
+int hcci_qp_solve_prepared(hcci_qp *qp);
 
 #ifdef __cplusplus
 }

@@ -80,6 +80,9 @@ static const hcci_real hcci_default_Zu[HCCI_NG] = {     0.0, 0.0, 0.0, 100.0,
 
 #define HCCI_IU (HCCI_NX + HCCI_NF) /* offset of up in z */
 
+/* unit roundoff of hcci_real: the line search's limit of resolution is 1000 of it, relative to phi */
+static const hcci_real hcci_eps = sizeof(hcci_real) == sizeof(float) ? 1.1920929e-7 : 2.220446049250313e-16;
+
 static int hcci_finite(hcci_real x)
 {
     return x == x && x - x == 0; /* false for NaN and +-inf, without isfinite (C99 macro on real floating types) */
@@ -162,17 +165,33 @@ static void hcci_stage_eval(const hcci_real z[HCCI_NZ], const hcci_real du[HCCI_
         z_next[HCCI_IU + j] = u[j];
 }
 
-/* least-squares residual rows of stage i (docs/formulation.md, "Cost") and their Jacobian J = [Jz | Ju] */
+/* sqrt(weight) / scale of every residual row (docs/formulation.md, "Cost"), from the weights of this solve:
+ * computed once per solve (or preparation) instead of at every residual evaluation */
+static void hcci_residual_weights(hcci_solver *s)
+{
+    int o, j;
+    for (o = 0; o < HCCI_NY; ++o) {
+        s->wr_y[o] = (hcci_real)sqrt((double)s->w_y[o]) / hcci_s_y[o];
+        s->wr_t[o] = (hcci_real)sqrt((double)(s->terminal_weight * s->w_y[o])) / hcci_s_y[o];
+    }
+    for (j = 0; j < HCCI_NU; ++j) {
+        s->wr_u[j] = (hcci_real)sqrt((double)s->w_u[j]) / hcci_s_u[j];
+        s->wr_du[j] = (hcci_real)sqrt((double)s->w_du[j]) / hcci_s_u[j];
+    }
+}
+
+/* least-squares residual rows of stage i (docs/formulation.md, "Cost"); their Jacobian is assembled in
+ * build_qp */
 static void hcci_residual(const hcci_solver *s, int i, const hcci_real z[HCCI_NZ],
                               const hcci_real du[HCCI_NU], const hcci_real y[HCCI_NY],
                               hcci_real r[HCCI_NR])
 {
     int o, j;
     for (o = 0; o < HCCI_NY; ++o)
-        r[o] = (hcci_real)sqrt((double)s->w_y[o]) * (y[o] - s->y_ref[i][o]) / hcci_s_y[o];
+        r[o] = s->wr_y[o] * (y[o] - s->y_ref[i][o]);
     for (j = 0; j < HCCI_NU; ++j) {
-        r[HCCI_NY + j] = (hcci_real)sqrt((double)s->w_u[j]) * (z[HCCI_IU + j] + du[j] - s->u_ref[j]) / hcci_s_u[j];
-        r[HCCI_NY + HCCI_NU + j] = (hcci_real)sqrt((double)s->w_du[j]) * du[j] / hcci_s_u[j];
+        r[HCCI_NY + j] = s->wr_u[j] * (z[HCCI_IU + j] + du[j] - s->u_ref[j]);
+        r[HCCI_NY + HCCI_NU + j] = s->wr_du[j] * du[j];
     }
 }
 
@@ -199,22 +218,50 @@ static hcci_real hcci_row_scale(int g)
 
 /* ---- forward simulation and merit ---- */
 
-/* z_1..z_N, y_0..y_{N-1} (and y_N for the terminal cost) from z_0 and du; row values too */
+/* z_1..z_N, y_0..y_{N-1} (and y_N for the terminal cost) from z_0 and du; row values too. With jac, also the
+ * Jacobians of every stage at this trajectory, stored as the linearisation of the next QP: A_i, B_i in the
+ * QP, Yz_i, Yu_i in the solver (build_qp assembles the rest from them). */
 static void hcci_simulate(hcci_solver *s, hcci_real (*du)[HCCI_NU], hcci_real (*z)[HCCI_NZ],
-                              hcci_real (*y)[HCCI_NY], hcci_real (*row)[HCCI_NG])
+                              hcci_real (*y)[HCCI_NY], hcci_real (*row)[HCCI_NG], int jac)
 {
     int i;
-    (void)s;
     for (i = 0; i < HCCI_N; ++i) {
-        hcci_stage_eval(z[i], du[i], z[i + 1], y[i], NULL, NULL, NULL, NULL);
+        if (jac)
+            hcci_stage_eval(z[i], du[i], z[i + 1], y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i]);
+        else
+            hcci_stage_eval(z[i], du[i], z[i + 1], y[i], NULL, NULL, NULL, NULL);
         hcci_rows(z[i], du[i], y[i], row[i]);
     }
 #if HCCI_HAS_TERMINAL
     {
         hcci_real zero[HCCI_NU] = {0}, zt[HCCI_NZ];
-        hcci_stage_eval(z[HCCI_N], zero, zt, y[HCCI_N], NULL, NULL, NULL, NULL);
+        if (jac) {
+            hcci_real Fz[HCCI_NZ][HCCI_NZ], Fu[HCCI_NZ][HCCI_NU];
+            hcci_stage_eval(z[HCCI_N], zero, zt, y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N]);
+        } else {
+            hcci_stage_eval(z[HCCI_N], zero, zt, y[HCCI_N], NULL, NULL, NULL, NULL);
+        }
     }
 #endif
+}
+
+/* penalty of output row g at the margins cl = value - lower, cu = upper - value (normalised): soft rows
+ * zl*sl + Zl*sl^2/2 (and upper alike) at the violation sl = max(0, -cl); hard rows mu * violation */
+static hcci_real hcci_row_penalty(const hcci_solver *s, int g, hcci_real cl, hcci_real cu)
+{
+    hcci_real p = 0;
+    if (hcci_row_soft[g]) {
+        if (hcci_row_has_lower[g] && cl < 0)
+            p += s->zl[g] * -cl + s->Zl[g] * cl * cl / 2;
+        if (hcci_row_has_upper[g] && cu < 0)
+            p += s->zu[g] * -cu + s->Zu[g] * cu * cu / 2;
+    } else {
+        if (hcci_row_has_lower[g] && cl < 0)
+            p += s->mu_merit * -cl;
+        if (hcci_row_has_upper[g] && cu < 0)
+            p += s->mu_merit * -cu;
+    }
+    return p;
 }
 
 /* phi = J + soft penalties + mu * hard output violations (docs/formulation.md, "Globalisation") */
@@ -230,26 +277,15 @@ static hcci_real hcci_merit(const hcci_solver *s, hcci_real (*du)[HCCI_NU], hcci
             phi += r[k] * r[k];
         for (g = 0; g < HCCI_NG; ++g) {
             const hcci_real sc = hcci_row_scale(g);
-            const hcci_real cl = row[i][g] - s->g_lower[g] / sc, cu = s->g_upper[g] / sc - row[i][g];
             if (hcci_row_kind[g] != 2)
                 continue; /* input and rate rows are linear: they hold along the step */
-            if (hcci_row_soft[g]) {
-                if (hcci_row_has_lower[g] && cl < 0)
-                    phi += s->zl[g] * -cl + s->Zl[g] * cl * cl / 2;
-                if (hcci_row_has_upper[g] && cu < 0)
-                    phi += s->zu[g] * -cu + s->Zu[g] * cu * cu / 2;
-            } else {
-                if (hcci_row_has_lower[g] && cl < 0)
-                    phi += s->mu_merit * -cl;
-                if (hcci_row_has_upper[g] && cu < 0)
-                    phi += s->mu_merit * -cu;
-            }
+            phi += hcci_row_penalty(s, g, row[i][g] - s->g_lower[g] / sc, s->g_upper[g] / sc - row[i][g]);
         }
     }
 #if HCCI_HAS_TERMINAL
     for (k = 0; k < HCCI_NY; ++k) {
-        const hcci_real e = (y[HCCI_N][k] - s->y_ref[HCCI_N][k]) / hcci_s_y[k];
-        phi += s->terminal_weight * s->w_y[k] * e * e;
+        const hcci_real e = s->wr_t[k] * (y[HCCI_N][k] - s->y_ref[HCCI_N][k]);
+        phi += e * e;
     }
 #endif
     return phi;
@@ -273,49 +309,71 @@ static hcci_real hcci_hard_violation(const hcci_solver *s)
     return v;
 }
 
-/* ---- QP assembly at the current iterate (z, du) ----
- * H_i = 2 J'J + rho I, g_i = 2 J'r; A_i, B_i = stage Jacobians; b_i = defect; rows linearised.
+/* ---- linearisation and QP assembly at the current iterate (z, du) ---- */
+
+/* Sequential simulation (merit_backtracking, and every first iterate): the states become the forward
+ * simulation of du from z_0 with the Jacobians of every stage; the defects are zero. */
+static void hcci_linearize_simulated(hcci_solver *s)
+{
+    int i, a;
+    hcci_simulate(s, s->du, s->z, s->y, s->row, 1);
+    for (i = 0; i < HCCI_N; ++i)
+        for (a = 0; a < HCCI_NZ; ++a)
+            s->qp.b[i][a] = 0;
+}
+
+/* fixed_step: every stage at its own (z_i, du_i); the defects b_i = F(z_i, du_i) - z_{i+1} enter the QP.
  * Returns the largest defect. */
-static hcci_real hcci_build_qp(hcci_solver *s)
+static hcci_real hcci_linearize_at_iterate(hcci_solver *s)
+{
+    hcci_real defect = 0, znext[HCCI_NZ];
+    int i, a;
+    for (i = 0; i < HCCI_N; ++i) {
+        hcci_stage_eval(s->z[i], s->du[i], znext, s->y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i]);
+        hcci_rows(s->z[i], s->du[i], s->y[i], s->row[i]);
+        for (a = 0; a < HCCI_NZ; ++a) {
+            const hcci_real d = znext[a] - s->z[i + 1][a];
+            s->qp.b[i][a] = d;
+            if ((d < 0 ? -d : d) > defect)
+                defect = d < 0 ? -d : d;
+        }
+    }
+#if HCCI_HAS_TERMINAL
+    {
+        hcci_real Fz[HCCI_NZ][HCCI_NZ], Fu[HCCI_NZ][HCCI_NU], zero[HCCI_NU] = {0};
+        hcci_stage_eval(s->z[HCCI_N], zero, znext, s->y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N]);
+    }
+#endif
+    return defect;
+}
+
+/* The QP from the linearisation (A_i, B_i, b_i in the QP; y, rows, Yz, Yu in the solver):
+ * H_i = 2 J'J + rho I, g_i = 2 J'r with J = dr/d(z, du); rows linearised. No model evaluation here. */
+static void hcci_build_qp(hcci_solver *s)
 {
     hcci_qp *qp = &s->qp;
-    hcci_real defect = 0;
     int i, a, c, k, g;
     for (i = 0; i <= HCCI_N; ++i) {
-        hcci_real Jr[HCCI_NR][HCCI_NZ + HCCI_NU];
+        /* Jy = d(output residuals)/d(z, du): the dense rows of J; the input and rate rows of J have one or
+         * two constant entries (sqrt(w)/scale at up_j and du_j) and are added to H and g directly */
+        hcci_real Jy[HCCI_NY][HCCI_NZ + HCCI_NU], H[HCCI_NZ + HCCI_NU][HCCI_NZ + HCCI_NU];
+        hcci_real gv[HCCI_NZ + HCCI_NU];
         hcci_real *r = s->res[i];
-        hcci_real Yz[HCCI_NY][HCCI_NZ], Yu[HCCI_NY][HCCI_NU], znext[HCCI_NZ];
         const int n = i < HCCI_N ? HCCI_NZ + HCCI_NU : HCCI_NZ;
-        for (k = 0; k < HCCI_NR; ++k) {
+        for (k = 0; k < HCCI_NR; ++k)
             r[k] = 0;
+        for (k = 0; k < HCCI_NY; ++k)
             for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
-                Jr[k][c] = 0;
-        }
+                Jy[k][c] = 0;
         if (i < HCCI_N) {
-            hcci_stage_eval(s->z[i], s->du[i], znext, s->y[i], qp->A[i], qp->B[i], Yz, Yu);
-            for (a = 0; a < HCCI_NZ; ++a) {
-                const hcci_real d = znext[a] - s->z[i + 1][a];
-                qp->b[i][a] = d;
-                if ((d < 0 ? -d : d) > defect)
-                    defect = d < 0 ? -d : d;
-            }
             hcci_residual(s, i, s->z[i], s->du[i], s->y[i], r);
             for (k = 0; k < HCCI_NY; ++k) {
-                const hcci_real w = (hcci_real)sqrt((double)s->w_y[k]) / hcci_s_y[k];
                 for (c = 0; c < HCCI_NZ; ++c)
-                    Jr[k][c] = w * Yz[k][c];
+                    Jy[k][c] = s->wr_y[k] * s->Yz[i][k][c];
                 for (c = 0; c < HCCI_NU; ++c)
-                    Jr[k][HCCI_NZ + c] = w * Yu[k][c];
-            }
-            for (k = 0; k < HCCI_NU; ++k) {
-                const hcci_real wu = (hcci_real)sqrt((double)s->w_u[k]) / hcci_s_u[k];
-                const hcci_real wd = (hcci_real)sqrt((double)s->w_du[k]) / hcci_s_u[k];
-                Jr[HCCI_NY + k][HCCI_IU + k] = wu;
-                Jr[HCCI_NY + k][HCCI_NZ + k] = wu;
-                Jr[HCCI_NY + HCCI_NU + k][HCCI_NZ + k] = wd;
+                    Jy[k][HCCI_NZ + c] = s->wr_y[k] * s->Yu[i][k][c];
             }
             /* constraint rows */
-            hcci_rows(s->z[i], s->du[i], s->y[i], s->row[i]);
             for (g = 0; g < HCCI_NG; ++g) {
                 const int idx = hcci_row_index[g];
                 const hcci_real sc = hcci_row_scale(g);
@@ -330,9 +388,9 @@ static hcci_real hcci_build_qp(hcci_solver *s)
                     qp->D[i][g][idx] = 1 / sc;
                 } else {
                     for (c = 0; c < HCCI_NZ; ++c)
-                        qp->C[i][g][c] = Yz[idx][c] / sc;
+                        qp->C[i][g][c] = s->Yz[i][idx][c] / sc;
                     for (c = 0; c < HCCI_NU; ++c)
-                        qp->D[i][g][c] = Yu[idx][c] / sc;
+                        qp->D[i][g][c] = s->Yu[i][idx][c] / sc;
                 }
                 qp->lg[i][g] = s->g_lower[g] / sc - s->row[i][g];
                 qp->ug[i][g] = s->g_upper[g] / sc - s->row[i][g];
@@ -347,43 +405,55 @@ static hcci_real hcci_build_qp(hcci_solver *s)
         }
 #if HCCI_HAS_TERMINAL
         else {
-            hcci_real Fz[HCCI_NZ][HCCI_NZ], Fu[HCCI_NZ][HCCI_NU], zero[HCCI_NU] = {0};
-            hcci_stage_eval(s->z[i], zero, znext, s->y[i], Fz, Fu, Yz, Yu);
             for (k = 0; k < HCCI_NY; ++k) {
-                const hcci_real w = (hcci_real)sqrt((double)(s->terminal_weight * s->w_y[k])) / hcci_s_y[k];
-                r[k] = w * (s->y[i][k] - s->y_ref[i][k]);
+                r[k] = s->wr_t[k] * (s->y[i][k] - s->y_ref[i][k]);
                 for (c = 0; c < HCCI_NZ; ++c)
-                    Jr[k][c] = w * Yz[k][c];
+                    Jy[k][c] = s->wr_t[k] * s->Yz[i][k][c];
             }
         }
 #endif
-        /* Gauss-Newton Hessian and gradient, split into Q, S, R, q, r */
+        /* Gauss-Newton Hessian H = 2 J'J + rho I (symmetric) and gradient g = 2 J'r */
         for (a = 0; a < n; ++a) {
             hcci_real gs = 0;
-            for (k = 0; k < HCCI_NR; ++k)
-                gs += 2 * Jr[k][a] * r[k];
-            if (a < HCCI_NZ)
-                qp->q[i][a] = gs;
-            else
-                qp->r[i][a - HCCI_NZ] = gs;
-            for (c = 0; c < n; ++c) {
+            for (k = 0; k < HCCI_NY; ++k)
+                gs += 2 * Jy[k][a] * r[k];
+            gv[a] = gs;
+            for (c = 0; c <= a; ++c) {
                 hcci_real h = a == c ? s->opt.regularization : 0;
-                for (k = 0; k < HCCI_NR; ++k)
-                    h += 2 * Jr[k][a] * Jr[k][c];
-                if (a < HCCI_NZ && c < HCCI_NZ)
-                    qp->Q[i][a][c] = h;
-                else if (a >= HCCI_NZ && c < HCCI_NZ)
-                    qp->S[i][a - HCCI_NZ][c] = h;
-                else if (a >= HCCI_NZ && c >= HCCI_NZ)
-                    qp->R[i][a - HCCI_NZ][c - HCCI_NZ] = h;
+                for (k = 0; k < HCCI_NY; ++k)
+                    h += 2 * Jy[k][a] * Jy[k][c];
+                H[a][c] = H[c][a] = h;
             }
+        }
+        if (i < HCCI_N)
+            for (k = 0; k < HCCI_NU; ++k) {
+                const int iz = HCCI_IU + k, iu = HCCI_NZ + k; /* u_k = up_k + du_k */
+                const hcci_real hu = 2 * s->wr_u[k] * s->wr_u[k], hd = 2 * s->wr_du[k] * s->wr_du[k];
+                H[iz][iz] += hu;
+                H[iz][iu] += hu;
+                H[iu][iz] += hu;
+                H[iu][iu] += hu + hd;
+                gv[iz] += 2 * s->wr_u[k] * r[HCCI_NY + k];
+                gv[iu] += 2 * s->wr_u[k] * r[HCCI_NY + k] + 2 * s->wr_du[k] * r[HCCI_NY + HCCI_NU + k];
+            }
+        /* split into Q, S, R, q, r */
+        for (a = 0; a < HCCI_NZ; ++a) {
+            qp->q[i][a] = gv[a];
+            for (c = 0; c < HCCI_NZ; ++c)
+                qp->Q[i][a][c] = H[a][c];
+        }
+        for (a = 0; a < HCCI_NU && i < HCCI_N; ++a) {
+            qp->r[i][a] = gv[HCCI_NZ + a];
+            for (c = 0; c < HCCI_NZ; ++c)
+                qp->S[i][a][c] = H[HCCI_NZ + a][c];
+            for (c = 0; c < HCCI_NU; ++c)
+                qp->R[i][a][c] = H[HCCI_NZ + a][HCCI_NZ + c];
         }
     }
     for (a = 0; a < HCCI_NZ; ++a)
         qp->dz0[a] = 0; /* the QP's dz_0: 0 at an SQP iterate (z_0 is the measurement); feedback() sets its own */
     qp->max_iterations = s->opt.qp_max_iterations;
     qp->tolerance = s->opt.qp_tolerance;
-    return defect;
 }
 
 /* ||H d||_inf: the NLP's stationarity residual at the QP's linearisation point (docs/formulation.md) */
@@ -440,6 +510,31 @@ static hcci_real hcci_model_decrease(const hcci_qp *qp)
         }
     }
     return m;
+}
+
+/* Predicted reduction of the merit function phi by the QP step d (docs/formulation.md, "Globalisation"):
+ * the model of phi is the QP's least-squares model plus the penalties of the linearised output rows, so
+ *   pred = -(g'd + 1/2 d'Hd) + sum over output rows [ penalty(c) - penalty(c + C dz + D du) ],
+ * c the rows' margins at the iterate (the QP's -lg and ug). It is >= 0 for the exact QP solution when
+ * mu_merit >= the hard rows' multipliers, and 0 only at a stationary point of phi. */
+static hcci_real hcci_predicted_decrease(const hcci_solver *s)
+{
+    const hcci_qp *qp = &s->qp;
+    hcci_real pred = -hcci_model_decrease(qp);
+    int i, g, c;
+    for (i = 0; i < HCCI_N; ++i)
+        for (g = 0; g < HCCI_NG; ++g) {
+            hcci_real d = 0;
+            if (hcci_row_kind[g] != 2)
+                continue; /* as in the merit: input and rate rows are linear and hold */
+            for (c = 0; c < HCCI_NZ; ++c)
+                d += qp->C[i][g][c] * qp->dz[i][c];
+            for (c = 0; c < HCCI_NU; ++c)
+                d += qp->D[i][g][c] * qp->du[i][c];
+            pred += hcci_row_penalty(s, g, -qp->lg[i][g], qp->ug[i][g]) -
+                    hcci_row_penalty(s, g, d - qp->lg[i][g], qp->ug[i][g] - d);
+        }
+    return pred;
 }
 
 /* ---- plan bookkeeping ---- */
@@ -522,31 +617,42 @@ static int hcci_plan_finite(const hcci_solver *s)
     return 1;
 }
 
-/* Final step of every solve: plan from the iterate, clamped to the hardware bounds, re-simulated so the
- * predicted trajectory is the model's response to the returned controls; failures return the fallback. */
-static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI_N][HCCI_NU])
+/* Final step of every solve: plan from the iterate, clamped to the hardware bounds, with the predicted
+ * trajectory the model's response to the returned controls; failures return the fallback. simulated says
+ * that z, y, row already are the forward simulation of du from z_0 (merit_backtracking): then the
+ * simulation is repeated only when clamping changed the plan. */
+static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI_N][HCCI_NU], int simulated)
 {
-    int i, j;
+    int i, j, changed;
     const int failed = status == HCCI_NAN_DETECTED || status == HCCI_QP_FAILURE || status == HCCI_INFEASIBLE;
+    changed = failed || !simulated;
     if (!failed)
         hcci_plan_from_du(s);
     for (i = 0; i < HCCI_N; ++i)
         for (j = 0; j < HCCI_NU; ++j) {
-            if (failed || !hcci_finite(s->u[i][j]))
-                s->u[i][j] = fallback[i][j];
-            s->u[i][j] = hcci_clamp(s->u[i][j], s->g_lower[j], s->g_upper[j]);
+            hcci_real u = s->u[i][j];
+            if (failed || !hcci_finite(u))
+                u = fallback[i][j];
+            u = hcci_clamp(u, s->g_lower[j], s->g_upper[j]);
+            if (!(u == s->u[i][j]))
+                changed = 1;
+            s->u[i][j] = u;
         }
-    for (i = 0; i < HCCI_NZ; ++i)
-        s->z[0][i] = s->z0[i]; /* the measured z_0 (RTI linearised at a predicted one) */
-    hcci_du_from_plan(s, s->z0);
-    hcci_simulate(s, s->du, s->z, s->y, s->row);
+    if (changed) {
+        for (i = 0; i < HCCI_NZ; ++i)
+            s->z[0][i] = s->z0[i]; /* the measured z_0 (RTI linearised at a predicted one) */
+        hcci_du_from_plan(s, s->z0);
+        hcci_simulate(s, s->du, s->z, s->y, s->row, 0);
+    }
     if (!failed && !hcci_plan_finite(s)) {
         status = HCCI_NAN_DETECTED;
         for (i = 0; i < HCCI_N; ++i)
             for (j = 0; j < HCCI_NU; ++j)
                 s->u[i][j] = hcci_clamp(fallback[i][j], s->g_lower[j], s->g_upper[j]);
+        for (i = 0; i < HCCI_NZ; ++i)
+            s->z[0][i] = s->z0[i];
         hcci_du_from_plan(s, s->z0);
-        hcci_simulate(s, s->du, s->z, s->y, s->row);
+        hcci_simulate(s, s->du, s->z, s->y, s->row, 0);
     }
     s->stats.cost = hcci_merit(s, s->du, s->z,
                                    s->y, s->row);
@@ -577,12 +683,22 @@ static void hcci_reset_stats(hcci_solver *s)
     t->time_total = t->time_linearize = t->time_qp = t->time_line_search = t->time_feedback = 0;
 }
 
-/* one QP at the current iterate; returns the solver status of the QP and accounts its statistics */
-static int hcci_solve_qp_at_iterate(hcci_solver *s)
+/* one QP at the current iterate: linearise (unless the line search's accepted trial already did), assemble,
+ * solve; returns the solver status of the QP and accounts its statistics */
+static int hcci_solve_qp_at_iterate(hcci_solver *s, int it)
 {
     double t0 = HCCI_CLOCK_SECONDS(), t1;
     int st;
-    s->stats.defect = hcci_build_qp(s);
+    if (!s->lin_valid) {
+        if (s->opt.line_search || it == 0) {
+            hcci_linearize_simulated(s);
+            s->stats.defect = 0;
+        } else {
+            s->stats.defect = hcci_linearize_at_iterate(s);
+        }
+        s->lin_valid = 1;
+    }
+    hcci_build_qp(s);
     t1 = HCCI_CLOCK_SECONDS();
     s->stats.time_linearize += t1 - t0;
     st = hcci_qp_solve(&s->qp);
@@ -596,20 +712,88 @@ static int hcci_solve_qp_at_iterate(hcci_solver *s)
     return hcci_qp_status_to_solver(st);
 }
 
+/* Merit backtracking along the QP's du from the current iterate (docs/formulation.md, "Globalisation").
+ * Returns 1 when a step was taken; else 0 with *status the solve's final status: SUCCESS when the
+ * predicted reduction is below the merit's resolution (the iterate is converged), MINSTEP when no trial
+ * decreased phi. last: this is the solve's last iteration (no linearisation follows). */
+static int hcci_line_search(hcci_solver *s, int last, int *status)
+{
+    hcci_real du_try[HCCI_N][HCCI_NU], z_try[HCCI_N + 1][HCCI_NZ], y_try[HCCI_N + 1][HCCI_NY];
+    hcci_real row_try[HCCI_N][HCCI_NG];
+    hcci_real phi0, pred, alpha = 1;
+    int i, j, a, g, ls;
+    /* penalty on hard output rows: above 1.1 x their largest multiplier, never decreasing within a solve */
+    for (i = 0; i < HCCI_N; ++i)
+        for (g = 0; g < HCCI_NG; ++g)
+            if (hcci_row_kind[g] == 2 && !hcci_row_soft[g]) {
+                const hcci_real lam = s->qp.lam_lg[i][g] > s->qp.lam_ug[i][g] ? s->qp.lam_lg[i][g] : s->qp.lam_ug[i][g];
+                if (11 * lam / 10 > s->mu_merit)
+                    s->mu_merit = 11 * lam / 10;
+            }
+    /* phi of the iterate: the accepted trial's value, unless the penalty has grown since */
+    if (!(s->merit_mu == s->mu_merit)) {
+        s->merit_cur = hcci_merit(s, s->du, s->z,
+                                      s->y, s->row);
+        s->merit_mu = s->mu_merit;
+    }
+    phi0 = s->merit_cur;
+    pred = hcci_predicted_decrease(s);
+    if (pred <= 1000 * hcci_eps * phi0) {
+        /* nothing the merit could resolve is left to gain (pred < 0: only the QP's own inaccuracy) */
+        *status = s->stats.kkt_constraint <= s->opt.tol_constraint ? HCCI_SUCCESS : HCCI_MINSTEP;
+        return 0;
+    }
+    for (ls = 0; ls < s->opt.max_line_search_steps; ++ls) {
+        /* The full step is usually accepted, and the next iteration linearises where it ends: its simulation
+         * takes the Jacobians too (into the QP's A, B and Yz, Yu, which this QP no longer needs). */
+        const int jac = ls == 0 && !last;
+        hcci_real phi;
+        for (i = 0; i < HCCI_N; ++i)
+            for (j = 0; j < HCCI_NU; ++j)
+                du_try[i][j] = s->du[i][j] + alpha * s->qp.du[i][j];
+        for (a = 0; a < HCCI_NZ; ++a)
+            z_try[0][a] = s->z0[a];
+        hcci_simulate(s, du_try, z_try, y_try, row_try, jac);
+        s->lin_valid = 0;
+        phi = hcci_merit(s, du_try, z_try,
+                             y_try, row_try);
+        if (phi <= phi0 - alpha * pred / 10000) {
+            for (i = 0; i <= HCCI_N; ++i) {
+                for (a = 0; a < HCCI_NZ; ++a)
+                    s->z[i][a] = z_try[i][a];
+                for (j = 0; j < HCCI_NY; ++j)
+                    s->y[i][j] = y_try[i][j];
+                if (i < HCCI_N) {
+                    for (j = 0; j < HCCI_NU; ++j)
+                        s->du[i][j] = du_try[i][j];
+                    for (g = 0; g < HCCI_NG; ++g)
+                        s->row[i][g] = row_try[i][g];
+                }
+            }
+            s->lin_valid = jac;
+            s->merit_cur = phi;
+            return 1;
+        }
+        alpha /= 2;
+        ++s->stats.line_search_steps;
+    }
+    *status = HCCI_MINSTEP;
+    return 0;
+}
+
 /* ---- drivers ---- */
 
 int hcci_solver_solve(hcci_solver *s)
 {
     hcci_real fallback[HCCI_N][HCCI_NU];
-    hcci_real du_try[HCCI_N][HCCI_NU], z_try[HCCI_N + 1][HCCI_NZ], y_try[HCCI_N + 1][HCCI_NY];
-    hcci_real row_try[HCCI_N][HCCI_NG];
     const double t_start = HCCI_CLOCK_SECONDS();
-    int it, i, j, a, g, status = HCCI_MAXITER;
+    int it, i, j, a, simulated = 0, status = HCCI_MAXITER;
     if (s->opt.rti) {
         hcci_solver_prepare(s);
         return hcci_solver_feedback(s);
     }
     hcci_reset_stats(s);
+    hcci_residual_weights(s);
     hcci_initial_guess(s, s->z0);
     for (i = 0; i < HCCI_N; ++i)
         for (j = 0; j < HCCI_NU; ++j)
@@ -617,20 +801,20 @@ int hcci_solver_solve(hcci_solver *s)
     hcci_du_from_plan(s, s->z0);
     for (a = 0; a < HCCI_NZ; ++a)
         s->z[0][a] = s->z0[a];
-    hcci_simulate(s, s->du, s->z, s->y, s->row);
     s->mu_merit = 10;
+    s->merit_mu = -1; /* phi of the iterate not known */
+    s->lin_valid = 0;
     for (it = 0; it < s->opt.max_sqp_iterations; ++it) {
-        hcci_real phi0, pred, alpha = 1, viol;
-        int qs, accepted = 0, ls;
+        int qs;
         s->stats.sqp_iterations = it + 1;
-        qs = hcci_solve_qp_at_iterate(s);
+        qs = hcci_solve_qp_at_iterate(s, it);
+        simulated = s->opt.line_search; /* merit_backtracking: z is the simulation of du from here on */
         if (qs != HCCI_SUCCESS) {
             status = qs;
             break;
         }
         s->stats.kkt_stationarity = hcci_stationarity(&s->qp);
-        viol = hcci_hard_violation(s);
-        s->stats.kkt_constraint = viol + s->stats.defect;
+        s->stats.kkt_constraint = hcci_hard_violation(s) + s->stats.defect;
         if (s->stats.kkt_stationarity <= s->opt.tol_stationarity && s->stats.kkt_constraint <= s->opt.tol_constraint) {
             status = HCCI_SUCCESS;
             break;
@@ -643,56 +827,15 @@ int hcci_solver_solve(hcci_solver *s)
                 for (a = 0; a < HCCI_NZ; ++a)
                     s->z[i + 1][a] += s->qp.dz[i + 1][a];
             }
+            s->lin_valid = 0;
             continue;
         }
-        /* merit backtracking with forward simulation */
         {
             const double t_ls = HCCI_CLOCK_SECONDS();
-            for (i = 0; i < HCCI_N; ++i)
-                for (g = 0; g < HCCI_NG; ++g)
-                    if (hcci_row_kind[g] == 2 && !hcci_row_soft[g]) {
-                        const hcci_real lam = s->qp.lam_lg[i][g] > s->qp.lam_ug[i][g] ? s->qp.lam_lg[i][g] : s->qp.lam_ug[i][g];
-                        if (11 * lam / 10 > s->mu_merit)
-                            s->mu_merit = 11 * lam / 10;
-                    }
-            phi0 = hcci_merit(s, s->du, s->z,
-                                  s->y, s->row);
-            pred = hcci_model_decrease(&s->qp);
-            pred = pred < 0 ? -pred : pred;
-            for (ls = 0; ls < s->opt.max_line_search_steps; ++ls) {
-                hcci_real phi;
-                for (i = 0; i < HCCI_N; ++i)
-                    for (j = 0; j < HCCI_NU; ++j)
-                        du_try[i][j] = s->du[i][j] + alpha * s->qp.du[i][j];
-                for (a = 0; a < HCCI_NZ; ++a)
-                    z_try[0][a] = s->z0[a];
-                hcci_simulate(s, du_try, z_try, y_try, row_try);
-                phi = hcci_merit(s, du_try, z_try,
-                                     y_try, row_try);
-                if (phi <= phi0 - alpha * pred / 10000) {
-                    accepted = 1;
-                    break;
-                }
-                alpha /= 2;
-                ++s->stats.line_search_steps;
-            }
+            const int stepped = hcci_line_search(s, it + 1 == s->opt.max_sqp_iterations, &status);
             s->stats.time_line_search += HCCI_CLOCK_SECONDS() - t_ls;
-        }
-        if (!accepted) {
-            status = HCCI_MINSTEP;
-            break;
-        }
-        for (i = 0; i <= HCCI_N; ++i) {
-            for (a = 0; a < HCCI_NZ; ++a)
-                s->z[i][a] = z_try[i][a];
-            for (j = 0; j < HCCI_NY; ++j)
-                s->y[i][j] = y_try[i][j];
-            if (i < HCCI_N) {
-                for (j = 0; j < HCCI_NU; ++j)
-                    s->du[i][j] = du_try[i][j];
-                for (g = 0; g < HCCI_NG; ++g)
-                    s->row[i][g] = row_try[i][g];
-            }
+            if (!stepped)
+                break;
         }
     }
     if (!s->opt.line_search && status != HCCI_SUCCESS && status == HCCI_MAXITER) {
@@ -708,7 +851,7 @@ int hcci_solver_solve(hcci_solver *s)
             }
         }
     }
-    status = hcci_finish(s, status, (const hcci_real (*)[HCCI_NU])fallback);
+    status = hcci_finish(s, status, (const hcci_real (*)[HCCI_NU])fallback, simulated);
     s->stats.time_total = HCCI_CLOCK_SECONDS() - t_start;
     return status;
 }
@@ -718,6 +861,7 @@ int hcci_solver_prepare(hcci_solver *s)
     const double t0 = HCCI_CLOCK_SECONDS();
     int a;
     hcci_reset_stats(s);
+    hcci_residual_weights(s);
     /* linearise at the state the previous plan predicted for this cycle (or the last measurement) */
     for (a = 0; a < HCCI_NZ; ++a)
         s->z0_lin[a] = s->has_plan ? s->z[1][a] : s->z0[a];
@@ -725,8 +869,11 @@ int hcci_solver_prepare(hcci_solver *s)
     hcci_du_from_plan(s, s->z0_lin);
     for (a = 0; a < HCCI_NZ; ++a)
         s->z[0][a] = s->z0_lin[a];
-    hcci_simulate(s, s->du, s->z, s->y, s->row);
-    s->stats.defect = hcci_build_qp(s);
+    hcci_linearize_simulated(s);
+    hcci_build_qp(s);
+    hcci_qp_prepare(&s->qp); /* the condensed method condenses the matrices here, before the measurement */
+    s->stats.defect = 0;
+    s->lin_valid = 0; /* the iterate of solve() is not this one */
     s->stats.time_linearize = HCCI_CLOCK_SECONDS() - t0;
     s->prepared = 1;
     s->stats.status = HCCI_READY;
@@ -746,7 +893,7 @@ int hcci_solver_feedback(hcci_solver *s)
             fallback[i][j] = s->u[i][j];
     for (a = 0; a < HCCI_NZ; ++a)
         s->qp.dz0[a] = s->z0[a] - s->z0_lin[a];
-    qs = hcci_qp_solve(&s->qp);
+    qs = hcci_qp_solve_prepared(&s->qp);
     t1 = HCCI_CLOCK_SECONDS();
     s->stats.time_qp = t1 - t0;
     s->stats.qp_status = qs;
@@ -764,7 +911,7 @@ int hcci_solver_feedback(hcci_solver *s)
         /* RTI is one full-step iteration by definition; as in acados a solved QP reports SUCCESS */
     }
     /* the plan must start from the measured up, whatever z0_lin held */
-    status = hcci_finish(s, status, (const hcci_real (*)[HCCI_NU])fallback);
+    status = hcci_finish(s, status, (const hcci_real (*)[HCCI_NU])fallback, 0);
     s->prepared = 0;
     s->stats.time_feedback = HCCI_CLOCK_SECONDS() - t0;
     s->stats.time_total = s->stats.time_linearize + s->stats.time_feedback;
@@ -813,7 +960,10 @@ int hcci_solver_init(hcci_solver *s)
     s->has_plan = 0;
     s->prepared = 0;
     s->mu_merit = 10;
+    s->merit_mu = -1;
+    s->lin_valid = 0;
     hcci_reset_stats(s);
+    hcci_residual_weights(s);
     return 0;
 }
 

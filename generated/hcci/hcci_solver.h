@@ -27,10 +27,10 @@ extern "C" {
 #define HCCI_SPEC_HASH "14452dfca1f657c3"
 
 /* Status codes: 0-5 as in acados */
-#define HCCI_SUCCESS 0      /* converged to the tolerances */
+#define HCCI_SUCCESS 0      /* converged to the tolerances (or no resolvable merit decrease left) */
 #define HCCI_NAN_DETECTED 1 /* non-finite number; fallback plan returned */
 #define HCCI_MAXITER 2      /* iteration limit before the tolerances; valid plan */
-#define HCCI_MINSTEP 3      /* line search found no decrease; last accepted plan */
+#define HCCI_MINSTEP 3      /* line search found no predicted decrease; last accepted plan */
 #define HCCI_QP_FAILURE 4   /* QP did not converge; fallback plan returned */
 #define HCCI_READY 5        /* RTI preparation done */
 #define HCCI_INFEASIBLE 7   /* hard constraints cannot be met; fallback plan returned */
@@ -61,7 +61,9 @@ typedef struct {
     hcci_real kkt_constraint;   /* largest hard-row violation (normalised) + largest defect */
     hcci_real defect;           /* largest |F(z_i, du_i) - z_{i+1}| of the last iterate (0 with line search) */
     hcci_real cost;             /* merit function of the returned plan */
-    double time_total, time_linearize, time_qp, time_line_search, time_feedback; /* seconds */
+    /* seconds; the line search's full-step trial also evaluates the Jacobians of the next QP (except in the
+     * last iteration): that model time counts in time_line_search, not in time_linearize */
+    double time_total, time_linearize, time_qp, time_line_search, time_feedback;
 } hcci_stats;
 
 typedef struct {
@@ -87,7 +89,12 @@ typedef struct {
     /* ---- linearisation and QP ---- */
     hcci_real res[HCCI_N + 1][HCCI_NR];
     hcci_real row[HCCI_N][HCCI_NG];        /* normalised row values of the current iterate */
+    hcci_real wr_y[HCCI_NY], wr_u[HCCI_NU], wr_du[HCCI_NU], wr_t[HCCI_NY]; /* sqrt(w)/scale per residual row */
+    hcci_real Yz[HCCI_N + 1][HCCI_NY][HCCI_NZ]; /* dy/dz, dy/ddu of the linearisation (N: terminal) */
+    hcci_real Yu[HCCI_N + 1][HCCI_NY][HCCI_NU]; /* (dz+/dz, dz+/ddu are the QP's A, B) */
+    int lin_valid;                                     /* A, B, Yz, Yu are those of the current iterate */
     hcci_real mu_merit;                            /* penalty on hard output rows in the merit */
+    hcci_real merit_cur, merit_mu;                 /* merit of the current iterate, at penalty merit_mu */
     hcci_qp qp;
     hcci_stats stats;
 } hcci_solver;

@@ -28,6 +28,9 @@ struct GeneratedQp {
     int N, nz, nu, ng;
     bool is_float;
     std::function<QpResult(const QpProblem&, int max_iterations, double tolerance)> solve;
+    // qp_prepare on the matrices of the first problem, then qp_solve_prepared with the vectors and
+    // bounds of the second (their matrices must be the same)
+    std::function<QpResult(const QpProblem& matrices, const QpProblem& p, int max_iterations, double tolerance)> solve_prepared;
 };
 
 inline std::vector<GeneratedQp>& generated_qps() {
