@@ -425,7 +425,7 @@ static void hcci_qp_start(hcci_qp *qp)
 static int hcci_qp_factor(hcci_qp *qp)
 {
     int i, j, a, c, e, k, h, nh = 0;
-    hcci_real X[HCCI_N * HCCI_NG][HCCI_QP_NW]; /* the heavy rows */
+    hcci_real (*X)[HCCI_QP_NW] = qp->Xh; /* the heavy rows (in the struct: N^2-sized, too big for a stack) */
     for (a = 0; a < HCCI_QP_NW; ++a)
         for (c = 0; c <= a; ++c)
             qp->Lc[a][c] = qp->Hc[a][c];

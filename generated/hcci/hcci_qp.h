@@ -63,6 +63,7 @@ typedef struct {
     hcci_real G[HCCI_N][HCCI_NG][HCCI_QP_NW], gcon[HCCI_N][HCCI_NG]; /* rows = G U + gcon */
     hcci_real Lc[HCCI_QP_NW][HCCI_QP_NW];  /* Cholesky factor of Hc + G' diag(rowd) G (one per iteration) */
     hcci_real iLd[HCCI_QP_NW];                 /* 1 / its diagonal */
+    hcci_real Xh[HCCI_N * HCCI_NG][HCCI_QP_NW]; /* the heavy rows sqrt(d) G_r of one factorisation */
     hcci_real U[HCCI_QP_NW], dU[HCCI_QP_NW], rU[HCCI_QP_NW], rhs[HCCI_QP_NW];
     /* the inequality sides, soft ones first (qp_condensed.c, "the inequality sides"): row, sign, bound,
      * soft penalty; their slacks t, multipliers lam, soft slacks s with multipliers lams; steps,
