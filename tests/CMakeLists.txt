@@ -53,6 +53,24 @@ foreach(cfg IN ITEMS "rd1;1;1;double" "rd2;2;1;double" "rd3;3;1;double" "rd4;4;1
   list(APPEND RANDOM_SPECS ${spec})
 endforeach()
 
+# Fixed structures for the Jacobian's re-seeding (generator/model_ir.cpp, choose_reseed): an LSTM last, first,
+# alone, two LSTMs, two with one last, a narrow dense layer after the LSTM. The last width is the output count.
+foreach(cfg IN ITEMS "rs_lstm_last;31;dense:7,lstm:0;double" "rs_lstm_first;32;lstm:5,dense:9,dense:0;double"
+                     "rs_lstm_only;33;lstm:0;double" "rs_two_lstm;34;dense:6,lstm:4,dense:5,lstm:3,dense:8,dense:0;double"
+                     "rs_two_lstm_last;35;lstm:5,dense:6,lstm:0;double" "rs_narrow;36;dense:8,lstm:6,dense:9,dense:2,dense:12,dense:0;double"
+                     "rsf_lstm_last;37;dense:7,lstm:0;float" "rsf_narrow;38;dense:8,lstm:6,dense:9,dense:2,dense:12,dense:0;float")
+  list(GET cfg 0 name)
+  list(GET cfg 1 seed)
+  list(GET cfg 2 layout)
+  list(GET cfg 3 prec)
+  set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
+  add_custom_command(OUTPUT ${spec}
+    COMMAND random_spec --seed ${seed} --name ${name} --precision ${prec} --layers ${layout} --out ${spec}
+    DEPENDS random_spec VERBATIM)
+  nmpcgen_test_model(${name} ${spec})
+  list(APPEND RANDOM_SPECS ${spec})
+endforeach()
+
 # PyTorch as an independent oracle: a torch model exported with its own forward pass as test vectors.
 set(TORCH_SPEC ${NMPCGEN_TEST_GEN}/specs/torch_oracle.json)
 add_custom_command(OUTPUT ${TORCH_SPEC}

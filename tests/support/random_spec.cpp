@@ -1,7 +1,7 @@
 // Writes a random but valid spec: random numbers of dense layers before, between and after one or two
 // LSTM layers, random widths, every activation, random gate orders and LSTM output modes, random
 // network-input layout and scaling. Used to test generated C against the reference on many networks.
-//   random_spec --seed K --name NAME --precision double|float --lstm 1|2 [--horizon N]
+//   random_spec --seed K --name NAME --precision double|float --lstm 1|2 [--layers dense:W,lstm:H,..] [--horizon N]
 //               [--qp-method auto|riccati|condensed] --out FILE
 // With --horizon, an mpc section is added: random weights, hard input bounds, some rate bounds, hard and
 // soft output bounds, terminal weight sometimes, both globalisations.
@@ -11,7 +11,10 @@
 #include <fstream>
 #include <iostream>
 #include <random>
+#include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -20,7 +23,7 @@ using json = nlohmann::json;
 int main(int argc, char** argv) {
     unsigned seed = 1;
     int n_lstm = 1, horizon = 0;
-    std::string name = "rnd", precision = "double", out, qp_method;
+    std::string name = "rnd", precision = "double", out, qp_method, layout;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string k = argv[i], v = argv[i + 1];
         if (k == "--seed") seed = static_cast<unsigned>(std::stoul(v));
@@ -29,7 +32,8 @@ int main(int argc, char** argv) {
         else if (k == "--lstm") n_lstm = std::stoi(v);
         else if (k == "--out") out = v;
         else if (k == "--horizon") horizon = std::stoi(v);
-        else if (k == "--qp-method") qp_method = v;  // written into mpc.solver.qp.method (default: absent = auto)
+        else if (k == "--qp-method") qp_method = v;
+        else if (k == "--layers") layout = v;  // explicit structure instead of a random one, e.g. dense:6,lstm:3  // written into mpc.solver.qp.method (default: absent = auto)
         else { std::cerr << "random_spec: unknown option " << k << "\n"; return 2; }
     }
     if (out.empty()) { std::cerr << "random_spec: --out is required\n"; return 2; }
@@ -81,9 +85,7 @@ int main(int argc, char** argv) {
                           {"bias", vec(out_w, 0.3)}, {"activation", acts[pick(0, 7)]}});
         width = out_w;
     };
-    for (int L = 0; L < n_lstm; ++L) {
-        for (int k = pick(0, 2); k > 0; --k) dense(pick(2, 12));
-        const int H = pick(1, 6);
+    auto lstm = [&](int H) {
         std::vector<std::string> order = {"input", "forget", "cell", "output"};
         std::shuffle(order.begin(), order.end(), rng);
         layers.push_back({{"type", "lstm"}, {"units", H}, {"gate_order", order},
@@ -92,9 +94,29 @@ int main(int argc, char** argv) {
                           {"bias", vec(4 * H, 0.5)},
                           {"output", pick(0, 3) ? "updated_hidden" : "previous_hidden"}});
         width = H;
+    };
+    if (!layout.empty()) {
+        // explicit structure "dense:W,lstm:H,...": the last layer's width is the number of outputs
+        std::vector<std::pair<std::string, int>> items;
+        std::stringstream ss(layout);
+        for (std::string item; std::getline(ss, item, ',');) {
+            const auto colon = item.find(':');
+            items.emplace_back(item.substr(0, colon), colon == std::string::npos ? 0 : std::stoi(item.substr(colon + 1)));
+        }
+        for (size_t k = 0; k < items.size(); ++k) {
+            const int w = k + 1 == items.size() ? ny : items[k].second;
+            if (items[k].first == "lstm") lstm(w);
+            else if (items[k].first == "dense") dense(w);
+            else { std::cerr << "random_spec: --layers: unknown layer type \"" << items[k].first << "\"\n"; return 2; }
+        }
+    } else {
+        for (int L = 0; L < n_lstm; ++L) {
+            for (int k = pick(0, 2); k > 0; --k) dense(pick(2, 12));
+            lstm(pick(1, 6));
+        }
+        for (int k = pick(0, 2); k > 0; --k) dense(pick(2, 12));
+        dense(ny);  // output layer
     }
-    for (int k = pick(0, 2); k > 0; --k) dense(pick(2, 12));
-    dense(ny);  // output layer
     spec["network"] = {{"inputs", net_inputs}, {"input_scaling", scaling(nv)}, {"output_scaling", scaling(ny)}, {"layers", layers}};
     if (horizon > 0) {
         json mo = json::array(), mi = json::array();
