@@ -26,14 +26,7 @@ for tool in aarch64-linux-gnu-gcc aarch64-linux-gnu-g++ qemu-aarch64; do
 done
 
 # 1. host generator and the generated sources (shared by both builds)
-GEN=${NMPCGEN:-}
-if [ -z "$GEN" ] && [ -x "$ROOT/build/generator/nmpcgen" ]; then GEN=$ROOT/build/generator/nmpcgen; fi
-if [ -z "$GEN" ]; then
-  say "building the host generator in $W/host"
-  cmake -S "$ROOT" -B "$W/host" -DCMAKE_BUILD_TYPE=Release -DNMPCGEN_BUILD_TESTS=OFF -DNMPCGEN_BUILD_EXAMPLES=OFF >/dev/null
-  cmake --build "$W/host" --target nmpcgen -j"$JOBS" >/dev/null
-  GEN=$W/host/generator/nmpcgen
-fi
+. "$ROOT/runtime/host_generator.sh"
 rm -rf "$W/gen"
 "$GEN" generate "$ROOT/specs/hcci.json" -o "$W/gen" -q
 TC=$ROOT/runtime/toolchain-aarch64.cmake

@@ -14,14 +14,7 @@ say() { echo "run_sanitizer_tests: $*"; }
 command -v clang >/dev/null && command -v clang++ >/dev/null || { say "clang not found (.ci/install-deps)"; exit 1; }
 mkdir -p "$W"
 
-GEN=${NMPCGEN:-}
-if [ -z "$GEN" ] && [ -x "$ROOT/build/generator/nmpcgen" ]; then GEN=$ROOT/build/generator/nmpcgen; fi
-if [ -z "$GEN" ]; then
-  say "building the host generator in $W/host"
-  cmake -S "$ROOT" -B "$W/host" -DCMAKE_BUILD_TYPE=Release -DNMPCGEN_BUILD_TESTS=OFF -DNMPCGEN_BUILD_EXAMPLES=OFF >/dev/null
-  cmake --build "$W/host" --target nmpcgen -j"$JOBS" >/dev/null
-  GEN=$W/host/generator/nmpcgen
-fi
+. "$ROOT/runtime/host_generator.sh"
 
 say "configuring $W/build with clang, -fsanitize=$SAN"
 cmake -S "$ROOT/runtime" -B "$W/build" -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
