@@ -36,36 +36,30 @@ function(nmpcgen_test_model name spec)
   set(NMPCGEN_TEST_MODEL_SOURCES ${NMPCGEN_TEST_MODEL_SOURCES} ${srcs} PARENT_SCOPE)
 endfunction()
 
-# Random networks: double with one and two LSTM layers, float.
+# Random networks: double with one and two LSTM layers, float ("name;seed;LSTM layers;precision"); then
+# fixed structures for the Jacobian's re-seeding (generator/model_ir.cpp, choose_reseed): an LSTM last,
+# first, alone, two LSTMs, two with one last, a narrow dense layer after the LSTM ("name;seed;layers;
+# precision", random_spec --layers; the last width is the output count).
 set(RANDOM_SPECS "")
 foreach(cfg IN ITEMS "rd1;1;1;double" "rd2;2;1;double" "rd3;3;1;double" "rd4;4;1;double" "rd5;5;1;double" "rd6;6;1;double"
                      "rdl1;11;2;double" "rdl2;12;2;double" "rdl3;13;2;double"
-                     "rf1;21;1;float" "rf2;22;1;float" "rfl1;23;2;float")
-  list(GET cfg 0 name)
-  list(GET cfg 1 seed)
-  list(GET cfg 2 nl)
-  list(GET cfg 3 prec)
-  set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
-  add_custom_command(OUTPUT ${spec}
-    COMMAND random_spec --seed ${seed} --name ${name} --precision ${prec} --lstm ${nl} --out ${spec}
-    DEPENDS random_spec VERBATIM)
-  nmpcgen_test_model(${name} ${spec})
-  list(APPEND RANDOM_SPECS ${spec})
-endforeach()
-
-# Fixed structures for the Jacobian's re-seeding (generator/model_ir.cpp, choose_reseed): an LSTM last, first,
-# alone, two LSTMs, two with one last, a narrow dense layer after the LSTM. The last width is the output count.
-foreach(cfg IN ITEMS "rs_lstm_last;31;dense:7,lstm:0;double" "rs_lstm_first;32;lstm:5,dense:9,dense:0;double"
+                     "rf1;21;1;float" "rf2;22;1;float" "rfl1;23;2;float"
+                     "rs_lstm_last;31;dense:7,lstm:0;double" "rs_lstm_first;32;lstm:5,dense:9,dense:0;double"
                      "rs_lstm_only;33;lstm:0;double" "rs_two_lstm;34;dense:6,lstm:4,dense:5,lstm:3,dense:8,dense:0;double"
                      "rs_two_lstm_last;35;lstm:5,dense:6,lstm:0;double" "rs_narrow;36;dense:8,lstm:6,dense:9,dense:2,dense:12,dense:0;double"
                      "rsf_lstm_last;37;dense:7,lstm:0;float" "rsf_narrow;38;dense:8,lstm:6,dense:9,dense:2,dense:12,dense:0;float")
   list(GET cfg 0 name)
   list(GET cfg 1 seed)
-  list(GET cfg 2 layout)
+  list(GET cfg 2 structure)
   list(GET cfg 3 prec)
+  if(structure MATCHES ":")
+    set(structure_args --layers ${structure})
+  else()
+    set(structure_args --lstm ${structure})
+  endif()
   set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
   add_custom_command(OUTPUT ${spec}
-    COMMAND random_spec --seed ${seed} --name ${name} --precision ${prec} --layers ${layout} --out ${spec}
+    COMMAND random_spec --seed ${seed} --name ${name} --precision ${prec} ${structure_args} --out ${spec}
     DEPENDS random_spec VERBATIM)
   nmpcgen_test_model(${name} ${spec})
   list(APPEND RANDOM_SPECS ${spec})

@@ -38,6 +38,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -654,24 +655,19 @@ void register_benchmarks() {
             state.counters["ipm_it"] = it / static_cast<double>(state.iterations());
         })->Unit(benchmark::kMicrosecond);
         if (v->N != 3) continue;  // the rest only for the N = 3 variants
-        benchmark::RegisterBenchmark(("model_step_jac/" + tag).c_str(), [v](benchmark::State& state) {
-            auto inst = v->make();
-            int k = 0;
-            for (auto _ : state) {
-                inst->model_step_jac(*g_scenario, k);
-                benchmark::ClobberMemory();
-                k = (k + 1) % g_scenario->cycles;
-            }
-        })->Unit(benchmark::kMicrosecond);
-        benchmark::RegisterBenchmark(("model_step/" + tag).c_str(), [v](benchmark::State& state) {
-            auto inst = v->make();
-            int k = 0;
-            for (auto _ : state) {
-                inst->model_step(*g_scenario, k);
-                benchmark::ClobberMemory();
-                k = (k + 1) % g_scenario->cycles;
-            }
-        })->Unit(benchmark::kMicrosecond);
+        using ModelCall = void (nmpc_bench::Instance::*)(const nmpc_bench::Scenario&, int);
+        const std::pair<const char*, ModelCall> model_calls[] = {{"model_step_jac/", &nmpc_bench::Instance::model_step_jac},
+                                                                 {"model_step/", &nmpc_bench::Instance::model_step}};
+        for (const auto& [label, call] : model_calls)
+            benchmark::RegisterBenchmark((label + tag).c_str(), [v, call = call](benchmark::State& state) {
+                auto inst = v->make();
+                int k = 0;
+                for (auto _ : state) {
+                    ((*inst).*call)(*g_scenario, k);
+                    benchmark::ClobberMemory();
+                    k = (k + 1) % g_scenario->cycles;
+                }
+            })->Unit(benchmark::kMicrosecond);
         // RTI phases, timed by hand (manual time): preparation, feedback, both
         for (int phase = 0; phase < 3; ++phase) {
             static const char* names[] = {"rti_prepare/", "rti_feedback/", "rti_step/"};

@@ -1,7 +1,7 @@
 // Writes a variant of a spec for the benchmark: another name, horizon, QP method or precision, the
 // network and everything else unchanged.
 //   spec_variant --in SPEC --out FILE --name NAME [--horizon N] [--qp-method auto|riccati|condensed]
-//                [--precision double|float] [--qp-tolerance TOL]
+//                [--precision double|float]
 #include <fstream>
 #include <iostream>
 #include <string>
@@ -12,7 +12,6 @@ using json = nlohmann::json;
 
 int main(int argc, char** argv) {
     std::string in, out, name, method, precision;
-    double qp_tolerance = 0;
     int horizon = 0;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string k = argv[i], v = argv[i + 1];
@@ -22,7 +21,6 @@ int main(int argc, char** argv) {
         else if (k == "--horizon") horizon = std::stoi(v);
         else if (k == "--qp-method") method = v;
         else if (k == "--precision") precision = v;
-        else if (k == "--qp-tolerance") qp_tolerance = std::stod(v);
         else { std::cerr << "spec_variant: unknown option " << k << "\n"; return 2; }
     }
     if (in.empty() || out.empty() || name.empty()) {
@@ -45,12 +43,10 @@ int main(int argc, char** argv) {
     if (!method.empty()) mpc["solver"]["qp"]["method"] = method;
     if (!precision.empty()) {
         spec["precision"] = precision;
-        if (precision == "float") {
-            json& qp = mpc["solver"]["qp"];
-            if (qp.contains("tolerance") && qp["tolerance"].get<double>() < 1e-6) qp["tolerance"] = 1e-6;
-        }
+        // a double spec's QP tolerance (HCCI: 1e-8) is below float's reach: float takes the validator's
+        // float default (docs/spec.md, qp.tolerance)
+        if (precision == "float") mpc["solver"]["qp"].erase("tolerance");
     }
-    if (qp_tolerance > 0) mpc["solver"]["qp"]["tolerance"] = qp_tolerance;
     std::ofstream o(out);
     o << spec.dump(1) << "\n";
     return o ? 0 : 1;
