@@ -103,6 +103,7 @@ struct SolverOptions {
     int qp_max_iterations = 30;
     double qp_tolerance = 1e-8;  // float specs: 1e-6 unless given (see spec_validate)
     bool qp_tolerance_given = false;
+    bool qp_warm_start = true;   // SQP iterations after the first start the QP from the previous multipliers
 };
 
 struct Mpc {

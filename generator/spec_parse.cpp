@@ -420,6 +420,7 @@ std::optional<Mpc> mpc(const json& v, const std::string& path, Diagnostics& d) {
                     }
                     so.qp_max_iterations = q.integer("max_iterations", false).value_or(so.qp_max_iterations);
                     if (auto t = q.num("tolerance", false)) { so.qp_tolerance = *t; so.qp_tolerance_given = true; }
+                    so.qp_warm_start = q.boolean("warm_start", false).value_or(so.qp_warm_start);
                 }
                 q.finish();
             }

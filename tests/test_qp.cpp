@@ -241,3 +241,85 @@ TEST(GeneratedQp, PreparedSolveUsesTheVectorsGivenAfterPrepare) {
             EXPECT_LE(d, 1e-9);
         }
 }
+
+namespace {
+
+// The QP of the next SQP iteration, as far as the warm start is concerned: the same matrices, the
+// gradients moved by 5 % of their typical size and every bound moved outwards by up to 5 % (so the
+// first QP's feasible trajectory stays feasible and the problem solvable; the active set changes).
+QpProblem nearby(const QpProblem& p, std::mt19937& rng) {
+    std::normal_distribution<double> n01(0, 1);
+    auto move = [&](Eigen::VectorXd& v) { for (int a = 0; a < v.size(); ++a) v(a) += 0.01 * n01(rng); };
+    QpProblem n = p;
+    for (int i = 0; i <= p.N; ++i) {
+        move(n.q[i]);
+        if (i == p.N) break;
+        move(n.r[i]);
+        for (int j = 0; j < p.ng; ++j) {
+            n.lg[i](j) -= 0.01 * std::abs(n01(rng));
+            n.ug[i](j) += 0.01 * std::abs(n01(rng));
+        }
+    }
+    return n;
+}
+
+}  // namespace
+
+TEST(GeneratedQp, WarmStartReachesTheColdSolutionInFewerIterations) {
+    // Two QPs in a row in one struct, as in an SQP: the second solved cold and warm-started from the
+    // first one's multipliers. The warm solution must satisfy the KKT conditions as a cold one does
+    // (1e-7, see RandomQpsSatisfyTheKktConditions) and agree with the cold solution to 1e-6 (residual
+    // tolerance 1e-10 and a unique minimiser; weakly active rows of these random QPs amplify the
+    // difference to up to 4e-7, measured), and over 20 pairs the warm starts must save iterations:
+    // measured 14-21 % fewer (Riccati and condensed alike; the floor of 0.1 on the start values and the
+    // tight tolerance limit it); the bound of 10 % leaves room for other compilers but fails if the warm
+    // start is ignored or counterproductive. warm_start = 0 must ignore what the
+    // struct holds: the same iterations and the same numbers as a fresh solve.
+    for (const char* method : {"rqr", "rqc"})
+        for (const char* tag : {"1", "3", "10"}) {
+            const GeneratedQp* g = find_qp(std::string(method) + tag);
+            ASSERT_NE(g, nullptr) << method << tag;
+            SCOPED_TRACE(g->name);
+            std::mt19937 rng(2027);
+            int cold_iterations = 0, warm_iterations = 0;
+            for (int t = 0; t < 20; ++t) {
+                const QpProblem first = random_qp(g->N, g->nz, g->nu, g->ng, rng), second = nearby(first, rng);
+                const QpResult fresh = g->solve(second, 100, 1e-10);
+                const QpResult cold = g->solve_after(first, second, 100, 1e-10, 0, false);
+                const QpResult warm = g->solve_after(first, second, 100, 1e-10, 1, false);
+                ASSERT_EQ(fresh.status, 0) << "trial " << t;
+                ASSERT_EQ(cold.status, 0) << "trial " << t;
+                ASSERT_EQ(warm.status, 0) << "trial " << t;
+                EXPECT_EQ(cold.iterations, fresh.iterations) << "trial " << t;
+                double d_cold = 0, d_warm = 0;
+                for (int i = 0; i < g->N; ++i) {
+                    d_cold = std::max(d_cold, (cold.du[i] - fresh.du[i]).cwiseAbs().maxCoeff());
+                    d_warm = std::max(d_warm, (warm.du[i] - fresh.du[i]).cwiseAbs().maxCoeff());
+                }
+                EXPECT_EQ(d_cold, 0.0) << "trial " << t;
+                EXPECT_LE(d_warm, 1e-6) << "trial " << t;
+                EXPECT_LE(qp_kkt(second, warm).worst(), 1e-7) << "trial " << t;
+                cold_iterations += cold.iterations;
+                warm_iterations += warm.iterations;
+            }
+            std::printf("%s: %d iterations cold, %d warm\n", g->name.c_str(), cold_iterations, warm_iterations);
+            EXPECT_LE(warm_iterations, 0.9 * cold_iterations);
+        }
+}
+
+TEST(GeneratedQp, WarmStartFromNonFiniteMultipliersStillSolves) {
+    // warm_start = 1 on a struct whose multipliers and soft slacks are NaN: every start value takes the
+    // floor (0.1), the start stays interior and the QP is solved to the same solution (1e-7, as above).
+    for (const char* method : {"rqr", "rqc"}) {
+        const GeneratedQp* g = find_qp(std::string(method) + "3");
+        ASSERT_NE(g, nullptr) << method;
+        SCOPED_TRACE(g->name);
+        std::mt19937 rng(9);
+        const QpProblem first = random_qp(g->N, g->nz, g->nu, g->ng, rng), second = nearby(first, rng);
+        const QpResult fresh = g->solve(second, 100, 1e-10), warm = g->solve_after(first, second, 100, 1e-10, 1, true);
+        ASSERT_EQ(warm.status, 0);
+        double d = 0;
+        for (int i = 0; i < g->N; ++i) d = std::max(d, (warm.du[i] - fresh.du[i]).cwiseAbs().maxCoeff());
+        EXPECT_LE(d, 1e-7);
+    }
+}

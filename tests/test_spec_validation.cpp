@@ -165,6 +165,21 @@ TEST(SpecValidation, FloatSpecsDefaultToAQpToleranceOf1e4) {
     EXPECT_EQ(spec->mpc->solver.qp_tolerance, 1e-8);
 }
 
+TEST(SpecValidation, QpWarmStartIsABooleanDefaultingToTrue) {
+    json j = valid_spec();
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}]})");
+    Diagnostics d;
+    auto spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_TRUE(spec->mpc->solver.qp_warm_start);
+    j["mpc"]["solver"]["qp"]["warm_start"] = false;
+    spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_FALSE(spec->mpc->solver.qp_warm_start);
+    j["mpc"]["solver"]["qp"]["warm_start"] = 1;
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.qp.warm_start: expected true or false, got a number"});
+}
+
 TEST(SpecValidation, LowerAboveUpper) {
     json j = valid_spec();
     j["outputs"][0]["range"] = {5, 0};

@@ -30,6 +30,8 @@
 #define HCCI_QP_PIVOT_FLOOR ((hcci_real)1e-14)
 
 #define HCCI_QP_FABS(x) ((hcci_real)fabs((double)(x)))
+/* warm start: the least value a slack or multiplier starts from (see qp_start) */
+#define HCCI_QP_WARM_FLOOR ((hcci_real)1 / 10)
 #define HCCI_QP_NCOL(i) (((i) + 1) * HCCI_NU)  /* the rows of stage i depend on du_0..du_i only */
 
 /* ---- 1. condensing ----
@@ -396,22 +398,50 @@ static void hcci_qp_take_step(hcci_qp *qp, hcci_real alpha)
     }
 }
 
-/* Start: U = 0 (the states then follow the free response gam_i), slacks t at max(1, margin) (the
- * margin of a soft side counts its slack s = 1), multipliers 1. */
+/* Start: U = 0 (the states then follow the free response gam_i).
+ * Cold (warm_start = 0): slacks t at max(1, margin) (the margin of a soft side counts its slack s = 1),
+ * multipliers 1.
+ * Warm (warm_start = 1): the multipliers and soft slacks are those found in lam_lg, lam_ug, sl, su (the
+ * previous solve's, or the caller's), the soft slacks' multipliers those that make their stationarity
+ * hold (lams = Z s + z - lam), and t the margin at U = 0 plus s; every one floored at
+ * HCCI_QP_WARM_FLOOR, so the start is strictly interior whatever those fields hold (a NaN fails
+ * the comparison and takes the floor too). */
+static hcci_real hcci_qp_at_least(hcci_real x, hcci_real floor)
+{
+    return x > floor ? x : floor;
+}
+
 static void hcci_qp_start(hcci_qp *qp)
 {
     int a, k;
+    const hcci_real floor = HCCI_QP_WARM_FLOOR;
     for (a = 0; a < HCCI_QP_NW; ++a)
         qp->U[a] = qp->dU[a] = 0;
-    for (k = 0; k < HCCI_QP_NS; ++k)
-        qp->s[k] = qp->lams[k] = qp->ds[k] = qp->dlams[k] = qp->dt[k] = qp->dlam[k] = 0;
+    for (k = 0; k < HCCI_QP_NS; ++k) {
+        qp->ds[k] = qp->dlams[k] = qp->dt[k] = qp->dlam[k] = 0;
+        if (!qp->warm_start || k >= qp->n_soft)
+            qp->s[k] = qp->lams[k] = 0;
+    }
     for (k = 0; k < qp->n_sides; ++k) {
-        const int r = qp->side_row[k];
-        const hcci_real margin = qp->side_sign[k] * qp->gcon[r / HCCI_NG][r % HCCI_NG] - qp->side_b[k] + (k < qp->n_soft ? 1 : 0);
-        qp->t[k] = margin > 1 ? margin : 1;
-        qp->lam[k] = 1;
-        if (k < qp->n_soft)
-            qp->s[k] = qp->lams[k] = 1;
+        const int r = qp->side_row[k], i = r / HCCI_NG, j = r % HCCI_NG;
+        const hcci_real margin = qp->side_sign[k] * qp->gcon[i][j] - qp->side_b[k];
+        if (!qp->warm_start) {
+            const int soft = k < qp->n_soft;
+            qp->t[k] = hcci_qp_at_least(margin + (soft ? 1 : 0), 1);
+            qp->lam[k] = 1;
+            if (soft)
+                qp->s[k] = qp->lams[k] = 1;
+            continue;
+        }
+        qp->lam[k] = hcci_qp_at_least(qp->side_sign[k] > 0 ? qp->lam_lg[i][j] : qp->lam_ug[i][j], floor);
+        if (k < qp->n_soft) {
+            const hcci_real s = hcci_qp_at_least(qp->side_sign[k] > 0 ? qp->sl[i][j] : qp->su[i][j], floor);
+            qp->s[k] = s;
+            qp->lams[k] = hcci_qp_at_least(qp->side_Z[k] * s + qp->side_z[k] - qp->lam[k], floor);
+            qp->t[k] = hcci_qp_at_least(margin + s, floor);
+        } else {
+            qp->t[k] = hcci_qp_at_least(margin, floor);
+        }
     }
 }
 

@@ -47,6 +47,10 @@ typedef struct {
     hcci_real dz0[HCCI_NZ];
     int max_iterations;
     hcci_real tolerance;
+    /* 0: cold start. 1: start from the multipliers lam_lg, lam_ug and soft slacks sl, su that the struct
+     * holds (the last solve's, or the caller's), floored at 0.1; the primal start is du = 0 either way.
+     * For a sequence of nearby QPs (SQP iterations): fewer interior-point iterations (docs/performance.md) */
+    int warm_start;
 
     /* ---- solution ---- */
     hcci_real dz[HCCI_N + 1][HCCI_NZ], du[HCCI_N][HCCI_NU];
@@ -86,7 +90,7 @@ int hcci_qp_solve(hcci_qp *qp);
 /* The same in two parts, for real-time iterations: hcci_qp_prepare reads only the matrices A, B,
  * C, D, Q, S, R (the condensed method condenses them; the Riccati method has nothing to do), and
  * hcci_qp_solve_prepared then solves with the current vectors and bounds (dz0, b, q, r, lg, ug,
- * has_lg, has_ug, soft, zl, zu, Zl, Zu, max_iterations, tolerance), which may change in between.
+ * has_lg, has_ug, soft, zl, zu, Zl, Zu, max_iterations, tolerance, warm_start), which may change in between.
  * hcci_qp_solve(qp) is hcci_qp_prepare(qp) followed by hcci_qp_solve_prepared(qp). */
 void hcci_qp_prepare(hcci_qp *qp);
 int hcci_qp_solve_prepared(hcci_qp *qp);

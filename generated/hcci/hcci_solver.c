@@ -454,6 +454,7 @@ static void hcci_build_qp(hcci_solver *s)
         qp->dz0[a] = 0; /* the QP's dz_0: 0 at an SQP iterate (z_0 is the measurement); feedback() sets its own */
     qp->max_iterations = s->opt.qp_max_iterations;
     qp->tolerance = s->opt.qp_tolerance;
+    qp->warm_start = 0; /* solve_qp_at_iterate decides */
 }
 
 /* ||H d||_inf: the NLP's stationarity residual at the QP's linearisation point (docs/formulation.md) */
@@ -701,6 +702,9 @@ static int hcci_solve_qp_at_iterate(hcci_solver *s, int it)
     hcci_build_qp(s);
     t1 = HCCI_CLOCK_SECONDS();
     s->stats.time_linearize += t1 - t0;
+    /* SQP iterations after the first: the previous QP's multipliers and soft slacks are a good start
+     * for this one, which is linearised at the iterate that QP's step led to (docs/performance.md) */
+    s->qp.warm_start = s->opt.qp_warm_start && it > 0;
     st = hcci_qp_solve(&s->qp);
     s->stats.time_qp += HCCI_CLOCK_SECONDS() - t1;
     s->stats.qp_status = st;
@@ -951,6 +955,7 @@ int hcci_solver_init(hcci_solver *s)
     s->opt.regularization = 1e-08;
     s->opt.qp_max_iterations = 30;
     s->opt.qp_tolerance = 1e-08;
+    s->opt.qp_warm_start = 1;
     s->opt.warm_start = 1;
     for (i = 0; i < HCCI_NZ; ++i)
         s->z0[i] = s->z0_lin[i] = 0;

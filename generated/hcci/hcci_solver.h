@@ -45,6 +45,7 @@ typedef struct {
     hcci_real regularization;  /* added to the Gauss-Newton Hessian's diagonal */
     int qp_max_iterations;
     hcci_real qp_tolerance;
+    int qp_warm_start;             /* 1: SQP iterations after the first warm-start their QP from the previous one's multipliers */
     int warm_start;                /* 1: start from the shifted previous plan, 0: hold the last input */
 } hcci_options;
 

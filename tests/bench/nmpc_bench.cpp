@@ -341,7 +341,7 @@ void latency_report(const nb::Scenario& sc, long n, const std::vector<std::strin
         {
             auto inst = qp_instance(*v, sc, 512);
             const QpResultDist q = run_qp(*inst, n);
-            print_dist_header("one QP (recorded QPs of the scenario, " + std::to_string(inst->qp_snapshots()) + " distinct)", q.time.v.size());
+            print_dist_header("one QP, cold start (recorded QPs of the scenario, " + std::to_string(inst->qp_snapshots()) + " distinct)", q.time.v.size());
             print_dist_row("QP solve", q.time);
             std::printf("  IPM iterations: median %.0f, mean %.2f, min %.0f, max %.0f; failures %ld\n", q.iter.median(), q.iter.mean(),
                         q.iter.min(), q.iter.max(), q.failures);

@@ -31,6 +31,11 @@ struct GeneratedQp {
     // qp_prepare on the matrices of the first problem, then qp_solve_prepared with the vectors and
     // bounds of the second (their matrices must be the same)
     std::function<QpResult(const QpProblem& matrices, const QpProblem& p, int max_iterations, double tolerance)> solve_prepared;
+    // solves `first`, then `second` in the same struct with warm_start = warm; with poison, the
+    // multipliers and soft slacks left by the first solve are overwritten with NaN before the second
+    std::function<QpResult(const QpProblem& first, const QpProblem& second, int max_iterations, double tolerance, int warm,
+                           bool poison)>
+        solve_after;
 };
 
 inline std::vector<GeneratedQp>& generated_qps() {
