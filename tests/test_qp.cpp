@@ -323,3 +323,42 @@ TEST(GeneratedQp, WarmStartFromNonFiniteMultipliersStillSolves) {
         EXPECT_LE(d, 1e-7);
     }
 }
+
+TEST(GeneratedQp, CondensedMethodTurnsInputRowsIntoSimpleBounds) {
+    // On QPs with the Δu augmentation's structure the condensed method solves in the cumulative inputs
+    // v_i = du_0 + .. + du_i, where every input row has one nonzero entry (N NU simple rows); with rate
+    // rows as well, the plain du has as many simple rows (the rate rows, plus stage 0's input rows) and
+    // is kept. Either way the solution must satisfy the KKT conditions (1e-7, as in
+    // RandomQpsSatisfyTheKktConditions) and agree with the Riccati method's (1e-6, as in
+    // RiccatiAndCondensedAgreeOnTheSameProblems), which does not use the structure.
+    int rate_cases = 0;
+    for (const char* tag : {"1", "2", "3", "5", "10", "30"}) {
+        const GeneratedQp* r = find_qp(std::string("rqr") + tag);
+        const GeneratedQp* c = find_qp(std::string("rqc") + tag);
+        ASSERT_TRUE(r && c) << tag;
+        ASSERT_GT(c->nz, c->nu);
+        ASSERT_GE(c->ng, c->nu);
+        SCOPED_TRACE(c->name);
+        std::mt19937 rng(31 + c->N);
+        for (const bool rates : {false, true}) {
+            if (rates && c->ng < 2 * c->nu) continue;
+            rate_cases += rates;
+            for (int t = 0; t < 5; ++t) {
+                const QpProblem p = augmented_qp(c->N, c->nz, c->nu, c->ng, rates, rng);
+                const QpResult a = r->solve(p, 100, 1e-10), b = c->solve(p, 100, 1e-10);
+                ASSERT_EQ(a.status, 0) << "riccati, trial " << t << (rates ? " (rate rows)" : "");
+                ASSERT_EQ(b.status, 0) << "condensed, trial " << t << (rates ? " (rate rows)" : "");
+                EXPECT_EQ(b.cumulative, rates ? 0 : (c->N > 1 ? 1 : 0)) << "trial " << t;
+                // (with one input, a random row of stage 0 has one entry too and counts as simple)
+                const int simple = rates ? (c->N + 1) * c->nu : c->N * c->nu;
+                if (c->nu > 1) EXPECT_EQ(b.simple_rows, simple) << "trial " << t;
+                else EXPECT_GE(b.simple_rows, simple) << "trial " << t;
+                EXPECT_LE(qp_kkt(p, b).worst(), 1e-7) << "trial " << t;
+                double d = 0;
+                for (int i = 0; i < c->N; ++i) d = std::max(d, (a.du[i] - b.du[i]).cwiseAbs().maxCoeff());
+                EXPECT_LE(d, 1e-6) << "trial " << t;
+            }
+        }
+    }
+    EXPECT_GT(rate_cases, 0);  // some test QP must have room for the rate rows
+}

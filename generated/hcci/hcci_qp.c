@@ -5,12 +5,18 @@
  *
  * The OCP QP of hcci_qp.h by full condensing and a dense interior-point method:
  *   1. condensing, once per QP: the dynamics give every state as an affine function of the inputs,
- *        dz_i = Gam_i U + gam_i,   U = (du_0, .., du_{N-1})  (HCCI_QP_NW = N NU unknowns),
- *      so the QP becomes  min 1/2 U'Hc U + gc'U  s.t. the rows  lg - sl <= G U + gcon <= ug + su;
+ *        dz_i = Gam_i U + gam_i,   U = (du_0, .., du_{N-1})  (HCCI_QP_NW = N NU unknowns);
+ *      the unknowns V of the dense QP are either U or the cumulative input changes (v_0, .., v_{N-1}),
+ *      v_i = du_0 + .. + du_i (U = M^-1 V, du_i = v_i - v_{i-1}), and the QP becomes
+ *      min 1/2 V'Hc V + gc'V  s.t. the rows  lg - sl <= G V + gcon <= ug + su. Rows with one nonzero
+ *      entry in V are simple bounds, which add to one diagonal entry of the Newton matrix instead of a
+ *      dense rank-one term. In the cumulative V an input row (u_i = up_0 + v_i) is simple, in U only a
+ *      rate row (du_i) is: prepare takes the choice with more simple rows, from G's zeros, so any QP
+ *      data is solved correctly (ties: U, whose Hessian is the better conditioned);
  *   2. Mehrotra predictor-corrector on that dense QP, the same as the Riccati path (qp.c) row for row:
  *      every inequality side gets a slack t >= 0 and a multiplier lam >= 0, a soft row's slack s its own
  *      multiplier; t, lam and s are eliminated row by row, which adds d G_r'G_r to Hc and h G_r to the
- *      gradient; the Newton system  (Hc + G' diag(d) G) dU = -rhs  has one Cholesky factorisation per
+ *      gradient; the Newton system  (Hc + G' diag(d) G) dV = -rhs  has one Cholesky factorisation per
  *      iteration, shared by predictor and corrector;
  *   3. at the end the states follow from the dynamics and the dynamics multipliers pi from the adjoint
  *      recursion, so the solution has every field of the Riccati path.
@@ -44,6 +50,91 @@
  * inner loop runs along a whole row of HCCI_QP_NW entries, a fixed trip count the compiler
  * vectorises (measured: 40 % faster than loops over the n_i nonzero columns, although it multiplies
  * zeros). Hc is exact in its lower triangle and mirrored at the end. */
+/* The unknowns from U to V = M U (v_i = du_0 + .. + du_i): U = M^-1 V with du_k = v_k - v_{k-1}, so
+ *   Hc <- M^-T Hc M^-1,  G <- G M^-1:  column block k becomes (block k) - (block k+1), and for Hc the
+ * row blocks likewise (ascending k reads block k+1 before it changes). Exact in the zeros: an input
+ * row's U entries (e_a in blocks 0..i) differ to exactly e_a in block i. */
+static void hcci_qp_to_cumulative(hcci_qp *qp)
+{
+    int i, j, a, c;
+    for (a = 0; a < HCCI_QP_NW; ++a)
+        for (c = 0; c + HCCI_NU < HCCI_QP_NW; ++c)
+            qp->Hc[a][c] -= qp->Hc[a][c + HCCI_NU];
+    for (a = 0; a + HCCI_NU < HCCI_QP_NW; ++a)
+        for (c = 0; c < HCCI_QP_NW; ++c)
+            qp->Hc[a][c] -= qp->Hc[a + HCCI_NU][c];
+    for (i = 0; i < HCCI_N; ++i)
+        for (j = 0; j < HCCI_NG; ++j)
+            for (c = 0; c + HCCI_NU < HCCI_QP_NW; ++c)
+                qp->G[i][j][c] -= qp->G[i][j][c + HCCI_NU];
+}
+
+/* How many rows would have exactly one nonzero entry: in U (cumulative = 0) or in the cumulative V */
+static int hcci_qp_simple_rows(const hcci_qp *qp, int cumulative)
+{
+    int i, j, c, n = 0;
+    for (i = 0; i < HCCI_N; ++i)
+        for (j = 0; j < HCCI_NG; ++j) {
+            int nnz = 0;
+            for (c = 0; c < HCCI_QP_NW; ++c) {
+                const hcci_real next = cumulative && c + HCCI_NU < HCCI_QP_NW ? qp->G[i][j][c + HCCI_NU] : (hcci_real)0;
+                nnz += qp->G[i][j][c] - next != 0;
+            }
+            n += nnz == 1;
+        }
+    return n;
+}
+
+/* Rows with exactly one nonzero entry in V are simple bounds (coefficient and column kept); all others
+ * are dense. Decided from the data, once per prepare: correct for any QP, fast for the input rows. */
+static void hcci_qp_row_kinds(hcci_qp *qp)
+{
+    int i, j, c;
+    qp->n_dense = qp->n_simple = 0;
+    for (i = 0; i < HCCI_N; ++i)
+        for (j = 0; j < HCCI_NG; ++j) {
+            int nnz = 0, col = 0;
+            for (c = 0; c < HCCI_QP_NW; ++c)
+                if (qp->G[i][j][c] != 0) {
+                    ++nnz;
+                    col = c;
+                }
+            if (nnz == 1) {
+                qp->simple_row[qp->n_simple] = i * HCCI_NG + j;
+                qp->simple_col[qp->n_simple] = col;
+                qp->simple_coef[qp->n_simple] = qp->G[i][j][col];
+                ++qp->n_simple;
+            } else {
+                qp->dense_row[qp->n_dense++] = i * HCCI_NG + j;
+            }
+        }
+}
+
+/* out = M Gam over the nonzero entries of M only. The Jacobians of the du augmentation have many exact
+ * zeros (the previous-input rows of A, the input rows of C, a terminal Q without state weights), so each
+ * row's nonzeros are listed first, without branches, and the product runs over those rows of Gam: whole
+ * rows of HCCI_QP_NW entries, which the compiler vectorises. (m is not const: C99 does not convert
+ * a pointer to arrays to one to const arrays.) */
+static void hcci_qp_sparse_times_gam(hcci_real m[][HCCI_NZ], int rows, hcci_real gam[HCCI_NZ][HCCI_QP_NW], hcci_real out[][HCCI_QP_NW])
+{
+    int a, e, k, c, n;
+    int nz[HCCI_NZ];
+    for (a = 0; a < rows; ++a) {
+        n = 0;
+        for (e = 0; e < HCCI_NZ; ++e) {
+            nz[n] = e;
+            n += m[a][e] != 0;
+        }
+        for (c = 0; c < HCCI_QP_NW; ++c)
+            out[a][c] = 0;
+        for (k = 0; k < n; ++k) {
+            const hcci_real v = m[a][nz[k]];
+            for (c = 0; c < HCCI_QP_NW; ++c)
+                out[a][c] += v * gam[nz[k]][c];
+        }
+    }
+}
+
 static void hcci_qp_condense_matrices(hcci_qp *qp)
 {
     int i, a, c, e, j;
@@ -56,28 +147,22 @@ static void hcci_qp_condense_matrices(hcci_qp *qp)
     for (i = 0; i <= HCCI_N; ++i) {
         const int n = i * HCCI_NU;
         hcci_real W[HCCI_NZ][HCCI_QP_NW];
-        /* W = Q Gam */
-        for (a = 0; a < HCCI_NZ; ++a) {
-            for (c = 0; c < HCCI_QP_NW; ++c)
-                W[a][c] = 0;
-            for (e = 0; e < HCCI_NZ; ++e) {
-                const hcci_real qe = qp->Q[i][a][e];
-                for (c = 0; c < HCCI_QP_NW; ++c)
-                    W[a][c] += qe * qp->Gam[i][e][c];
-            }
+        /* (Gam_0 = 0: stage 0 adds R to Hc, D to G and B to Gam_1 only) */
+        if (i > 0) {
+            /* Hc += Gam'W with W = Q Gam: one row of Gam at a time */
+            hcci_qp_sparse_times_gam(qp->Q[i], HCCI_NZ, qp->Gam[i], W);
+            for (e = 0; e < HCCI_NZ; ++e)
+                for (a = 0; a < n; ++a) {
+                    const hcci_real g = qp->Gam[i][e][a];
+                    for (c = 0; c < HCCI_QP_NW; ++c)
+                        qp->Hc[a][c] += g * W[e][c];
+                }
         }
-        /* Hc += Gam'W: one row of Gam at a time */
-        for (e = 0; e < HCCI_NZ; ++e)
-            for (a = 0; a < n; ++a) {
-                const hcci_real g = qp->Gam[i][e][a];
-                for (c = 0; c < HCCI_QP_NW; ++c)
-                    qp->Hc[a][c] += g * W[e][c];
-            }
         if (i == HCCI_N)
             break;
         /* the rows of du_i (U index n + a): S Gam left of the diagonal block, and R */
         for (a = 0; a < HCCI_NU; ++a) {
-            for (e = 0; e < HCCI_NZ; ++e) {
+            for (e = 0; e < HCCI_NZ && i > 0; ++e) {
                 const hcci_real se = qp->S[i][a][e];
                 for (c = 0; c < HCCI_QP_NW; ++c)
                     qp->Hc[n + a][c] += se * qp->Gam[i][e][c]; /* (0 from column n on) */
@@ -85,34 +170,36 @@ static void hcci_qp_condense_matrices(hcci_qp *qp)
             for (c = 0; c <= a; ++c)
                 qp->Hc[n + a][n + c] += qp->R[i][a][c];
         }
-        /* constraint rows of stage i */
-        for (j = 0; j < HCCI_NG; ++j) {
-            for (c = 0; c < HCCI_QP_NW; ++c)
-                qp->G[i][j][c] = 0;
-            for (e = 0; e < HCCI_NZ; ++e) {
-                const hcci_real ce = qp->C[i][j][e];
+        /* constraint rows of stage i: G_i = C Gam_i, then D in the columns of du_i */
+        if (i > 0) {
+            hcci_qp_sparse_times_gam(qp->C[i], HCCI_NG, qp->Gam[i], qp->G[i]);
+        } else {
+            for (j = 0; j < HCCI_NG; ++j)
                 for (c = 0; c < HCCI_QP_NW; ++c)
-                    qp->G[i][j][c] += ce * qp->Gam[i][e][c];
-            }
+                    qp->G[i][j][c] = 0;
+        }
+        for (j = 0; j < HCCI_NG; ++j)
             for (c = 0; c < HCCI_NU; ++c)
                 qp->G[i][j][n + c] = qp->D[i][j][c];
-        }
         /* next stage: Gam_{i+1} = A Gam_i + B E_i */
-        for (a = 0; a < HCCI_NZ; ++a) {
-            for (c = 0; c < HCCI_QP_NW; ++c)
-                qp->Gam[i + 1][a][c] = 0;
-            for (e = 0; e < HCCI_NZ; ++e) {
-                const hcci_real ae = qp->A[i][a][e];
+        if (i > 0) {
+            hcci_qp_sparse_times_gam(qp->A[i], HCCI_NZ, qp->Gam[i], qp->Gam[i + 1]);
+        } else {
+            for (a = 0; a < HCCI_NZ; ++a)
                 for (c = 0; c < HCCI_QP_NW; ++c)
-                    qp->Gam[i + 1][a][c] += ae * qp->Gam[i][e][c];
-            }
+                    qp->Gam[i + 1][a][c] = 0;
+        }
+        for (a = 0; a < HCCI_NZ; ++a)
             for (c = 0; c < HCCI_NU; ++c)
                 qp->Gam[i + 1][a][n + c] = qp->B[i][a][c];
-        }
     }
     for (a = 0; a < HCCI_QP_NW; ++a)
         for (c = a + 1; c < HCCI_QP_NW; ++c)
             qp->Hc[a][c] = qp->Hc[c][a];
+    qp->cumulative = hcci_qp_simple_rows(qp, 1) > hcci_qp_simple_rows(qp, 0);
+    if (qp->cumulative)
+        hcci_qp_to_cumulative(qp);
+    hcci_qp_row_kinds(qp);
 }
 
 /* The vectors: the free response gam_0 = dz0, gam_{i+1} = A_i gam_i + b_i, the rows' constants
@@ -163,11 +250,13 @@ static void hcci_qp_condense_vectors(hcci_qp *qp)
         for (a = 0; a < HCCI_NZ; ++a)
             lam[a] = next[a];
     }
+    for (a = 0; a + HCCI_NU < HCCI_QP_NW && qp->cumulative; ++a)
+        qp->gc[a] -= qp->gc[a + HCCI_NU]; /* to the cumulative V: gc <- M^-T gc */
 }
 
 /* ---- 2. the inequality sides ----
  * Every existing side of every row is one inequality in a flat list, soft sides first:
- *   side k of row r = (i, j):  c_k = sign_k (G_r U + gcon_r) - b_k  >= -s_k,   s_k >= 0 (soft only),
+ *   side k of row r = (i, j):  c_k = sign_k (G_r V + gcon_r) - b_k  >= -s_k,   s_k >= 0 (soft only),
  * sign +1 and b = lg for a lower side, sign -1 and b = -ug for an upper one. Its slack t_k = c_k + s_k
  * >= 0 and multiplier lam_k >= 0, and for a soft side the slack s_k with multiplier lams_k >= 0. The
  * list is built once per QP from has_lg/has_ug/soft, so the interior-point loops below are the same
@@ -197,30 +286,38 @@ static void hcci_qp_sides(hcci_qp *qp)
     qp->n_sides = k;
 }
 
-/* gx = G x + (gcon if with_constant) for every row. G is zero right of each stage's columns
- * (condense() fills whole rows), so the inner loop has one fixed trip count the compiler vectorises. */
+/* gx = G x + (gcon if with_constant) for every row: the dense rows along their whole length (G is zero
+ * right of each stage's columns, so the inner loop has one fixed trip count the compiler vectorises),
+ * the simple rows by their one entry */
 static void hcci_qp_rows_times(hcci_qp *qp, const hcci_real x[HCCI_QP_NW], int with_constant)
 {
-    int i, j, c;
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            hcci_real s = with_constant ? qp->gcon[i][j] : (hcci_real)0;
-            for (c = 0; c < HCCI_QP_NW; ++c)
-                s += qp->G[i][j][c] * x[c];
-            qp->gx[i * HCCI_NG + j] = s;
-        }
+    int k, c;
+    for (k = 0; k < qp->n_dense; ++k) {
+        const int r = qp->dense_row[k];
+        const hcci_real *g = qp->G[r / HCCI_NG][r % HCCI_NG];
+        hcci_real s = with_constant ? qp->gcon[r / HCCI_NG][r % HCCI_NG] : (hcci_real)0;
+        for (c = 0; c < HCCI_QP_NW; ++c)
+            s += g[c] * x[c];
+        qp->gx[r] = s;
+    }
+    for (k = 0; k < qp->n_simple; ++k) {
+        const int r = qp->simple_row[k];
+        qp->gx[r] = (with_constant ? qp->gcon[r / HCCI_NG][r % HCCI_NG] : (hcci_real)0) + qp->simple_coef[k] * x[qp->simple_col[k]];
+    }
 }
 
-/* out += G' w for a per-row vector w, one row of G at a time (an axpy along the row) */
+/* out += G' w for a per-row vector w: an axpy along each dense row, one entry per simple row */
 static void hcci_qp_rows_transpose_add(const hcci_qp *qp, const hcci_real w[HCCI_N * HCCI_NG], hcci_real out[HCCI_QP_NW])
 {
-    int i, j, c;
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            const hcci_real wr = w[i * HCCI_NG + j];
-            for (c = 0; c < HCCI_QP_NW; ++c)
-                out[c] += qp->G[i][j][c] * wr;
-        }
+    int k, c;
+    for (k = 0; k < qp->n_dense; ++k) {
+        const int r = qp->dense_row[k];
+        const hcci_real *g = qp->G[r / HCCI_NG][r % HCCI_NG], wr = w[r];
+        for (c = 0; c < HCCI_QP_NW; ++c)
+            out[c] += g[c] * wr;
+    }
+    for (k = 0; k < qp->n_simple; ++k)
+        out[qp->simple_col[k]] += qp->simple_coef[k] * w[qp->simple_row[k]];
 }
 
 /* max(m, |x|) without a branch: the signs of residuals are random, and a mispredicted branch per
@@ -232,7 +329,7 @@ static hcci_real hcci_qp_max_abs(hcci_real m, hcci_real x)
 }
 
 /* ---- residuals of the KKT conditions at the current iterate ----
- *   rU = Hc U + gc - sum_k sign_k lam_k G_r(k)'          (stationarity in U)
+ *   rV = Hc V + gc - sum_k sign_k lam_k G_r(k)'          (stationarity in V)
  *   rp_k = c_k + s_k - t_k                                (primal)
  *   rs_k = Z_k s_k + z_k - lam_k - lams_k                 (stationarity in a soft slack)
  * Returns mu = (sum t lam + sum s lams) / m over the m complementarity pairs. */
@@ -248,11 +345,11 @@ static hcci_real hcci_qp_residuals(hcci_qp *qp, int *n_ineq)
     for (a = 0; a < HCCI_QP_NW; ++a) {
         hcci_real s = qp->gc[a];
         for (c = 0; c < HCCI_QP_NW; ++c)
-            s += qp->Hc[a][c] * qp->U[c];
-        qp->rU[a] = s;
+            s += qp->Hc[a][c] * qp->V[c];
+        qp->rV[a] = s;
     }
-    hcci_qp_rows_transpose_add(qp, qp->roww, qp->rU);
-    hcci_qp_rows_times(qp, qp->U, 1);
+    hcci_qp_rows_transpose_add(qp, qp->roww, qp->rV);
+    hcci_qp_rows_times(qp, qp->V, 1);
     for (k = 0; k < ns; ++k) {
         const hcci_real ck = qp->side_sign[k] * qp->gx[qp->side_row[k]] - qp->side_b[k];
         qp->rp[k] = ck + qp->s[k] - qp->t[k];
@@ -265,7 +362,7 @@ static hcci_real hcci_qp_residuals(hcci_qp *qp, int *n_ineq)
         comp += qp->s[k] * qp->lams[k];
     }
     for (a = 0; a < HCCI_QP_NW; ++a)
-        rd = hcci_qp_max_abs(rd, qp->rU[a]);
+        rd = hcci_qp_max_abs(rd, qp->rV[a]);
     qp->res_dual = rd;
     qp->res_primal = rp;
     qp->res_dynamics = 0; /* the states are eliminated: the dynamics hold exactly (see finish) */
@@ -276,7 +373,7 @@ static hcci_real hcci_qp_residuals(hcci_qp *qp, int *n_ineq)
 
 /* ---- 3. elimination of the inequality variables (the formulas of qp.c, per side) ----
  * With a = sign G_r (the side's row), dd = lam / t:
- *   dt = a'dU + ds + rp,  dlam = -(rc + lam dt) / t,  ds = -(dd a'dU + e) / den (soft; 0 for hard),
+ *   dt = a'dV + ds + rp,  dlam = -(rc + lam dt) / t,  ds = -(dd a'dV + e) / den (soft; 0 for hard),
  *   den = Z + dd + lams/s,  e = rs + rc/t + dd rp + rcs/s.
  * The side adds d_eff a a' (d_eff = dd (Z + lams/s) / den; dd for hard sides) to the Hessian and a h
  * (h = rc/t + dd rp - dd e / den; rc/t + dd rp for hard sides) to the gradient. t, s and lam are the
@@ -306,7 +403,7 @@ static void hcci_qp_weights(hcci_qp *qp)
         qp->rowd[qp->side_row[k]] += qp->deff[k];
 }
 
-/* right-hand side of the Newton system: rhs = rU + sum_k sign_k h_k G_r(k)' */
+/* right-hand side of the Newton system: rhs = rV + sum_k sign_k h_k G_r(k)' */
 static void hcci_qp_eliminate(hcci_qp *qp)
 {
     int k, a;
@@ -324,11 +421,11 @@ static void hcci_qp_eliminate(hcci_qp *qp)
     for (k = 0; k < ns; ++k)
         hrow[qp->side_row[k]] += qp->side_sign[k] * qp->h[k];
     for (a = 0; a < HCCI_QP_NW; ++a)
-        qp->rhs[a] = qp->rU[a];
+        qp->rhs[a] = qp->rV[a];
     hcci_qp_rows_transpose_add(qp, hrow, qp->rhs);
 }
 
-/* Recover the inequality variables from dU and return the largest step in (0, 1] that keeps t, lam,
+/* Recover the inequality variables from dV and return the largest step in (0, 1] that keeps t, lam,
  * s, lams positive: alpha = min(1, tau x / -dx over dx < 0) = 1 / max(1, max -dx / (tau x)). With the
  * reciprocals of x from weights() this is a multiply and a max per variable, without branches (the
  * signs of dx are random; a branch per variable was the most expensive part of the iteration). */
@@ -338,7 +435,7 @@ static hcci_real hcci_qp_recover(hcci_qp *qp)
     const int ns = qp->n_sides, nsoft = qp->n_soft;
     const hcci_real itau = 1 / HCCI_QP_TAU;
     hcci_real inv_alpha = 0, r;
-    hcci_qp_rows_times(qp, qp->dU, 0);
+    hcci_qp_rows_times(qp, qp->dV, 0);
     for (k = 0; k < ns; ++k)
         qp->ad[k] = qp->side_sign[k] * qp->gx[qp->side_row[k]];
     for (k = 0; k < nsoft; ++k) {
@@ -387,7 +484,7 @@ static void hcci_qp_take_step(hcci_qp *qp, hcci_real alpha)
 {
     int a, k;
     for (a = 0; a < HCCI_QP_NW; ++a)
-        qp->U[a] += alpha * qp->dU[a];
+        qp->V[a] += alpha * qp->dV[a];
     for (k = 0; k < qp->n_sides; ++k) {
         qp->t[k] += alpha * qp->dt[k];
         qp->lam[k] += alpha * qp->dlam[k];
@@ -398,12 +495,12 @@ static void hcci_qp_take_step(hcci_qp *qp, hcci_real alpha)
     }
 }
 
-/* Start: U = 0 (the states then follow the free response gam_i).
+/* Start: V = 0, i.e. du = 0 (the states then follow the free response gam_i).
  * Cold (warm_start = 0): slacks t at max(1, margin) (the margin of a soft side counts its slack s = 1),
  * multipliers 1.
  * Warm (warm_start = 1): the multipliers and soft slacks are those found in lam_lg, lam_ug, sl, su (the
  * previous solve's, or the caller's), the soft slacks' multipliers those that make their stationarity
- * hold (lams = Z s + z - lam), and t the margin at U = 0 plus s; every one floored at
+ * hold (lams = Z s + z - lam), and t the margin at V = 0 plus s; every one floored at
  * HCCI_QP_WARM_FLOOR, so the start is strictly interior whatever those fields hold (a NaN fails
  * the comparison and takes the floor too). */
 static hcci_real hcci_qp_at_least(hcci_real x, hcci_real floor)
@@ -416,7 +513,7 @@ static void hcci_qp_start(hcci_qp *qp)
     int a, k;
     const hcci_real floor = HCCI_QP_WARM_FLOOR;
     for (a = 0; a < HCCI_QP_NW; ++a)
-        qp->U[a] = qp->dU[a] = 0;
+        qp->V[a] = qp->dV[a] = 0;
     for (k = 0; k < HCCI_QP_NS; ++k) {
         qp->ds[k] = qp->dlams[k] = qp->dt[k] = qp->dlam[k] = 0;
         if (!qp->warm_start || k >= qp->n_soft)
@@ -454,21 +551,24 @@ static void hcci_qp_start(hcci_qp *qp)
 #define HCCI_QP_DSPLIT ((hcci_real)100)
 static int hcci_qp_factor(hcci_qp *qp)
 {
-    int i, j, a, c, e, k, h, nh = 0;
+    int a, c, e, k, h, nh = 0;
     hcci_real (*X)[HCCI_QP_NW] = qp->Xh; /* the heavy rows (in the struct: N^2-sized, too big for a stack) */
     for (a = 0; a < HCCI_QP_NW; ++a)
         for (c = 0; c <= a; ++c)
             qp->Lc[a][c] = qp->Hc[a][c];
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            const hcci_real d = qp->rowd[i * HCCI_NG + j];
-            if (d != 0 && d <= HCCI_QP_DSPLIT)
-                for (a = 0; a < HCCI_QP_NCOL(i); ++a) {
-                    const hcci_real ga = d * qp->G[i][j][a];
-                    for (c = 0; c <= a; ++c)
-                        qp->Lc[a][c] += ga * qp->G[i][j][c];
-                }
-        }
+    for (k = 0; k < qp->n_dense; ++k) {
+        const int r = qp->dense_row[k];
+        const hcci_real d = qp->rowd[r], *g = qp->G[r / HCCI_NG][r % HCCI_NG];
+        if (d != 0 && d <= HCCI_QP_DSPLIT)
+            for (a = 0; a < HCCI_QP_NCOL(r / HCCI_NG); ++a) {
+                const hcci_real ga = d * g[a];
+                for (c = 0; c <= a; ++c)
+                    qp->Lc[a][c] += ga * g[c];
+            }
+    }
+    /* a simple row adds to one diagonal entry, at any weight: a large pivot is harmless */
+    for (k = 0; k < qp->n_simple; ++k)
+        qp->Lc[qp->simple_col[k]][qp->simple_col[k]] += qp->rowd[qp->simple_row[k]] * qp->simple_coef[k] * qp->simple_coef[k];
     /* Cholesky in place (lower triangle); pivots floored as in qp.c */
     for (c = 0; c < HCCI_QP_NW; ++c) {
         hcci_real piv = qp->Lc[c][c], ip;
@@ -494,19 +594,19 @@ static int hcci_qp_factor(hcci_qp *qp)
      * rows together (a Givens rotation per row and column needs one of each per rotation, a chain of
      * latencies that dominated the iteration). Column k: v = [L_kk + n; X(:,k)], n = |[L_kk; X(:,k)]|,
      * maps [L_kk; X(:,k)] to [-n; 0]; the row of L' is then negated to keep the diagonal positive. */
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j) {
-            const hcci_real d = qp->rowd[i * HCCI_NG + j];
-            hcci_real sd;
-            if (!(d > HCCI_QP_DSPLIT))
-                continue;
-            if (!(d - d == 0))
-                return 0;
-            sd = (hcci_real)sqrt((double)d);
-            for (a = 0; a < HCCI_QP_NW; ++a)
-                X[nh][a] = sd * qp->G[i][j][a];
-            ++nh;
-        }
+    for (k = 0; k < qp->n_dense; ++k) {
+        const int r = qp->dense_row[k];
+        const hcci_real d = qp->rowd[r], *g = qp->G[r / HCCI_NG][r % HCCI_NG];
+        hcci_real sd;
+        if (!(d > HCCI_QP_DSPLIT))
+            continue;
+        if (!(d - d == 0))
+            return 0;
+        sd = (hcci_real)sqrt((double)d);
+        for (a = 0; a < HCCI_QP_NW; ++a)
+            X[nh][a] = sd * g[a];
+        ++nh;
+    }
     for (k = 0; k < HCCI_QP_NW && nh > 0; ++k) {
         hcci_real sigma = 0, lk = qp->Lc[k][k], n, v0, tau;
         for (h = 0; h < nh; ++h)
@@ -533,29 +633,29 @@ static int hcci_qp_factor(hcci_qp *qp)
     return 1;
 }
 
-/* dU = -(L L')^{-1} rhs: forward by rows, backward by columns (both along contiguous rows of L) */
+/* dV = -(L L')^{-1} rhs: forward by rows, backward by columns (both along contiguous rows of L) */
 static void hcci_qp_newton_solve(hcci_qp *qp)
 {
     int a, c;
     for (a = 0; a < HCCI_QP_NW; ++a) {
         hcci_real s = -qp->rhs[a];
         for (c = 0; c < a; ++c)
-            s -= qp->Lc[a][c] * qp->dU[c];
-        qp->dU[a] = s * qp->iLd[a];
+            s -= qp->Lc[a][c] * qp->dV[c];
+        qp->dV[a] = s * qp->iLd[a];
     }
     for (a = HCCI_QP_NW - 1; a >= 0; --a) {
-        const hcci_real x = qp->dU[a] * qp->iLd[a];
-        qp->dU[a] = x;
+        const hcci_real x = qp->dV[a] * qp->iLd[a];
+        qp->dV[a] = x;
         for (c = 0; c < a; ++c)
-            qp->dU[c] -= qp->Lc[a][c] * x;
+            qp->dV[c] -= qp->Lc[a][c] * x;
     }
 }
 
-/* ---- 4. the OCP solution from U ----
- * du_i = U's block i; dz by the dynamics from dz0; the dynamics multipliers by the adjoint recursion
+/* ---- 4. the OCP solution from V ----
+ * du_i = v_i - v_{i-1} from the cumulative V (v_i from U); dz by the dynamics from dz0; the dynamics multipliers by the adjoint recursion
  *   pi_{N-1} = Q_N dz_N + q_N,
  *   pi_{i-1} = Q_i dz_i + q_i + S_i'du_i + A_i'pi_i - C_i'(lam_lg_i - lam_ug_i)   (i = N-1..1),
- * which is the stationarity in dz_i (docs/formulation.md); stationarity in du_i is then rU. A non-finite
+ * which is the stationarity in dz_i (docs/formulation.md); stationarity in du_i is then rV. A non-finite
  * primal entry becomes 0 (failed solves), so no NaN leaves. */
 static void hcci_qp_finish(hcci_qp *qp, int sanitize)
 {
@@ -576,7 +676,7 @@ static void hcci_qp_finish(hcci_qp *qp, int sanitize)
     }
     for (i = 0; i < HCCI_N; ++i)
         for (a = 0; a < HCCI_NU; ++a) {
-            hcci_real x = qp->U[i * HCCI_NU + a];
+            hcci_real x = qp->V[i * HCCI_NU + a] - (i > 0 && qp->cumulative ? qp->V[(i - 1) * HCCI_NU + a] : (hcci_real)0);
             qp->du[i][a] = (sanitize && !(x - x == 0)) ? (hcci_real)0 : x;
         }
     for (a = 0; a < HCCI_NZ; ++a)

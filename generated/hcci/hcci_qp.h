@@ -61,14 +61,19 @@ typedef struct {
     hcci_real res_dual, res_primal, res_dynamics, mu;
 
 
-    /* ---- condensed path: dz_i = Gam_i U + gam_i with U = (du_0, .., du_{N-1}) ---- */
+    /* ---- condensed path: dz_i = Gam_i U + gam_i with U = (du_0, .., du_{N-1}); the unknowns of the
+     * dense QP are V = U or its cumulative v_i = du_0 + .. + du_i (qp_condensed.c) ---- */
     hcci_real Gam[HCCI_N + 1][HCCI_NZ][HCCI_QP_NW], gam[HCCI_N + 1][HCCI_NZ];
-    hcci_real Hc[HCCI_QP_NW][HCCI_QP_NW], gc[HCCI_QP_NW];       /* condensed cost (symmetric) */
-    hcci_real G[HCCI_N][HCCI_NG][HCCI_QP_NW], gcon[HCCI_N][HCCI_NG]; /* rows = G U + gcon */
+    hcci_real Hc[HCCI_QP_NW][HCCI_QP_NW], gc[HCCI_QP_NW];       /* condensed cost in V (symmetric) */
+    hcci_real G[HCCI_N][HCCI_NG][HCCI_QP_NW], gcon[HCCI_N][HCCI_NG]; /* rows = G V + gcon */
+    int cumulative; /* 1: V is the cumulative (v_i = du_0 + .. + du_i), 0: V = U (chosen in prepare) */
+    /* the rows (index i NG + j) by kind: dense, or simple (one nonzero entry of G: coefficient and column) */
+    int n_dense, dense_row[HCCI_N * HCCI_NG], n_simple, simple_row[HCCI_N * HCCI_NG], simple_col[HCCI_N * HCCI_NG];
+    hcci_real simple_coef[HCCI_N * HCCI_NG];
     hcci_real Lc[HCCI_QP_NW][HCCI_QP_NW];  /* Cholesky factor of Hc + G' diag(rowd) G (one per iteration) */
     hcci_real iLd[HCCI_QP_NW];                 /* 1 / its diagonal */
     hcci_real Xh[HCCI_N * HCCI_NG][HCCI_QP_NW]; /* the heavy rows sqrt(d) G_r of one factorisation */
-    hcci_real U[HCCI_QP_NW], dU[HCCI_QP_NW], rU[HCCI_QP_NW], rhs[HCCI_QP_NW];
+    hcci_real V[HCCI_QP_NW], dV[HCCI_QP_NW], rV[HCCI_QP_NW], rhs[HCCI_QP_NW];
     /* the inequality sides, soft ones first (qp_condensed.c, "the inequality sides"): row, sign, bound,
      * soft penalty; their slacks t, multipliers lam, soft slacks s with multipliers lams; steps,
      * residuals and the per-iteration terms of the elimination */

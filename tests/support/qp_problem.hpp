@@ -20,6 +20,7 @@ struct QpProblem {
 
 struct QpResult {
     int status = -1, iterations = 0;
+    int cumulative = -1, simple_rows = -1;  // condensed method only: its choice of unknowns, its simple rows
     std::vector<Eigen::VectorXd> dz, du, pi, lam_lg, lam_ug, sl, su;
 };
 
@@ -155,6 +156,48 @@ inline QpProblem random_qp(int N, int nz, int nu, int ng, std::mt19937& rng, dou
         const Eigen::VectorXd v = p.C[i] * z + p.D[i] * u;
         p.lg[i] += v;
         p.ug[i] += v;
+        z = p.A[i] * z + p.B[i] * u + p.b[i];
+    }
+    return p;
+}
+
+// A random QP with the structure of the solver's Δu augmentation (docs/formulation.md): the last nu
+// states are the previous inputs up (up_{i+1} = up_i + du_i exactly), rows 0..nu-1 of every stage are
+// the input rows u_i = up_i + du_i (C = [0 I], D = I) and, with rate_rows, rows nu..2nu-1 are the rate
+// rows du_i (C = 0, D = I); the other rows stay random. Bounds around a feasible trajectory, as in
+// random_qp. Needs nz > nu and ng >= nu (2 nu with rate_rows).
+inline QpProblem augmented_qp(int N, int nz, int nu, int ng, bool rate_rows, std::mt19937& rng) {
+    std::normal_distribution<double> n01(0, 1);
+    std::uniform_real_distribution<double> u01(0, 1);
+    QpProblem p = random_qp(N, nz, nu, ng, rng);
+    const int nx = nz - nu;
+    for (int i = 0; i < N; ++i) {
+        p.A[i].bottomRows(nu).setZero();
+        p.A[i].bottomRightCorner(nu, nu).setIdentity();
+        p.B[i].bottomRows(nu).setIdentity();
+        p.b[i].tail(nu).setZero();
+        for (int j = 0; j < nu; ++j) {
+            p.C[i].row(j).setZero();
+            p.C[i](j, nx + j) = 1;
+            p.D[i].row(j).setZero();
+            p.D[i](j, j) = 1;
+            if (rate_rows) {
+                p.C[i].row(nu + j).setZero();
+                p.D[i].row(nu + j).setZero();
+                p.D[i](nu + j, j) = 1;
+            }
+        }
+    }
+    p.dz0 = Eigen::VectorXd::Zero(nz);
+    Eigen::VectorXd z = p.dz0;
+    for (int i = 0; i < N; ++i) {
+        Eigen::VectorXd u(nu);
+        for (int a = 0; a < nu; ++a) u(a) = 0.5 * n01(rng);
+        const Eigen::VectorXd v = p.C[i] * z + p.D[i] * u;
+        for (int j = 0; j < ng; ++j) {
+            p.lg[i](j) = v(j) - u01(rng);
+            p.ug[i](j) = v(j) + u01(rng);
+        }
         z = p.A[i] * z + p.B[i] * u + p.b[i];
     }
     return p;
