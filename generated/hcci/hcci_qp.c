@@ -113,12 +113,14 @@ static void hcci_qp_row_kinds(hcci_qp *qp)
 /* out = M Gam over the nonzero entries of M only. The Jacobians of the du augmentation have many exact
  * zeros (the previous-input rows of A, the input rows of C, a terminal Q without state weights), so each
  * row's nonzeros are listed first, without branches, and the product runs over those rows of Gam: whole
- * rows of HCCI_QP_NW entries, which the compiler vectorises. (m is not const: C99 does not convert
+ * rows of HCCI_QP_NW entries. (m is not const: C99 does not convert
  * a pointer to arrays to one to const arrays.) */
 static void hcci_qp_sparse_times_gam(hcci_real m[][HCCI_NZ], int rows, hcci_real gam[HCCI_NZ][HCCI_QP_NW], hcci_real out[][HCCI_QP_NW])
 {
     int a, e, k, c, n;
     int nz[HCCI_NZ];
+    hcci_real acc[HCCI_QP_NW]; /* a local sum: out may be a neighbour of gam in the struct, which
+                                        * keeps the compiler from vectorising a sum into out itself */
     for (a = 0; a < rows; ++a) {
         n = 0;
         for (e = 0; e < HCCI_NZ; ++e) {
@@ -126,12 +128,14 @@ static void hcci_qp_sparse_times_gam(hcci_real m[][HCCI_NZ], int rows, hcci_real
             n += m[a][e] != 0;
         }
         for (c = 0; c < HCCI_QP_NW; ++c)
-            out[a][c] = 0;
+            acc[c] = 0;
         for (k = 0; k < n; ++k) {
             const hcci_real v = m[a][nz[k]];
             for (c = 0; c < HCCI_QP_NW; ++c)
-                out[a][c] += v * gam[nz[k]][c];
+                acc[c] += v * gam[nz[k]][c];
         }
+        for (c = 0; c < HCCI_QP_NW; ++c)
+            out[a][c] = acc[c];
     }
 }
 
