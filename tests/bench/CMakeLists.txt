@@ -109,3 +109,9 @@ file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/adapters/bench_config.h CONTENT
 
 add_test(NAME nmpc_bench_smoke COMMAND nmpc_bench --smoke --benchmark_min_time=0.001)
 set_tests_properties(nmpc_bench_smoke PROPERTIES TIMEOUT 600)
+
+# the deterministic closed-loop driver (tests/bench/loop_driver.sh, docs/performance.md "Instruction
+# counts"): it must keep building against the generated sources and close the loop
+add_test(NAME loop_driver_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_driver.sh 20 0)
+set_tests_properties(loop_driver_smoke PROPERTIES ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}"
+                     PASS_REGULAR_EXPRESSION "SUCCESS [0-9]+ of 20" TIMEOUT 300)

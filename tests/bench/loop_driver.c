@@ -1,0 +1,56 @@
+/* A deterministic closed loop of a generated "hcci" solver on its own network model, for instruction
+ * counts (valgrind --tool=callgrind) and iteration counts that do not depend on the machine's noise,
+ * and for reproducing closed-loop behaviour of a spec variant (tests/bench/loop_driver.sh).
+ * Plant = the network model; measurement noise 1 % of each output's range (uniform, a fixed LCG);
+ * IMEP reference alternating 2.5 / 4.5 bar every 50 cycles, the other references the spec's defaults.
+ * Usage: loop_driver CYCLES [RTI [QP_TOLERANCE [QP_WARM_START]]]; prints one line of totals, and with
+ * LOOP_DRIVER_TRACE=1 in the environment one line every 25 cycles. */
+#include <stdio.h>
+#include <stdlib.h>
+#include "hcci_solver.h"
+int main(int argc, char **argv) {
+    int cycles = argc > 1 ? atoi(argv[1]) : 200, rti = argc > 2 ? atoi(argv[2]) : 0;
+    hcci_solver *s = malloc(sizeof *s);
+    hcci_model m, plant;
+    hcci_real u[HCCI_NU] = {0.7f, 0.3f, 220}, y[HCCI_NY], ref[HCCI_NY];
+    const int trace = getenv("LOOP_DRIVER_TRACE") != NULL;
+    long qpit = 0; int k, i, st = 0, nsucc = 0, itmax = 0;
+    hcci_solver_init(s);
+    hcci_model_init(&m); hcci_model_init(&plant);
+    for (i = 0; i < HCCI_NY; ++i) y[i] = plant.y_prev[i];
+    s->opt.rti = rti;
+    if (argc > 3) s->opt.qp_tolerance = atof(argv[3]);
+    if (argc > 4) s->opt.qp_warm_start = atoi(argv[4]);
+    for (k = 0; k < cycles; ++k) {
+        hcci_real v[HCCI_NV], xn[HCCI_NX], yy[HCCI_NY];
+        hcci_model_network_input(u, plant.y_prev, v);
+        hcci_model_step(plant.x, v, xn, yy);
+        for (i = 0; i < HCCI_NX; ++i) plant.x[i] = xn[i];
+        for (i = 0; i < HCCI_NY; ++i) plant.y_prev[i] = yy[i];
+        for (i = 0; i < HCCI_NY; ++i) {
+            /* the HCCI outputs' ranges (specs/hcci.json); uniform noise with a standard deviation of 1 % */
+            static unsigned r = 1u;
+            static const double range[4] = {5, 17, 500, 15};
+            r = r * 1664525u + 1013904223u;
+            y[i] = (hcci_real)(yy[i] + 0.01 * range[i % 4] * ((double)(r >> 8) / 16777216.0 - 0.5) * 3.46);
+        }
+        hcci_model_observe(&m, u, y, NULL);
+        hcci_solver_set_initial_state(s, m.x, m.y_prev, u);
+        for (i = 0; i < HCCI_NY; ++i) ref[i] = s->y_ref[0][i];
+        ref[0] = (hcci_real)((k / 50) % 2 ? 4.5 : 2.5);
+        hcci_solver_set_reference_all(s, ref);
+        st = rti ? hcci_solver_feedback(s) : hcci_solver_solve(s);
+        qpit += s->stats.qp_iterations;
+        nsucc += s->stats.status == 0;
+        if (s->stats.qp_iterations_max > itmax) itmax = s->stats.qp_iterations_max;
+        hcci_solver_get_control(s, u);
+        if (trace && k % 25 == 0)
+            printf("cycle %d: y %.3f %.3f status %d qp status %d qp iterations %d u %.3f %.3f %.1f\n", k, (double)y[0], (double)y[1],
+                   s->stats.status, s->stats.qp_status, s->stats.qp_iterations, (double)u[0], (double)u[1], (double)u[2]);
+        if (rti) hcci_solver_prepare(s);
+    }
+    printf("last status %d, qp iterations %ld, max per QP %d, SUCCESS %d of %d, u %g %g %g\n", st, qpit, itmax, nsucc, cycles,
+           (double)u[0], (double)u[1], (double)u[2]);
+    free(s);
+    return 0;
+}
