@@ -115,3 +115,10 @@ set_tests_properties(nmpc_bench_smoke PROPERTIES TIMEOUT 600)
 add_test(NAME loop_driver_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_driver.sh 20 0)
 set_tests_properties(loop_driver_smoke PROPERTIES ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}"
                      PASS_REGULAR_EXPRESSION "SUCCESS [0-9]+ of 20" TIMEOUT 300)
+# float + Riccati + RTI on the HCCI loop: before the heavy rows entered the Riccati factor orthogonally,
+# 11 of these 300 feedbacks failed (QP at its iteration limit with a dual residual up to 0.5) and the
+# loop left its references from cycle 275 on (docs/performance.md, "float builds")
+add_test(NAME loop_driver_float_riccati_rti
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_driver.sh --precision float --qp-method riccati 300 1)
+set_tests_properties(loop_driver_float_riccati_rti PROPERTIES ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}"
+                     PASS_REGULAR_EXPRESSION "SUCCESS 300 of 300" TIMEOUT 300)
