@@ -553,9 +553,40 @@ static void hcci_qp_start(hcci_qp *qp)
  * the Cholesky factor by orthogonal transformations (L L' + x x', x = sqrt(d) G_r'), which is backward
  * stable in x: the square-root form of the Riccati path (qp.c), here for the few active rows. */
 #define HCCI_QP_DSPLIT ((hcci_real)100)
+/* L L' + X'X for the nh rows of X: the update of a lower Cholesky factor L by rows of very large weight
+ * (sqrt(d) times a constraint row), which added to the matrix would swamp it in rounding. A QR
+ * factorisation of [L'; X] with one Householder reflection per column: one square root and one division
+ * per column for all rows together. Column k: v = [L_kk + n; X(:,k)], n = |[L_kk; X(:,k)]|, maps
+ * [L_kk; X(:,k)] to [-n; 0]; the reflected column of L is negated to keep the diagonal positive. Only
+ * columns < ncols are updated (the rest of L is not needed then); X is overwritten. */
+static void hcci_qp_householder_update(hcci_real L[][HCCI_QP_NW], hcci_real X[][HCCI_QP_NW], int nh, int ncols)
+{
+    int k, a, h;
+    for (k = 0; k < ncols && nh > 0; ++k) {
+        hcci_real sigma = 0, lk = L[k][k], n, v0, tau;
+        for (h = 0; h < nh; ++h)
+            sigma += X[h][k] * X[h][k];
+        if (sigma == 0)
+            continue; /* nothing below the diagonal in this column */
+        n = (hcci_real)sqrt((double)(lk * lk + sigma));
+        v0 = lk + n;
+        tau = 2 / (v0 * v0 + sigma);
+        for (a = k + 1; a < HCCI_QP_NW; ++a) {
+            hcci_real w = v0 * L[a][k], f;
+            for (h = 0; h < nh; ++h)
+                w += X[h][a] * X[h][k];
+            f = tau * w;
+            L[a][k] = f * v0 - L[a][k]; /* reflected and negated */
+            for (h = 0; h < nh; ++h)
+                X[h][a] -= f * X[h][k];
+        }
+        L[k][k] = n;
+    }
+}
+
 static int hcci_qp_factor(hcci_qp *qp)
 {
-    int a, c, e, k, h, nh = 0;
+    int a, c, e, k, nh = 0;
     hcci_real (*X)[HCCI_QP_NW] = qp->Xh; /* the heavy rows (in the struct: N^2-sized, too big for a stack) */
     for (a = 0; a < HCCI_QP_NW; ++a)
         for (c = 0; c <= a; ++c)
@@ -593,11 +624,8 @@ static int hcci_qp_factor(hcci_qp *qp)
             qp->Lc[a][c] = s * ip;
         }
     }
-    /* the heavy rows: L L' + X'X, X = the rows sqrt(d) G_r, by a QR factorisation of [L'; X] with one
-     * Householder reflection per column: one square root and one division per column for all heavy
-     * rows together (a Givens rotation per row and column needs one of each per rotation, a chain of
-     * latencies that dominated the iteration). Column k: v = [L_kk + n; X(:,k)], n = |[L_kk; X(:,k)]|,
-     * maps [L_kk; X(:,k)] to [-n; 0]; the row of L' is then negated to keep the diagonal positive. */
+    /* the heavy rows: L L' + X'X, X = the rows sqrt(d) G_r (one Householder reflection per column for
+     * all of them: a Givens rotation per row and column was a chain of latencies that dominated) */
     for (k = 0; k < qp->n_dense; ++k) {
         const int r = qp->dense_row[k];
         const hcci_real d = qp->rowd[r], *g = qp->G[r / HCCI_NG][r % HCCI_NG];
@@ -611,26 +639,7 @@ static int hcci_qp_factor(hcci_qp *qp)
             X[nh][a] = sd * g[a];
         ++nh;
     }
-    for (k = 0; k < HCCI_QP_NW && nh > 0; ++k) {
-        hcci_real sigma = 0, lk = qp->Lc[k][k], n, v0, tau;
-        for (h = 0; h < nh; ++h)
-            sigma += X[h][k] * X[h][k];
-        if (sigma == 0)
-            continue; /* nothing below the diagonal in this column */
-        n = (hcci_real)sqrt((double)(lk * lk + sigma));
-        v0 = lk + n;
-        tau = 2 / (v0 * v0 + sigma);
-        for (a = k + 1; a < HCCI_QP_NW; ++a) {
-            hcci_real w = v0 * qp->Lc[a][k], f;
-            for (h = 0; h < nh; ++h)
-                w += X[h][a] * X[h][k];
-            f = tau * w;
-            qp->Lc[a][k] = f * v0 - qp->Lc[a][k]; /* reflected and negated */
-            for (h = 0; h < nh; ++h)
-                X[h][a] -= f * X[h][k];
-        }
-        qp->Lc[k][k] = n;
-    }
+    hcci_qp_householder_update(qp->Lc, X, nh, HCCI_QP_NW);
     /* the reciprocal diagonal, for the two solves of the iteration */
     for (a = 0; a < HCCI_QP_NW; ++a)
         qp->iLd[a] = 1 / qp->Lc[a][a];
