@@ -86,14 +86,19 @@ void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet
 
     // one of the two QP solvers, so that <name>_qp_solve exists once (docs/performance.md)
     d.set("qp_condensed", o.qp_condensed ? data::type::bool_true : data::type::bool_false);
-    d.set("qp_method", o.qp_condensed ? "condensed" : "riccati");
+    d.set("qp_method", o.qp_method);
+    d.set("qp_active_set", o.qp_method == "active_set" ? data::type::bool_true : data::type::bool_false);
     d.set("qp_method_reason", o.qp_method_reason);
     // the heavy-row update of a Cholesky factor, shared by both QP methods (on the condensed unknowns or
     // on one stage's [du; dz])
     d.set("hh_dim", m.name_upper + (o.qp_condensed ? "_QP_NW" : "_QP_NM"));
     d.set("householder_update", render_template("householder_update.c.mustache", d));
     out[m.name + "_qp.h"] = render_template("qp.h.mustache", d);
-    out[m.name + "_qp.c"] = render_template(o.qp_condensed ? "qp_condensed.c.mustache" : "qp.c.mustache", d);
+    if (o.qp_condensed) d.set("condensing", render_template("qp_condensing.c.mustache", d));
+    const char* qp_template = o.qp_method == "active_set" ? "qp_active_set.c.mustache"
+                              : o.qp_condensed           ? "qp_condensed.c.mustache"
+                                                         : "qp.c.mustache";
+    out[m.name + "_qp.c"] = render_template(qp_template, d);
     out[m.name + "_solver.h"] = render_template("solver.h.mustache", d);
     out[m.name + "_solver.c"] = render_template("solver.c.mustache", d);
 }

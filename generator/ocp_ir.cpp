@@ -109,10 +109,17 @@ OcpIR build_ocp_ir(const Spec& s, const ModelIR& m) {
         break;
     case SolverOptions::QpMethod::Condensed:
         o.qp_condensed = true;
+        o.qp_method = "condensed";
         o.qp_method_reason = "mpc.solver.qp.method = condensed";
+        break;
+    case SolverOptions::QpMethod::ActiveSet:
+        o.qp_condensed = true;
+        o.qp_method = "active_set";
+        o.qp_method_reason = "mpc.solver.qp.method = active_set";
         break;
     case SolverOptions::QpMethod::Auto:
         o.qp_condensed = unknowns <= kCondensedMaxUnknowns;
+        o.qp_method = o.qp_condensed ? "condensed" : "riccati";
         o.qp_method_reason = "mpc.solver.qp.method = auto: N NU = " + std::to_string(unknowns) +
                              (o.qp_condensed ? " <= " : " > ") + std::to_string(kCondensedMaxUnknowns) + ", " +
                              (o.qp_condensed ? "condensed" : "riccati");

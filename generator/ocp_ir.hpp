@@ -33,7 +33,8 @@ struct OcpIR {
     SolverOptions options;
     // The QP method the generated code uses (mpc.solver.qp.method; "auto" decided from the sizes, see
     // kCondensedMaxUnknowns) and why, for the generated files' comments.
-    bool qp_condensed = false;
+    bool qp_condensed = false;   // the states are eliminated (methods "condensed" and "active_set")
+    std::string qp_method = "riccati";  // riccati | condensed | active_set: the QP solver emitted
     std::string qp_method_reason;
 };
 

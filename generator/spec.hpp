@@ -91,7 +91,7 @@ struct MpcInput {
 struct SolverOptions {
     enum class Mode { Sqp, Rti };
     enum class Globalization { FixedStep, MeritBacktracking };
-    enum class QpMethod { Auto, Riccati, Condensed };
+    enum class QpMethod { Auto, Riccati, Condensed, ActiveSet };
     Mode mode = Mode::Sqp;
     int max_sqp_iterations = 3;
     double tol_stationarity = 1e-6;

@@ -416,7 +416,8 @@ std::optional<Mpc> mpc(const json& v, const std::string& path, Diagnostics& d) {
                         if (*meth == "auto") so.qp_method = SolverOptions::QpMethod::Auto;
                         else if (*meth == "riccati") so.qp_method = SolverOptions::QpMethod::Riccati;
                         else if (*meth == "condensed") so.qp_method = SolverOptions::QpMethod::Condensed;
-                        else d.error(q.sub("method"), "expected \"auto\", \"riccati\" or \"condensed\", got \"" + *meth + "\"");
+                        else if (*meth == "active_set") so.qp_method = SolverOptions::QpMethod::ActiveSet;
+                        else d.error(q.sub("method"), "expected \"auto\", \"riccati\", \"condensed\" or \"active_set\", got \"" + *meth + "\"");
                     }
                     so.qp_max_iterations = q.integer("max_iterations", false).value_or(so.qp_max_iterations);
                     if (auto t = q.num("tolerance", false)) { so.qp_tolerance = *t; so.qp_tolerance_given = true; }

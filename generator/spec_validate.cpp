@@ -84,6 +84,12 @@ void validate_mpc(Spec& s, Diagnostics& d) {
         }
         if (o.soft && o.Zl + o.Zu <= 0 && o.zl + o.zu <= 0)
             d.error(p, "a soft bound needs a positive slack penalty (zl/zu or Zl/Zu)");
+        // the active-set QP method makes each soft slack an unknown with the cost 1/2 Z s^2 + z s: Z = 0
+        // would leave its Hessian singular
+        if (o.soft && m.solver.qp_method == SolverOptions::QpMethod::ActiveSet) {
+            if (o.lower && !(o.Zl > 0)) d.error(p + ".Zl", "must be > 0 with mpc.solver.qp.method = active_set (a soft lower bound's slack needs a quadratic penalty), got " + num(o.Zl));
+            if (o.upper && !(o.Zu > 0)) d.error(p + ".Zu", "must be > 0 with mpc.solver.qp.method = active_set (a soft upper bound's slack needs a quadratic penalty), got " + num(o.Zu));
+        }
     }
     std::vector<int> listed(s.inputs.size(), 0);
     for (size_t i = 0; i < m.inputs.size(); ++i) {

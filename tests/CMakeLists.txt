@@ -223,9 +223,10 @@ foreach(name IN ITEMS rq3 rq10 rqf3)
   nmpcgen_no_heap_test(${name} ${NMPCGEN_TEST_GEN}/ocp_${name})
 endforeach()
 
-# Both QP methods on every horizon: twins of the OCP specs above (same seeds, so the same problems) with
-# mpc.solver.qp.method forced to riccati (rqr*) and to condensed (rqc*). Their QPs join qp_tests (KKT,
-# dense and cross-method checks), and nmpcgen verify compares both against the reference solver.
+# Every QP method on every horizon: twins of the OCP specs above (same seeds, so the same problems) with
+# mpc.solver.qp.method forced to riccati (rqr*), condensed (rqc*) and active_set (rqa*). Their QPs join
+# qp_tests (KKT, dense and cross-method checks), and nmpcgen verify compares them against the reference
+# solver.
 set(NMPCGEN_TEST_QP_SOURCES "")
 set(QP_METHOD_SPECS "")
 foreach(cfg IN ITEMS "1;41;1;double" "2;42;2;double" "3;43;3;double" "5;45;5;double" "10;50;10;double"
@@ -234,7 +235,7 @@ foreach(cfg IN ITEMS "1;41;1;double" "2;42;2;double" "3;43;3;double" "5;45;5;dou
   list(GET cfg 1 seed)
   list(GET cfg 2 horizon)
   list(GET cfg 3 prec)
-  foreach(method IN ITEMS riccati condensed)
+  foreach(method IN ITEMS riccati condensed active_set)
     string(SUBSTRING ${method} 0 1 m)
     set(name rq${m}${tag})
     set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
@@ -246,14 +247,23 @@ foreach(cfg IN ITEMS "1;41;1;double" "2;42;2;double" "3;43;3;double" "5;45;5;dou
   endforeach()
 endforeach()
 target_sources(qp_tests PRIVATE ${NMPCGEN_TEST_QP_SOURCES})
-foreach(name IN ITEMS rqr3 rqc3 rqr10 rqc10 rqr30 rqc30 rqrf3 rqcf3)
+foreach(name IN ITEMS rqr3 rqc3 rqa3 rqr10 rqc10 rqa10 rqr30 rqc30 rqrf3 rqcf3 rqaf3)
   add_test(NAME verify_${name} COMMAND nmpcgen verify ${NMPCGEN_TEST_GEN}/specs/${name}.json --scenarios 8)
   set_tests_properties(verify_${name} PROPERTIES PASS_REGULAR_EXPRESSION "verify: PASS" TIMEOUT 300)
 endforeach()
 add_test(NAME qp_method_specs_match_json_schema
   COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/check_schema.py ${PROJECT_SOURCE_DIR}/specs/nmpcgen-spec.schema.json
           ${QP_METHOD_SPECS})
-# (and both QP methods forced, without the heap)
-foreach(name IN ITEMS rqc10 rqr3)
+# each method's generated C (double and float) under the strict warning flags, gcc, clang and C++
+set(QP_METHOD_STRICT_SPECS "")
+foreach(name IN ITEMS rqr3 rqc3 rqa3 rqrf3 rqcf3 rqaf3)
+  list(APPEND QP_METHOD_STRICT_SPECS ${NMPCGEN_TEST_GEN}/specs/${name}.json)
+endforeach()
+add_test(NAME generated_c_strict_compile_qp_methods
+  COMMAND ${CMAKE_COMMAND} -DNMPCGEN=$<TARGET_FILE:nmpcgen> "-DSPECS=${QP_METHOD_STRICT_SPECS}" -DWORK=${CMAKE_CURRENT_BINARY_DIR}/strict_qp
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/strict_compile.cmake)
+set_tests_properties(generated_c_strict_compile_qp_methods PROPERTIES TIMEOUT 600)
+# (and every QP method forced, without the heap)
+foreach(name IN ITEMS rqc10 rqr3 rqa3)
   nmpcgen_no_heap_test(${name} ${NMPCGEN_TEST_GEN}/ocp_${name})
 endforeach()

@@ -1,5 +1,6 @@
-// The generated interior-point QP solvers on random OCP QPs with N from 1 to 30, both methods (Riccati
-// recursion, qp.c; full condensing with a dense IPM, qp_condensed.c): KKT conditions checked directly, the
+// The generated QP solvers on random OCP QPs with N from 1 to 30, all three methods (Riccati recursion,
+// qp.c; full condensing with a dense IPM, qp_condensed.c; full condensing with a dual active set,
+// qp_active_set.c): KKT conditions checked directly, the
 // unconstrained case against a dense solve, degenerate (weakly active) bounds, an infeasible problem, and
 // the two methods against each other on the same problems.
 #include <gtest/gtest.h>
@@ -59,23 +60,31 @@ TEST(GeneratedQp, HorizonsFrom1To30AreCompiledIn) {
 }
 
 TEST(GeneratedQp, RandomQpsSatisfyTheKktConditions) {
-    // tol 1e-10 on the IPM's scaled residuals and mu; the directly recomputed residuals are of the same
-    // order times the problem's norms (|H| ~ 1-10): 1e-7 leaves a wide margin without hiding errors.
+    // Interior point: tol 1e-10 on the IPM's scaled residuals and mu; the directly recomputed residuals
+    // are of the same order times the problem's norms (|H| ~ 1-10): 1e-7 leaves a wide margin without
+    // hiding errors. Active set: no barrier, the solution is exact up to rounding (measured 1e-14 ..
+    // 1e-13), so 1e-9; its iterations are active-set changes, about one per active side plus the drops.
     for (const auto& g : generated_qps()) {
         if (g.is_float) continue;
         SCOPED_TRACE(g.name + " N=" + std::to_string(g.N));
+        const bool active_set = g.method == "active_set";
+        const int rows = g.N * g.ng;
         std::mt19937 rng(100 + g.N);
         int worst_it = 0;
         for (int t = 0; t < 20; ++t) {
             const QpProblem p = random_qp(g.N, g.nz, g.nu, g.ng, rng);
-            const QpResult s = g.solve(p, 100, 1e-10);
+            const QpResult s = g.solve(p, active_set ? 10 * rows : 100, 1e-10);
             ASSERT_EQ(s.status, 0) << "trial " << t << " after " << s.iterations << " iterations";
             const KktResiduals k = qp_kkt(p, s);
-            EXPECT_LE(k.worst(), 1e-7) << "trial " << t << ": stat " << k.stationarity << " dyn " << k.dynamics
+            EXPECT_LE(k.worst(), active_set ? 1e-9 : 1e-7) << "trial " << t << ": stat " << k.stationarity << " dyn " << k.dynamics
                                        << " primal " << k.primal << " dual " << k.dual << " comp " << k.complementarity;
             worst_it = std::max(worst_it, s.iterations);
         }
-        EXPECT_LE(worst_it, 60);  // Mehrotra typically needs 10-25 here; 60 flags a loss of convergence
+        if (active_set)
+            EXPECT_LE(worst_it, rows) << "rows " << rows;  // measured up to 0.8 per row (rqa30); more flags cycling
+        else
+            EXPECT_LE(worst_it, 60);  // Mehrotra typically needs 10-25 here; 60 flags a loss of convergence
+        std::printf("%s: worst %d iterations, %d rows\n", g.name.c_str(), worst_it, rows);
     }
 }
 
@@ -156,51 +165,112 @@ const GeneratedQp* find_qp(const std::string& name) {
 
 }  // namespace
 
-TEST(GeneratedQp, BothMethodsAreCompiledInForEveryHorizon) {
+TEST(GeneratedQp, EveryMethodIsCompiledInForEveryHorizon) {
     for (const char* tag : {"1", "2", "3", "5", "10", "20", "30", "f3"}) {
         EXPECT_NE(find_qp(std::string("rqr") + tag), nullptr) << tag;
         EXPECT_NE(find_qp(std::string("rqc") + tag), nullptr) << tag;
+        EXPECT_NE(find_qp(std::string("rqa") + tag), nullptr) << tag;
     }
 }
 
-TEST(GeneratedQp, RiccatiAndCondensedAgreeOnTheSameProblems) {
-    // Both solve the same strictly convex QP: the primal solution is unique, so both agree to the
-    // accuracy the KKT residuals allow (1e-10 residuals, condition numbers below ~1e4: 1e-6). The
-    // multipliers are unique too where the active rows are independent, which random data makes likely;
-    // they are compared at a looser 1e-5 relative to their size.
-    for (const char* tag : {"1", "2", "3", "5", "10", "20", "30"}) {
-        const GeneratedQp* r = find_qp(std::string("rqr") + tag);
-        const GeneratedQp* c = find_qp(std::string("rqc") + tag);
-        ASSERT_TRUE(r && c) << tag;
-        ASSERT_EQ(r->N, c->N);
-        ASSERT_EQ(r->nz, c->nz);
-        SCOPED_TRACE(std::string("N=") + tag);
-        std::mt19937 rng(900 + r->N);
-        for (int t = 0; t < 10; ++t) {
-            const QpProblem p = random_qp(r->N, r->nz, r->nu, r->ng, rng);  // (feasible for its dz0 = 0)
-            const QpResult a = r->solve(p, 100, 1e-11), b = c->solve(p, 100, 1e-11);
-            ASSERT_EQ(a.status, 0) << "riccati, trial " << t;
-            ASSERT_EQ(b.status, 0) << "condensed, trial " << t;
-            EXPECT_LE(qp_kkt(p, b).worst(), 1e-7) << "trial " << t;
-            double du = 0, dz = 0, lam = 0, lam_scale = 1;
-            for (int i = 0; i < r->N; ++i) {
-                du = std::max(du, (a.du[i] - b.du[i]).cwiseAbs().maxCoeff());
-                lam = std::max({lam, (a.lam_lg[i] - b.lam_lg[i]).cwiseAbs().maxCoeff(), (a.lam_ug[i] - b.lam_ug[i]).cwiseAbs().maxCoeff()});
-                lam_scale = std::max({lam_scale, a.lam_lg[i].cwiseAbs().maxCoeff(), a.lam_ug[i].cwiseAbs().maxCoeff()});
+TEST(GeneratedQp, AllMethodsAgreeOnTheSameProblems) {
+    // All methods solve the same strictly convex QP: the primal solution is unique, so the condensed
+    // interior point and the active set agree with the Riccati method to the accuracy the KKT residuals
+    // allow (1e-10 residuals, condition numbers below ~1e4: 1e-6). The multipliers are unique too where
+    // the active rows are independent, which random data makes likely; they are compared at a looser
+    // 1e-5 relative to their size.
+    for (const char* other : {"rqc", "rqa"})
+        for (const char* tag : {"1", "2", "3", "5", "10", "20", "30"}) {
+            const GeneratedQp* r = find_qp(std::string("rqr") + tag);
+            const GeneratedQp* c = find_qp(std::string(other) + tag);
+            ASSERT_TRUE(r && c) << other << tag;
+            ASSERT_EQ(r->N, c->N);
+            ASSERT_EQ(r->nz, c->nz);
+            SCOPED_TRACE(c->name);
+            std::mt19937 rng(900 + r->N);
+            for (int t = 0; t < 10; ++t) {
+                const QpProblem p = random_qp(r->N, r->nz, r->nu, r->ng, rng);  // (feasible for its dz0 = 0)
+                const QpResult a = r->solve(p, 100, 1e-11), b = c->solve(p, 1000, 1e-11);
+                ASSERT_EQ(a.status, 0) << "riccati, trial " << t;
+                ASSERT_EQ(b.status, 0) << c->method << ", trial " << t;
+                EXPECT_LE(qp_kkt(p, b).worst(), 1e-7) << "trial " << t;
+                double du = 0, dz = 0, lam = 0, lam_scale = 1;
+                for (int i = 0; i < r->N; ++i) {
+                    du = std::max(du, (a.du[i] - b.du[i]).cwiseAbs().maxCoeff());
+                    lam = std::max({lam, (a.lam_lg[i] - b.lam_lg[i]).cwiseAbs().maxCoeff(), (a.lam_ug[i] - b.lam_ug[i]).cwiseAbs().maxCoeff()});
+                    lam_scale = std::max({lam_scale, a.lam_lg[i].cwiseAbs().maxCoeff(), a.lam_ug[i].cwiseAbs().maxCoeff()});
+                }
+                for (int i = 0; i <= r->N; ++i) dz = std::max(dz, (a.dz[i] - b.dz[i]).cwiseAbs().maxCoeff());
+                EXPECT_LE(du, 1e-6) << "trial " << t;
+                EXPECT_LE(dz, 1e-6) << "trial " << t;
+                EXPECT_LE(lam / lam_scale, 1e-5) << "trial " << t;
             }
-            for (int i = 0; i <= r->N; ++i) dz = std::max(dz, (a.dz[i] - b.dz[i]).cwiseAbs().maxCoeff());
-            EXPECT_LE(du, 1e-6) << "trial " << t;
-            EXPECT_LE(dz, 1e-6) << "trial " << t;
-            EXPECT_LE(lam / lam_scale, 1e-5) << "trial " << t;
         }
+}
+
+TEST(GeneratedQp, ActiveSetFreesSoftSlacksOnlyBeyondTheLinearPenalty) {
+    // A soft side's slack starts fixed at 0 and becomes an unknown when the side's multiplier passes
+    // its linear penalty z. With bounds squeezed to 0.3 of their width many soft rows are violated:
+    // every solution must then satisfy the soft-slack KKT conditions (1e-9, the method is exact up to
+    // rounding): a positive slack exactly where lam = z + Z s > z, lam <= z where the slack is 0.
+    for (const char* tag : {"3", "10"}) {
+        const GeneratedQp* g = find_qp(std::string("rqa") + tag);
+        ASSERT_NE(g, nullptr) << tag;
+        SCOPED_TRACE(g->name);
+        std::mt19937 rng(555);
+        int positive = 0, at_bound_active = 0;
+        for (int t = 0; t < 20; ++t) {
+            QpProblem p = random_qp(g->N, g->nz, g->nu, g->ng, rng, 0.3);
+            for (int i = 0; i < g->N; ++i)
+                for (int j = 0; j < g->ng; ++j)
+                    if (p.soft[i][j]) p.zl[i](j) = p.zu[i](j) = j % 2 ? 2.0 : 0.01;  // small z: slacks free early
+            const QpResult s = g->solve(p, 1000, 1e-11);
+            ASSERT_EQ(s.status, 0) << "trial " << t;
+            EXPECT_LE(qp_kkt(p, s).worst(), 1e-9) << "trial " << t;
+            for (int i = 0; i < g->N; ++i)
+                for (int j = 0; j < g->ng; ++j) {
+                    if (!p.soft[i][j]) continue;
+                    for (int side = 0; side < 2; ++side) {
+                        const double sl = side ? s.su[i](j) : s.sl[i](j), lam = side ? s.lam_ug[i](j) : s.lam_lg[i](j);
+                        const double z = side ? p.zu[i](j) : p.zl[i](j), Z = side ? p.Zu[i](j) : p.Zl[i](j);
+                        if (sl > 1e-9) {  // (a freed slack at its bound may keep a few units of rounding)
+                            ++positive;
+                            EXPECT_NEAR(lam, z + Z * sl, 1e-9) << "trial " << t;
+                        } else {
+                            at_bound_active += lam > 1e-9;
+                            EXPECT_LE(lam, z + Z * sl + 1e-9) << "trial " << t;
+                        }
+                    }
+                }
+        }
+        std::printf("%s: %d positive soft slacks, %d soft sides held at their bound with 0 < lam <= z\n", g->name.c_str(), positive, at_bound_active);
+        EXPECT_GT(positive, 0);         // the freeing path is exercised
+        EXPECT_GT(at_bound_active, 0);  // and soft sides held at their bound with 0 < lam <= z
     }
+}
+
+TEST(GeneratedQp, ActiveSetIgnoresWarmStart) {
+    // the dual method always starts from the unconstrained minimum: warm_start = 1, even from NaN
+    // multipliers, gives bit-identical results
+    const GeneratedQp* g = find_qp("rqa3");
+    ASSERT_NE(g, nullptr);
+    std::mt19937 rng(31);
+    const QpProblem first = random_qp(g->N, g->nz, g->nu, g->ng, rng), second = random_qp(g->N, g->nz, g->nu, g->ng, rng);
+    const QpResult cold = g->solve_after(first, second, 100, 1e-10, 0, false);
+    const QpResult warm = g->solve_after(first, second, 100, 1e-10, 1, true);
+    ASSERT_EQ(cold.status, 0);
+    EXPECT_EQ(cold.status, warm.status);
+    EXPECT_EQ(cold.iterations, warm.iterations);
+    for (int i = 0; i < g->N; ++i) EXPECT_EQ((cold.du[i] - warm.du[i]).cwiseAbs().maxCoeff(), 0.0);
 }
 
 TEST(GeneratedQp, CondensedQpIsExactWithoutRows) {
     // no rows: the condensed IPM takes one Newton step on the unconstrained QP; its dynamics hold exactly
     // (the states are computed from them) and its multipliers satisfy the stationarity in dz
+    // (the active set has nothing to add: 0 iterations, the unconstrained minimum)
+    for (const char* method : {"rqc", "rqa"})
     for (const char* tag : {"1", "3", "10", "30"}) {
-        const GeneratedQp* c = find_qp(std::string("rqc") + tag);
+        const GeneratedQp* c = find_qp(std::string(method) + tag);
         ASSERT_NE(c, nullptr);
         SCOPED_TRACE(c->name);
         std::mt19937 rng(77);
@@ -209,7 +279,7 @@ TEST(GeneratedQp, CondensedQpIsExactWithoutRows) {
         p.dz0 = Eigen::VectorXd::Random(c->nz);
         const QpResult s = c->solve(p, 5, 1e-12);
         ASSERT_EQ(s.status, 0);
-        EXPECT_LE(s.iterations, 2);
+        EXPECT_LE(s.iterations, c->method == "active_set" ? 0 : 2);
         const KktResiduals k = qp_kkt(p, s);
         EXPECT_LE(k.dynamics, 1e-12);
         EXPECT_LE(k.stationarity, 1e-8);
@@ -221,7 +291,7 @@ TEST(GeneratedQp, PreparedSolveUsesTheVectorsGivenAfterPrepare) {
     // after it. Prepared on a problem with other vectors, it must give what qp_solve gives on the
     // final problem: the same arithmetic up to the order of the condensed gradient's sums, so the
     // solutions agree to 1e-9 (double; residual tolerance 1e-11) and the iteration counts exactly.
-    for (const char* method : {"rqr", "rqc"})
+    for (const char* method : {"rqr", "rqc", "rqa"})
         for (const char* tag : {"1", "3", "10"}) {
             const GeneratedQp* g = find_qp(std::string(method) + tag);
             ASSERT_NE(g, nullptr) << method << tag;

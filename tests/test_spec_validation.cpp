@@ -180,6 +180,22 @@ TEST(SpecValidation, QpWarmStartIsABooleanDefaultingToTrue) {
     EXPECT_EQ(errors_of(j), Errors{"mpc.solver.qp.warm_start: expected true or false, got a number"});
 }
 
+TEST(SpecValidation, ActiveSetNeedsAQuadraticPenaltyOnEverySoftSide) {
+    // the active-set QP method makes a soft side's slack an unknown with the cost 1/2 Z s^2 + z s: a
+    // side with Z = 0 is rejected, naming the field; the interior-point methods accept it
+    json j = valid_spec();
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
+                               "outputs": [{"signal": "y", "lower": 0, "upper": 4, "soft": true, "zl": 1, "zu": 1, "Zu": 10}],
+                               "solver": {"qp": {"method": "active_set"}}})");
+    EXPECT_EQ(errors_of(j), Errors{"mpc.outputs[0].Zl: must be > 0 with mpc.solver.qp.method = active_set (a soft lower bound's slack needs a quadratic penalty), got 0"});
+    Diagnostics d;
+    j["mpc"]["outputs"][0]["Zl"] = 5;
+    EXPECT_TRUE(load_spec_text(j.dump(), d).has_value()) << d.text();
+    j["mpc"]["outputs"][0].erase("Zl");
+    j["mpc"]["solver"]["qp"]["method"] = "condensed";
+    EXPECT_TRUE(load_spec_text(j.dump(), d).has_value()) << d.text();
+}
+
 TEST(SpecValidation, LowerAboveUpper) {
     json j = valid_spec();
     j["outputs"][0]["range"] = {5, 0};
@@ -285,7 +301,7 @@ TEST(SpecValidation, MpcPartIsReadAndValidatedToo) {
     j["mpc"] = json::parse(R"({"horizon": 3, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
                                "solver": {"mode": "fast", "qp": {"method": "dense"}}})");
     EXPECT_EQ(errors_of(j), (Errors{"mpc.solver.mode: expected \"sqp\" or \"rti\", got \"fast\"",
-                                    "mpc.solver.qp.method: expected \"auto\", \"riccati\" or \"condensed\", got \"dense\""}));
+                                    "mpc.solver.qp.method: expected \"auto\", \"riccati\", \"condensed\" or \"active_set\", got \"dense\""}));
     j["mpc"] = json::parse(R"({"horizon": 0, "outputs": [{"signal": "z", "weight": -1}],
                                "inputs": [{"signal": "u", "lower": 1, "upper": 0}]})");
     EXPECT_EQ(errors_of(j), (Errors{"mpc.horizon: expected an integer in 1..1000, got 0",

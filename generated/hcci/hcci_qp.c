@@ -29,6 +29,9 @@
 #include "hcci_qp.h"
 
 #define HCCI_QP_TAU (((hcci_real)995) / 1000) /* fraction to the boundary */
+/* The condensing of the OCP QP, the inequality sides and the OCP solution from the dense unknowns: the
+ * part that the two dense methods (qp_condensed.c.mustache: interior point; qp_active_set.c.mustache:
+ * dual active set) share, rendered into each. */
 /* Cholesky pivots are floored at this fraction of their diagonal entry: about 100 units of rounding
  * of the precision (1e-14 in double; in float 1e-14 would be below the rounding itself, and a pivot
  * floored there turns the rest of the factor into overflow) */
@@ -36,8 +39,7 @@
 #define HCCI_QP_PIVOT_FLOOR ((hcci_real)1e-14)
 
 #define HCCI_QP_FABS(x) ((hcci_real)fabs((double)(x)))
-/* warm start: the least value a slack or multiplier starts from (see qp_start) */
-#define HCCI_QP_WARM_FLOOR ((hcci_real)1 / 10)
+
 #define HCCI_QP_NCOL(i) (((i) + 1) * HCCI_NU)  /* the rows of stage i depend on du_0..du_i only */
 
 /* ---- 1. condensing ----
@@ -332,6 +334,100 @@ static hcci_real hcci_qp_max_abs(hcci_real m, hcci_real x)
     return x > m ? x : m;
 }
 
+/* Cholesky factorisation L L' of the symmetric matrix in L's lower triangle, in place; pivots are floored
+ * at HCCI_QP_PIVOT_FLOOR times their diagonal entry, as in qp.c. Returns 0 on a non-finite pivot. */
+static int hcci_qp_cholesky(hcci_real L[HCCI_QP_NW][HCCI_QP_NW])
+{
+    int a, c, e;
+    for (c = 0; c < HCCI_QP_NW; ++c) {
+        hcci_real piv = L[c][c], ip;
+        const hcci_real floor = HCCI_QP_PIVOT_FLOOR * (1 + (piv < 0 ? -piv : piv));
+        for (e = 0; e < c; ++e)
+            piv -= L[c][e] * L[c][e];
+        if (!(piv - piv == 0))
+            return 0;
+        if (!(piv > floor))
+            piv = floor;
+        piv = (hcci_real)sqrt((double)piv);
+        L[c][c] = piv;
+        ip = 1 / piv;
+        for (a = c + 1; a < HCCI_QP_NW; ++a) {
+            hcci_real s = L[a][c];
+            for (e = 0; e < c; ++e)
+                s -= L[a][e] * L[c][e];
+            L[a][c] = s * ip;
+        }
+    }
+    return 1;
+}
+
+/* ---- 4. the OCP solution from V ----
+ * du_i = v_i - v_{i-1} from the cumulative V (v_i from U); dz by the dynamics from dz0; the dynamics multipliers by the adjoint recursion
+ *   pi_{N-1} = Q_N dz_N + q_N,
+ *   pi_{i-1} = Q_i dz_i + q_i + S_i'du_i + A_i'pi_i - C_i'(lam_lg_i - lam_ug_i)   (i = N-1..1),
+ * which is the stationarity in dz_i (docs/formulation.md); stationarity in du_i is then rV. A non-finite
+ * primal entry becomes 0 (failed solves), so no NaN leaves. */
+static void hcci_qp_finish(hcci_qp *qp, int sanitize)
+{
+    int i, j, a, c, k;
+    /* the sides' multipliers and soft slacks back to the rows (0 where a side does not exist) */
+    for (i = 0; i < HCCI_N; ++i)
+        for (j = 0; j < HCCI_NG; ++j)
+            qp->lam_lg[i][j] = qp->lam_ug[i][j] = qp->sl[i][j] = qp->su[i][j] = 0;
+    for (k = 0; k < qp->n_sides; ++k) {
+        const int r = qp->side_row[k];
+        if (qp->side_sign[k] > 0) {
+            qp->lam_lg[r / HCCI_NG][r % HCCI_NG] = qp->lam[k];
+            qp->sl[r / HCCI_NG][r % HCCI_NG] = qp->s[k];
+        } else {
+            qp->lam_ug[r / HCCI_NG][r % HCCI_NG] = qp->lam[k];
+            qp->su[r / HCCI_NG][r % HCCI_NG] = qp->s[k];
+        }
+    }
+    for (i = 0; i < HCCI_N; ++i)
+        for (a = 0; a < HCCI_NU; ++a) {
+            hcci_real x = qp->V[i * HCCI_NU + a] - (i > 0 && qp->cumulative ? qp->V[(i - 1) * HCCI_NU + a] : (hcci_real)0);
+            qp->du[i][a] = (sanitize && !(x - x == 0)) ? (hcci_real)0 : x;
+        }
+    for (a = 0; a < HCCI_NZ; ++a)
+        qp->dz[0][a] = qp->dz0[a];
+    for (i = 0; i < HCCI_N; ++i)
+        for (a = 0; a < HCCI_NZ; ++a) {
+            hcci_real s = qp->b[i][a];
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->A[i][a][c] * qp->dz[i][c];
+            for (c = 0; c < HCCI_NU; ++c)
+                s += qp->B[i][a][c] * qp->du[i][c];
+            qp->dz[i + 1][a] = (sanitize && !(s - s == 0)) ? (hcci_real)0 : s;
+        }
+    for (i = HCCI_N; i >= 1; --i)
+        for (a = 0; a < HCCI_NZ; ++a) {
+            hcci_real s = qp->q[i][a];
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->Q[i][a][c] * qp->dz[i][c];
+            if (i < HCCI_N) {
+                for (c = 0; c < HCCI_NU; ++c)
+                    s += qp->S[i][c][a] * qp->du[i][c];
+                for (c = 0; c < HCCI_NZ; ++c)
+                    s += qp->A[i][c][a] * qp->pi[i][c];
+                for (j = 0; j < HCCI_NG; ++j)
+                    s -= qp->C[i][j][a] * (qp->lam_lg[i][j] - qp->lam_ug[i][j]);
+            }
+            qp->pi[i - 1][a] = s;
+        }
+}
+
+
+int hcci_qp_solve(hcci_qp *qp)
+{
+    hcci_qp_prepare(qp);
+    return hcci_qp_solve_prepared(qp);
+}
+
+
+/* warm start: the least value a slack or multiplier starts from (see qp_start) */
+#define HCCI_QP_WARM_FLOOR ((hcci_real)1 / 10)
+
 /* ---- residuals of the KKT conditions at the current iterate ----
  *   rV = Hc V + gc - sum_k sign_k lam_k G_r(k)'          (stationarity in V)
  *   rp_k = c_k + s_k - t_k                                (primal)
@@ -586,7 +682,7 @@ static void hcci_qp_householder_update(hcci_real L[][HCCI_QP_NW], hcci_real X[][
 
 static int hcci_qp_factor(hcci_qp *qp)
 {
-    int a, c, e, k, nh = 0;
+    int a, c, k, nh = 0;
     hcci_real (*X)[HCCI_QP_NW] = qp->Xh; /* the heavy rows (in the struct: N^2-sized, too big for a stack) */
     for (a = 0; a < HCCI_QP_NW; ++a)
         for (c = 0; c <= a; ++c)
@@ -604,26 +700,8 @@ static int hcci_qp_factor(hcci_qp *qp)
     /* a simple row adds to one diagonal entry, at any weight: a large pivot is harmless */
     for (k = 0; k < qp->n_simple; ++k)
         qp->Lc[qp->simple_col[k]][qp->simple_col[k]] += qp->rowd[qp->simple_row[k]] * qp->simple_coef[k] * qp->simple_coef[k];
-    /* Cholesky in place (lower triangle); pivots floored as in qp.c */
-    for (c = 0; c < HCCI_QP_NW; ++c) {
-        hcci_real piv = qp->Lc[c][c], ip;
-        const hcci_real floor = HCCI_QP_PIVOT_FLOOR * (1 + (piv < 0 ? -piv : piv));
-        for (e = 0; e < c; ++e)
-            piv -= qp->Lc[c][e] * qp->Lc[c][e];
-        if (!(piv - piv == 0))
-            return 0;
-        if (!(piv > floor))
-            piv = floor;
-        piv = (hcci_real)sqrt((double)piv);
-        qp->Lc[c][c] = piv;
-        ip = 1 / piv;
-        for (a = c + 1; a < HCCI_QP_NW; ++a) {
-            hcci_real s = qp->Lc[a][c];
-            for (e = 0; e < c; ++e)
-                s -= qp->Lc[a][e] * qp->Lc[c][e];
-            qp->Lc[a][c] = s * ip;
-        }
-    }
+    if (!hcci_qp_cholesky(qp->Lc))
+        return 0;
     /* the heavy rows: L L' + X'X, X = the rows sqrt(d) G_r (one Householder reflection per column for
      * all of them: a Givens rotation per row and column was a chain of latencies that dominated) */
     for (k = 0; k < qp->n_dense; ++k) {
@@ -664,62 +742,6 @@ static void hcci_qp_newton_solve(hcci_qp *qp)
     }
 }
 
-/* ---- 4. the OCP solution from V ----
- * du_i = v_i - v_{i-1} from the cumulative V (v_i from U); dz by the dynamics from dz0; the dynamics multipliers by the adjoint recursion
- *   pi_{N-1} = Q_N dz_N + q_N,
- *   pi_{i-1} = Q_i dz_i + q_i + S_i'du_i + A_i'pi_i - C_i'(lam_lg_i - lam_ug_i)   (i = N-1..1),
- * which is the stationarity in dz_i (docs/formulation.md); stationarity in du_i is then rV. A non-finite
- * primal entry becomes 0 (failed solves), so no NaN leaves. */
-static void hcci_qp_finish(hcci_qp *qp, int sanitize)
-{
-    int i, j, a, c, k;
-    /* the sides' multipliers and soft slacks back to the rows (0 where a side does not exist) */
-    for (i = 0; i < HCCI_N; ++i)
-        for (j = 0; j < HCCI_NG; ++j)
-            qp->lam_lg[i][j] = qp->lam_ug[i][j] = qp->sl[i][j] = qp->su[i][j] = 0;
-    for (k = 0; k < qp->n_sides; ++k) {
-        const int r = qp->side_row[k];
-        if (qp->side_sign[k] > 0) {
-            qp->lam_lg[r / HCCI_NG][r % HCCI_NG] = qp->lam[k];
-            qp->sl[r / HCCI_NG][r % HCCI_NG] = qp->s[k];
-        } else {
-            qp->lam_ug[r / HCCI_NG][r % HCCI_NG] = qp->lam[k];
-            qp->su[r / HCCI_NG][r % HCCI_NG] = qp->s[k];
-        }
-    }
-    for (i = 0; i < HCCI_N; ++i)
-        for (a = 0; a < HCCI_NU; ++a) {
-            hcci_real x = qp->V[i * HCCI_NU + a] - (i > 0 && qp->cumulative ? qp->V[(i - 1) * HCCI_NU + a] : (hcci_real)0);
-            qp->du[i][a] = (sanitize && !(x - x == 0)) ? (hcci_real)0 : x;
-        }
-    for (a = 0; a < HCCI_NZ; ++a)
-        qp->dz[0][a] = qp->dz0[a];
-    for (i = 0; i < HCCI_N; ++i)
-        for (a = 0; a < HCCI_NZ; ++a) {
-            hcci_real s = qp->b[i][a];
-            for (c = 0; c < HCCI_NZ; ++c)
-                s += qp->A[i][a][c] * qp->dz[i][c];
-            for (c = 0; c < HCCI_NU; ++c)
-                s += qp->B[i][a][c] * qp->du[i][c];
-            qp->dz[i + 1][a] = (sanitize && !(s - s == 0)) ? (hcci_real)0 : s;
-        }
-    for (i = HCCI_N; i >= 1; --i)
-        for (a = 0; a < HCCI_NZ; ++a) {
-            hcci_real s = qp->q[i][a];
-            for (c = 0; c < HCCI_NZ; ++c)
-                s += qp->Q[i][a][c] * qp->dz[i][c];
-            if (i < HCCI_N) {
-                for (c = 0; c < HCCI_NU; ++c)
-                    s += qp->S[i][c][a] * qp->du[i][c];
-                for (c = 0; c < HCCI_NZ; ++c)
-                    s += qp->A[i][c][a] * qp->pi[i][c];
-                for (j = 0; j < HCCI_NG; ++j)
-                    s -= qp->C[i][j][a] * (qp->lam_lg[i][j] - qp->lam_ug[i][j]);
-            }
-            qp->pi[i - 1][a] = s;
-        }
-}
-
 /* largest multiplier: grows without bound on an infeasible problem */
 static hcci_real hcci_qp_lam_max(const hcci_qp *qp)
 {
@@ -731,15 +753,10 @@ static hcci_real hcci_qp_lam_max(const hcci_qp *qp)
     return m;
 }
 
+
 void hcci_qp_prepare(hcci_qp *qp)
 {
     hcci_qp_condense_matrices(qp);
-}
-
-int hcci_qp_solve(hcci_qp *qp)
-{
-    hcci_qp_prepare(qp);
-    return hcci_qp_solve_prepared(qp);
 }
 
 int hcci_qp_solve_prepared(hcci_qp *qp)

@@ -28,6 +28,7 @@ extern "C" {
 #define HCCI_QP_NW (HCCI_N * HCCI_NU) /* unknowns of the condensed QP: du_0..du_{N-1} */
 #define HCCI_QP_NS (2 * HCCI_N * HCCI_NG) /* inequality sides, at most */
 
+
 /* QP status codes (the SQP maps them to its own) */
 #define HCCI_QP_SUCCESS 0
 #define HCCI_QP_MAXITER 1
@@ -70,22 +71,27 @@ typedef struct {
     /* the rows (index i NG + j) by kind: dense, or simple (one nonzero entry of G: coefficient and column) */
     int n_dense, dense_row[HCCI_N * HCCI_NG], n_simple, simple_row[HCCI_N * HCCI_NG], simple_col[HCCI_N * HCCI_NG];
     hcci_real simple_coef[HCCI_N * HCCI_NG];
+    /* the inequality sides, soft ones first (qp_condensed.c, "the inequality sides"): row, sign, bound,
+     * soft penalty; their multipliers lam and soft slacks s */
+    int n_sides, n_soft, side_row[HCCI_QP_NS];
+    hcci_real side_sign[HCCI_QP_NS], side_b[HCCI_QP_NS], side_Z[HCCI_QP_NS], side_z[HCCI_QP_NS];
+    hcci_real lam[HCCI_QP_NS], s[HCCI_QP_NS];
+    hcci_real V[HCCI_QP_NW];
+    hcci_real gx[HCCI_N * HCCI_NG], roww[HCCI_N * HCCI_NG]; /* per row: G x, G' weights */
+    /* interior point: the Cholesky factor of the Newton matrix, the step; the sides' slacks t, the soft
+     * slacks' multipliers lams, steps, residuals and the per-iteration terms of the elimination */
     hcci_real Lc[HCCI_QP_NW][HCCI_QP_NW];  /* Cholesky factor of Hc + G' diag(rowd) G (one per iteration) */
     hcci_real iLd[HCCI_QP_NW];                 /* 1 / its diagonal */
     hcci_real Xh[HCCI_N * HCCI_NG][HCCI_QP_NW]; /* the heavy rows sqrt(d) G_r of one factorisation */
-    hcci_real V[HCCI_QP_NW], dV[HCCI_QP_NW], rV[HCCI_QP_NW], rhs[HCCI_QP_NW];
-    /* the inequality sides, soft ones first (qp_condensed.c, "the inequality sides"): row, sign, bound,
-     * soft penalty; their slacks t, multipliers lam, soft slacks s with multipliers lams; steps,
-     * residuals and the per-iteration terms of the elimination */
-    int n_sides, n_soft, side_row[HCCI_QP_NS];
-    hcci_real side_sign[HCCI_QP_NS], side_b[HCCI_QP_NS], side_Z[HCCI_QP_NS], side_z[HCCI_QP_NS];
-    hcci_real t[HCCI_QP_NS], lam[HCCI_QP_NS], s[HCCI_QP_NS], lams[HCCI_QP_NS];
+    hcci_real dV[HCCI_QP_NW], rV[HCCI_QP_NW], rhs[HCCI_QP_NW];
+    hcci_real t[HCCI_QP_NS], lams[HCCI_QP_NS];
     hcci_real dt[HCCI_QP_NS], dlam[HCCI_QP_NS], ds[HCCI_QP_NS], dlams[HCCI_QP_NS];
     hcci_real rp[HCCI_QP_NS], rs[HCCI_QP_NS], rc[HCCI_QP_NS], rcs[HCCI_QP_NS];
     hcci_real it[HCCI_QP_NS], is[HCCI_QP_NS], ilam[HCCI_QP_NS], ilams[HCCI_QP_NS]; /* 1/t, 1/s, 1/lam, 1/lams */
     hcci_real dd[HCCI_QP_NS], deff[HCCI_QP_NS], iden[HCCI_QP_NS];
     hcci_real e[HCCI_QP_NS], h[HCCI_QP_NS], ad[HCCI_QP_NS];
-    hcci_real gx[HCCI_N * HCCI_NG], roww[HCCI_N * HCCI_NG], rowd[HCCI_N * HCCI_NG]; /* per row: G x, G' weights, Newton weights */
+    hcci_real rowd[HCCI_N * HCCI_NG]; /* per row: Newton weights */
+
 } hcci_qp;
 
 /* Solves the QP in place; returns a HCCI_QP_* status. Reads only the data part and writes the

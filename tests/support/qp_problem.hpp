@@ -28,6 +28,7 @@ struct GeneratedQp {
     std::string name;
     int N, nz, nu, ng;
     bool is_float;
+    std::string method;  // <NAME>_QP_METHOD: "riccati", "condensed" or "active_set"
     std::function<QpResult(const QpProblem&, int max_iterations, double tolerance)> solve;
     // qp_prepare on the matrices of the first problem, then qp_solve_prepared with the vectors and
     // bounds of the second (their matrices must be the same)
