@@ -102,29 +102,50 @@ OcpIR build_ocp_ir(const Spec& s, const ModelIR& m) {
     o.terminal_weight = mpc.terminal_weight;
     o.options = mpc.solver;
     const int unknowns = o.horizon * m.nu;
+    // the inequality sides of the QP and the soft ones among them, and whether every soft side has the
+    // quadratic penalty the active-set method needs (spec_validate rejects an explicit choice without)
+    int sides = 0, soft_sides = 0;
+    bool soft_quadratic = true;
+    for (const OcpRow& r : o.rows) {
+        const int n = (r.has_lower ? 1 : 0) + (r.has_upper ? 1 : 0);
+        sides += o.horizon * n;
+        if (!r.soft) continue;
+        soft_sides += o.horizon * n;
+        if ((r.has_lower && !(r.Zl > 0)) || (r.has_upper && !(r.Zu > 0))) soft_quadratic = false;
+    }
     switch (o.options.qp_method) {
     case SolverOptions::QpMethod::Riccati:
-        o.qp_condensed = false;
         o.qp_method_reason = "mpc.solver.qp.method = riccati";
         break;
     case SolverOptions::QpMethod::Condensed:
-        o.qp_condensed = true;
         o.qp_method = "condensed";
         o.qp_method_reason = "mpc.solver.qp.method = condensed";
         break;
     case SolverOptions::QpMethod::ActiveSet:
-        o.qp_condensed = true;
         o.qp_method = "active_set";
         o.qp_method_reason = "mpc.solver.qp.method = active_set";
         break;
     case SolverOptions::QpMethod::Auto:
-        o.qp_condensed = unknowns <= kCondensedMaxUnknowns;
-        o.qp_method = o.qp_condensed ? "condensed" : "riccati";
-        o.qp_method_reason = "mpc.solver.qp.method = auto: N NU = " + std::to_string(unknowns) +
-                             (o.qp_condensed ? " <= " : " > ") + std::to_string(kCondensedMaxUnknowns) + ", " +
-                             (o.qp_condensed ? "condensed" : "riccati");
+        if (unknowns > kCondensedMaxUnknowns) {
+            o.qp_method_reason = "mpc.solver.qp.method = auto: N NU = " + std::to_string(unknowns) + " > " +
+                                 std::to_string(kCondensedMaxUnknowns) + ", riccati";
+        } else if (soft_quadratic) {
+            o.qp_method = "active_set";
+            o.qp_method_reason = "mpc.solver.qp.method = auto: N NU = " + std::to_string(unknowns) + " <= " +
+                                 std::to_string(kCondensedMaxUnknowns) + ", active_set";
+        } else {
+            o.qp_method = "condensed";
+            o.qp_method_reason = "mpc.solver.qp.method = auto: N NU = " + std::to_string(unknowns) + " <= " +
+                                 std::to_string(kCondensedMaxUnknowns) +
+                                 ", condensed (a soft bound without quadratic penalty rules out active_set)";
+        }
         break;
     }
+    o.qp_condensed = o.qp_method != "riccati";
+    // the active set counts active-set changes, not interior-point iterations: unless the spec gives a
+    // limit, every side may enter and leave once and every soft slack be freed once
+    if (o.qp_method == "active_set" && !o.options.qp_max_iterations_given)
+        o.options.qp_max_iterations = std::max(30, 2 * (sides + soft_sides));
     return o;
 }
 

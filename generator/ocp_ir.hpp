@@ -38,10 +38,13 @@ struct OcpIR {
     std::string qp_method_reason;
 };
 
-// "auto" condenses when the condensed QP has at most this many unknowns (N * NU). Measured on the HCCI
-// structure (NZ = 13, NU = 3, NG = 7; docs/performance.md): condensed is 3.5x faster per QP at N = 3,
-// 1.7x at N = 10, equal at about N = 15 (45 unknowns), 1.5x slower at N = 20; its cost grows like N^3,
-// the Riccati path's like N. 40 keeps the condensed path where it clearly wins.
+// "auto" condenses when the condensed QP has at most this many unknowns (N * NU), and then solves it by
+// the active set unless a soft bound lacks the quadratic penalty it needs (then the condensed interior
+// point). Measured on the HCCI structure (NZ = 13, NU = 3, NG = 7; docs/performance.md): the condensed
+// interior point is 3.5x faster per QP than the Riccati path at N = 3, 1.7x at N = 10, equal at about
+// N = 15 (45 unknowns); the active set is 2.5-3.3x faster than the condensed interior point from N = 3
+// to N = 20. The cost of both grows like N^3, the Riccati path's like N: 40 keeps the dense methods where
+// they clearly win.
 constexpr int kCondensedMaxUnknowns = 40;
 
 OcpIR build_ocp_ir(const Spec& validated_spec, const ModelIR& model);

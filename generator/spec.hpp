@@ -100,7 +100,8 @@ struct SolverOptions {
     int max_line_search_steps = 8;
     double regularization = 1e-8;
     QpMethod qp_method = QpMethod::Auto;
-    int qp_max_iterations = 30;
+    int qp_max_iterations = 30;  // active_set: 2 x (sides + soft sides) unless given (see ocp_ir.cpp)
+    bool qp_max_iterations_given = false;
     double qp_tolerance = 1e-8;  // float specs: 1e-6 unless given (see spec_validate)
     bool qp_tolerance_given = false;
     bool qp_warm_start = true;   // SQP iterations after the first start the QP from the previous multipliers

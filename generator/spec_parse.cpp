@@ -419,7 +419,7 @@ std::optional<Mpc> mpc(const json& v, const std::string& path, Diagnostics& d) {
                         else if (*meth == "active_set") so.qp_method = SolverOptions::QpMethod::ActiveSet;
                         else d.error(q.sub("method"), "expected \"auto\", \"riccati\", \"condensed\" or \"active_set\", got \"" + *meth + "\"");
                     }
-                    so.qp_max_iterations = q.integer("max_iterations", false).value_or(so.qp_max_iterations);
+                    if (auto n = q.integer("max_iterations", false)) { so.qp_max_iterations = *n; so.qp_max_iterations_given = true; }
                     if (auto t = q.num("tolerance", false)) { so.qp_tolerance = *t; so.qp_tolerance_given = true; }
                     so.qp_warm_start = q.boolean("warm_start", false).value_or(so.qp_warm_start);
                 }

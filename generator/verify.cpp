@@ -231,7 +231,10 @@ int run_verify(const VerifyOptions& opt) {
     // In the closed loop each solve starts from the previous plan, so differences carry over, and the
     // convergence test and the line search take yes/no decisions at thresholds: solutions that agree to
     // the NLP tolerance (1e-6 in stationarity, curvature ~1e-2) can differ by ~1e-4 of the input range.
-    dev["first control (closed loop)"].tol = is_float ? 1e-2 : 1e-4;
+    // Measured on HCCI at the cycle after a reference step, where 3 SQP iterations do not converge:
+    // 9.2e-5 for both interior-point methods, 1.06e-4 for the active set (its QP solutions are exact,
+    // the reference's interior point stops at the QP tolerance): 2e-4.
+    dev["first control (closed loop)"].tol = is_float ? 1e-2 : 2e-4;
     dev["first control (RTI)"].tol = tol_sqp;
     dev["fixed-iteration vs converged u0"].informative = true;
     // RTI takes full steps without globalisation: in a closed loop its plan is a dynamical system of its

@@ -25,9 +25,10 @@ target_link_libraries(bench_spec_variant PRIVATE nlohmann_json::nlohmann_json)
 
 set(BENCH_ADAPTERS "")
 set(BENCH_LIBS "")
-# bench_variant(<name> <spec> [HORIZON n] [METHOD m] [PRECISION p]): a generated solver in nmpc_bench
+# bench_variant(<name> <spec> [HORIZON n] [METHOD m] [PRECISION p] [QP_MAX_ITERATIONS k]): a generated
+# solver in nmpc_bench
 function(bench_variant name)
-  cmake_parse_arguments(A "" "SPEC;HORIZON;METHOD;PRECISION" "" ${ARGN})
+  cmake_parse_arguments(A "" "SPEC;HORIZON;METHOD;PRECISION;QP_MAX_ITERATIONS" "" ${ARGN})
   if(A_SPEC)
     set(spec ${A_SPEC})
   else()
@@ -41,6 +42,9 @@ function(bench_variant name)
     endif()
     if(A_PRECISION)
       list(APPEND args --precision ${A_PRECISION})
+    endif()
+    if(A_QP_MAX_ITERATIONS)
+      list(APPEND args --qp-max-iterations ${A_QP_MAX_ITERATIONS})
     endif()
     add_custom_command(OUTPUT ${spec} COMMAND bench_spec_variant ${args} DEPENDS bench_spec_variant ${HCCI_SPEC} VERBATIM)
   endif()

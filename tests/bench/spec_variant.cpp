@@ -1,6 +1,7 @@
 // Writes a variant of a spec for the benchmark: another name, horizon, QP method or precision, the
 // network and everything else unchanged.
-//   spec_variant --in SPEC --out FILE --name NAME [--horizon N] [--qp-method auto|riccati|condensed]
+//   spec_variant --in SPEC --out FILE --name NAME [--horizon N] [--qp-method auto|riccati|condensed|active_set]
+//                [--qp-max-iterations n]
 //                [--precision double|float]
 #include <fstream>
 #include <iostream>
@@ -12,7 +13,7 @@ using json = nlohmann::json;
 
 int main(int argc, char** argv) {
     std::string in, out, name, method, precision;
-    int horizon = 0;
+    int horizon = 0, qp_max_iterations = 0;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string k = argv[i], v = argv[i + 1];
         if (k == "--in") in = v;
@@ -21,6 +22,7 @@ int main(int argc, char** argv) {
         else if (k == "--horizon") horizon = std::stoi(v);
         else if (k == "--qp-method") method = v;
         else if (k == "--precision") precision = v;
+        else if (k == "--qp-max-iterations") qp_max_iterations = std::stoi(v);
         else { std::cerr << "spec_variant: unknown option " << k << "\n"; return 2; }
     }
     if (in.empty() || out.empty() || name.empty()) {
@@ -41,6 +43,7 @@ int main(int argc, char** argv) {
                 o["reference"] = json::array({o["reference"][0]});
     }
     if (!method.empty()) mpc["solver"]["qp"]["method"] = method;
+    if (qp_max_iterations > 0) mpc["solver"]["qp"]["max_iterations"] = qp_max_iterations;
     if (!precision.empty()) {
         spec["precision"] = precision;
         // a double spec's QP tolerance (HCCI: 1e-8) is below float's reach: float takes the validator's

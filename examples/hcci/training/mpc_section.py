@@ -24,5 +24,7 @@ def hcci_mpc_section():
             {"signal": "nvo", "weight": 0.0, "lower": 150.0, "upper": 360.0, "rate_weight": 0.1},
         ],
         "solver": {"mode": "sqp", "max_iterations": 3, "globalization": "merit_backtracking",
-                   "qp": {"method": "auto", "max_iterations": 30, "tolerance": 1e-8}},
+                   # (qp.max_iterations: the method's default, 30 interior-point iterations or, for
+                   # the active set that auto picks here, 2 x (sides + soft sides) active-set changes)
+                   "qp": {"method": "auto", "tolerance": 1e-8}},
     }
