@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 def main(src, dst):
     rows = [r for r in csv.DictReader(open(src)) if r["precision"] == "double"]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for method, marker in (("riccati", "o"), ("condensed", "s")):
+    for method, marker in (("riccati", "o"), ("condensed", "s"), ("active_set", "D")):
         pts = sorted({int(r["N"]): r for r in rows if r["qp_method"] == method}.items())
         if not pts:
             continue
@@ -23,8 +23,9 @@ def main(src, dst):
         ax1.plot(n, [float(p[1]["qp_median_us"]) for p in pts], marker=marker, label=f"one QP, {method}")
         ax1.plot(n, [float(p[1]["solve_median_us"]) for p in pts], marker=marker, linestyle="--",
                  label=f"full NMPC cycle (3 SQP it.), {method}")
-        ax2.plot(n, [float(p[1]["qp_us_per_iteration_per_stage"]) for p in pts], marker=marker,
-                 label=f"{method}")
+        if method != "active_set":  # (its iterations are active-set changes, not comparable)
+            ax2.plot(n, [float(p[1]["qp_us_per_iteration_per_stage"]) for p in pts], marker=marker,
+                     label=f"{method}")
     # the issue's HPIPM figures on this machine class (one QP of the same structure)
     hp_n = [3, 10, 20]
     ax1.plot(hp_n, [72, 266, 484], "k^:", label="HPIPM, partial condensing (issue)")
