@@ -249,19 +249,28 @@ TEST(GeneratedQp, ActiveSetFreesSoftSlacksOnlyBeyondTheLinearPenalty) {
     }
 }
 
-TEST(GeneratedQp, ActiveSetIgnoresWarmStart) {
-    // the dual method always starts from the unconstrained minimum: warm_start = 1, even from NaN
-    // multipliers, gives bit-identical results
-    const GeneratedQp* g = find_qp("rqa3");
-    ASSERT_NE(g, nullptr);
-    std::mt19937 rng(31);
-    const QpProblem first = random_qp(g->N, g->nz, g->nu, g->ng, rng), second = random_qp(g->N, g->nz, g->nu, g->ng, rng);
-    const QpResult cold = g->solve_after(first, second, 100, 1e-10, 0, false);
-    const QpResult warm = g->solve_after(first, second, 100, 1e-10, 1, true);
-    ASSERT_EQ(cold.status, 0);
-    EXPECT_EQ(cold.status, warm.status);
-    EXPECT_EQ(cold.iterations, warm.iterations);
-    for (int i = 0; i < g->N; ++i) EXPECT_EQ((cold.du[i] - warm.du[i]).cwiseAbs().maxCoeff(), 0.0);
+TEST(GeneratedQp, ActiveSetHotStartFromAnyStructContentsIsCorrect) {
+    // The hot start reads the last solve's active set from the struct; entries out of range, repeated
+    // or not fitting the QP are skipped, and a start that is not dual feasible falls back to cold. From
+    // such contents (and NaN multipliers) the solution must be the fresh one: the QP is strictly convex,
+    // and the method exact up to rounding (1e-9).
+    for (const char* tag : {"1", "3", "10"}) {
+        const GeneratedQp* g = find_qp(std::string("rqa") + tag);
+        ASSERT_NE(g, nullptr) << tag;
+        SCOPED_TRACE(g->name);
+        std::mt19937 rng(31);
+        for (int t = 0; t < 10; ++t) {
+            const QpProblem first = random_qp(g->N, g->nz, g->nu, g->ng, rng), second = random_qp(g->N, g->nz, g->nu, g->ng, rng);
+            const QpResult fresh = g->solve(second, 1000, 1e-10);
+            const QpResult hot = g->solve_after(first, second, 1000, 1e-10, 1, true);
+            ASSERT_EQ(fresh.status, 0) << "trial " << t;
+            ASSERT_EQ(hot.status, 0) << "trial " << t;
+            double d = 0;
+            for (int i = 0; i < g->N; ++i) d = std::max(d, (fresh.du[i] - hot.du[i]).cwiseAbs().maxCoeff());
+            EXPECT_LE(d, 1e-9) << "trial " << t;
+            EXPECT_LE(qp_kkt(second, hot).worst(), 1e-9) << "trial " << t;
+        }
+    }
 }
 
 TEST(GeneratedQp, CondensedQpIsExactWithoutRows) {
@@ -342,10 +351,11 @@ TEST(GeneratedQp, WarmStartReachesTheColdSolutionInFewerIterations) {
     // tolerance 1e-10 and a unique minimiser; weakly active rows of these random QPs amplify the
     // difference to up to 4e-7, measured), and over 20 pairs the warm starts must save iterations:
     // measured 14-21 % fewer (Riccati and condensed alike; the floor of 0.1 on the start values and the
-    // tight tolerance limit it); the bound of 10 % leaves room for other compilers but fails if the warm
+    // tight tolerance limit it; the active set hot-starts from the last active set instead); the bound
+    // of 10 % leaves room for other compilers but fails if the warm
     // start is ignored or counterproductive. warm_start = 0 must ignore what the
     // struct holds: the same iterations and the same numbers as a fresh solve.
-    for (const char* method : {"rqr", "rqc"})
+    for (const char* method : {"rqr", "rqc", "rqa"})
         for (const char* tag : {"1", "3", "10"}) {
             const GeneratedQp* g = find_qp(std::string(method) + tag);
             ASSERT_NE(g, nullptr) << method << tag;
@@ -373,7 +383,10 @@ TEST(GeneratedQp, WarmStartReachesTheColdSolutionInFewerIterations) {
                 warm_iterations += warm.iterations;
             }
             std::printf("%s: %d iterations cold, %d warm\n", g->name.c_str(), cold_iterations, warm_iterations);
-            EXPECT_LE(warm_iterations, 0.9 * cold_iterations);
+            // (the active set's hot start: 17-28 % fewer changes at N = 3 and 10; at N = 1 the 20 QPs
+            // need 9 changes cold and the re-added constraints count as changes: nothing to save)
+            if (g->method != "active_set" || g->N > 1)
+                EXPECT_LE(warm_iterations, 0.9 * cold_iterations);
         }
 }
 

@@ -18,8 +18,9 @@
  *   4. the solution has the fields of the other methods: du and dz from V, multipliers lam_lg/lam_ug of
  *      the active sides (0 elsewhere), the soft slacks sl/su, pi from the adjoint recursion.
  * The solution is exact up to rounding (no barrier): res_primal <= tolerance, the active sides met to
- * rounding, mu the complementarity left by it. Iterations count the active-set changes; the method
- * needs no warm start (warm_start is ignored) and suits short horizons with few active rows.
+ * rounding, mu the complementarity left by it. Iterations count the active-set changes (and the
+ * constraints a hot start adds); warm_start = 1 hot-starts from the last solve's active set (SQP
+ * iterations 2 and 3). The method suits short horizons with few active rows.
  * Derivation: docs/formulation.md ("The dual active-set method").
  */
 #include <math.h>
@@ -715,6 +716,65 @@ static void hcci_qp_results(hcci_qp *qp)
     qp->mu = ns > 0 ? comp / ns : 0;
 }
 
+/* Hot start (warm_start = 1): the constraints active at the end of the last solve in this struct (its
+ * active[], n_active and freed slacks) are taken as the start's active set W, without steps: from the
+ * unconstrained minimum x0 (with those slacks free), each one's normal is added to J and R (skipped if
+ * it depends on those before), then the equality-constrained minimum on W follows in closed form,
+ * x = x0 + J1 w with R'w = -c_W(x0), and its multipliers u = R^-1 w. If they are dual feasible (u >= 0,
+ * and u <= z on a soft side whose slack is fixed) the dual method goes on from there; else it starts
+ * cold. Entries of the last solve that do not fit the current QP are skipped, so any struct contents
+ * give a correct start. Returns the number of constraints added (they count as iterations). */
+static int hcci_qp_hot_start(hcci_qp *qp, const int *prev, int n_prev, const unsigned char *freed)
+{
+    int k, l, a, c, added = 0, ok = 1;
+    const int nc = qp->n_sides + qp->n_soft;
+    hcci_real w[HCCI_QP_NX], dd, d2;
+    for (k = 0; k < qp->n_soft; ++k)
+        if (freed[k]) {
+            hcci_qp_free_slack(qp, k);
+            qp->x[qp->slack_var[k]] = -qp->side_z[k] / qp->side_Z[k]; /* the slack's unconstrained minimum */
+        }
+    for (l = 0; l < n_prev; ++l) {
+        const int id = prev[l];
+        if (id < 0 || id >= nc || qp->is_active[id] || qp->n_active >= qp->n_x)
+            continue;
+        if (id >= qp->n_sides && qp->slack_var[id - qp->n_sides] < 0)
+            continue; /* the bound of a fixed slack */
+        d2 = hcci_qp_direction(qp, id, &dd);
+        if (!(d2 > HCCI_QP_DEPENDENT * dd))
+            continue;
+        hcci_qp_add(qp, id, 0);
+        ++added;
+    }
+    if (added == 0)
+        return 0;
+    hcci_qp_rows_times(qp, qp->x, 1);
+    for (l = 0; l < qp->n_active; ++l) {
+        const hcci_real *rl = qp->Rc[l];
+        hcci_real sum = -hcci_qp_value(qp, qp->active[l]);
+        for (c = 0; c < l; ++c)
+            sum -= rl[c] * w[c];
+        w[l] = sum / rl[l];
+    }
+    for (l = 0; l < qp->n_active; ++l)
+        for (a = 0; a < qp->n_x; ++a)
+            qp->x[a] += w[l] * qp->Jc[l][a];
+    for (c = qp->n_active - 1; c >= 0; --c) {
+        const hcci_real *rc = qp->Rc[c], x = w[c] / rc[c];
+        qp->u[c] = x;
+        for (a = 0; a < c; ++a)
+            w[a] -= rc[a] * x;
+    }
+    for (l = 0; l < qp->n_active; ++l) {
+        const int id = qp->active[l];
+        ok = ok && qp->u[l] >= 0 && !(id < qp->n_soft && qp->slack_var[id] < 0 && qp->u[l] > qp->side_z[id]);
+    }
+    if (ok)
+        return added;
+    hcci_qp_start(qp); /* not dual feasible: cold */
+    return added;
+}
+
 /* the most violated constraint that is not active (by more than the tolerance), or -1 */
 static int hcci_qp_most_violated(hcci_qp *qp, hcci_real *value)
 {
@@ -750,7 +810,15 @@ void hcci_qp_prepare(hcci_qp *qp)
 
 int hcci_qp_solve_prepared(hcci_qp *qp)
 {
-    int it = 0, a, l;
+    int it = 0, a, l, n_prev = 0, prev[HCCI_QP_NX];
+    unsigned char freed[HCCI_QP_NS];
+    if (qp->warm_start) { /* the last solve's active set, before start() clears it */
+        n_prev = qp->n_active >= 0 && qp->n_active <= HCCI_QP_NX ? qp->n_active : 0;
+        for (l = 0; l < n_prev; ++l)
+            prev[l] = qp->active[l];
+        for (l = 0; l < HCCI_QP_NS; ++l)
+            freed[l] = l < qp->n_soft && qp->n_soft <= HCCI_QP_NS && qp->slack_var[l] >= 0;
+    }
     hcci_qp_condense_vectors(qp);
     hcci_qp_sides(qp);
     if (!hcci_qp_start(qp)) {
@@ -760,6 +828,8 @@ int hcci_qp_solve_prepared(hcci_qp *qp)
             qp->slack_var[a] = -1;
         return hcci_qp_end(qp, HCCI_QP_FACTORIZATION, 0);
     }
+    if (qp->warm_start)
+        it = hcci_qp_hot_start(qp, prev, n_prev, freed);
     for (;;) {
         hcci_real cp, up = 0;
         const int p = hcci_qp_most_violated(qp, &cp);

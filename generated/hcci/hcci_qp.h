@@ -52,7 +52,8 @@ typedef struct {
     /* 0: cold start. 1: start from the multipliers lam_lg, lam_ug and soft slacks sl, su that the struct
      * holds (the last solve's, or the caller's), floored at 0.1; the primal start is du = 0 either way.
      * For a sequence of nearby QPs (SQP iterations): fewer interior-point iterations (docs/performance.md).
-     * The active-set method ignores it (it starts from the unconstrained minimum) */
+     * The active-set method instead hot-starts from the constraints active at the end of the last solve
+     * (its active[], n_active, slack_var[]), if their equality-constrained minimum is dual feasible */
     int warm_start;
 
     /* ---- solution ---- */

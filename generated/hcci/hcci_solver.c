@@ -946,6 +946,7 @@ int hcci_solver_init(hcci_solver *s)
         s->Zu[j] = hcci_default_Zu[j];
     }
     s->terminal_weight = 0.0;
+    s->qp.n_active = s->qp.n_soft = 0; /* no last active set for the QP's hot start yet */
     s->opt.rti = 0;
     s->opt.max_sqp_iterations = 3;
     s->opt.tol_stationarity = 9.9999999999999995e-07;
