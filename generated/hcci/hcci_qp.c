@@ -519,10 +519,9 @@ static int hcci_qp_start(hcci_qp *qp)
     return 1;
 }
 
-/* For constraint id: d = J'n (n its normal: sign G_r on V, 1 on the slack if it is free), the primal
- * step z = J2 d2 (J2: the columns from n_active on) and the dual step r = R^-1 d1; returns
- * |d2|^2 = n'z, and |d|^2 in *dd. Both solves run along columns (axpy): no chain of dependent sums. */
-static hcci_real hcci_qp_direction(hcci_qp *qp, int id, hcci_real *dd)
+/* For constraint id: d = J'n (n its normal: sign G_r on V, 1 on the slack if it is free); returns
+ * |d2|^2 (d2: the entries from n_active on), and |d|^2 in *dd */
+static hcci_real hcci_qp_project(hcci_qp *qp, int id, hcci_real *dd)
 {
     int a, c, nn = 0;
     const int n = qp->n_x, q = qp->n_active, k = id >= qp->n_sides ? id - qp->n_sides : id;
@@ -547,6 +546,30 @@ static hcci_real hcci_qp_direction(hcci_qp *qp, int id, hcci_real *dd)
         if (c >= q)
             d2 += s * s;
     }
+    *dd = all;
+    return d2;
+}
+
+/* v <- R^-1 v for the first n_active entries: back substitution along R's columns (axpy), which has
+ * no chain of dependent sums */
+static void hcci_qp_solve_r(hcci_qp *qp, hcci_real *v)
+{
+    int a, c;
+    for (c = qp->n_active - 1; c >= 0; --c) {
+        const hcci_real *rc = qp->Rc[c], x = v[c] / rc[c];
+        v[c] = x;
+        for (a = 0; a < c; ++a)
+            v[a] -= rc[a] * x;
+    }
+}
+
+/* For constraint id: d = J'n as in project(), the primal step z = J2 d2 (J2: the columns from n_active
+ * on) and the dual step r = R^-1 d1; returns |d2|^2 = n'z, and |d|^2 in *dd */
+static hcci_real hcci_qp_direction(hcci_qp *qp, int id, hcci_real *dd)
+{
+    int a, c;
+    const int n = qp->n_x, q = qp->n_active;
+    const hcci_real d2 = hcci_qp_project(qp, id, dd);
     for (a = 0; a < n; ++a)
         qp->zstep[a] = 0;
     for (c = q; c < n; ++c) {
@@ -556,17 +579,11 @@ static hcci_real hcci_qp_direction(hcci_qp *qp, int id, hcci_real *dd)
     }
     for (c = 0; c < q; ++c)
         qp->rstep[c] = qp->d[c];
-    for (c = q - 1; c >= 0; --c) {
-        const hcci_real *rc = qp->Rc[c], x = qp->rstep[c] / rc[c];
-        qp->rstep[c] = x;
-        for (a = 0; a < c; ++a)
-            qp->rstep[a] -= rc[a] * x;
-    }
-    *dd = all;
+    hcci_qp_solve_r(qp, qp->rstep);
     return d2;
 }
 
-/* Adds constraint id (its d from direction()) with multiplier up: rotations reduce d2 to its first
+/* Adds constraint id (its d from project() or direction()) with multiplier up: rotations reduce d2 to its first
  * entry, the same rotations act on J's columns, and d1 with that entry becomes R's new column. */
 static void hcci_qp_add(hcci_qp *qp, int id, hcci_real up)
 {
@@ -740,7 +757,7 @@ static int hcci_qp_hot_start(hcci_qp *qp, const int *prev, int n_prev, const uns
             continue;
         if (id >= qp->n_sides && qp->slack_var[id - qp->n_sides] < 0)
             continue; /* the bound of a fixed slack */
-        d2 = hcci_qp_direction(qp, id, &dd);
+        d2 = hcci_qp_project(qp, id, &dd);
         if (!(d2 > HCCI_QP_DEPENDENT * dd))
             continue;
         hcci_qp_add(qp, id, 0);
@@ -759,14 +776,10 @@ static int hcci_qp_hot_start(hcci_qp *qp, const int *prev, int n_prev, const uns
     for (l = 0; l < qp->n_active; ++l)
         for (a = 0; a < qp->n_x; ++a)
             qp->x[a] += w[l] * qp->Jc[l][a];
-    for (c = qp->n_active - 1; c >= 0; --c) {
-        const hcci_real *rc = qp->Rc[c], x = w[c] / rc[c];
-        qp->u[c] = x;
-        for (a = 0; a < c; ++a)
-            w[a] -= rc[a] * x;
-    }
+    hcci_qp_solve_r(qp, w);
     for (l = 0; l < qp->n_active; ++l) {
         const int id = qp->active[l];
+        qp->u[l] = w[l];
         ok = ok && qp->u[l] >= 0 && !(id < qp->n_soft && qp->slack_var[id] < 0 && qp->u[l] > qp->side_z[id]);
     }
     if (ok)
