@@ -1,5 +1,6 @@
 // The nmpcgen command: deterministic output, nothing written on error, a nonzero exit, clear messages.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <array>
 #include <cstdio>
@@ -120,4 +121,31 @@ TEST(GenerateCommand, HelpExplainsTheCommands) {
     EXPECT_EQ(r.code, 0);
     EXPECT_NE(r.output.find("generate"), std::string::npos);
     EXPECT_NE(r.output.find("docs/spec.md"), std::string::npos);
+}
+
+TEST(GenerateCommand, AutoPicksTheQpMethodFromTheSizeAndTheSoftPenalties) {
+    // auto: the active set when the condensed QP has N NU <= 40 unknowns and every soft side has Z > 0
+    // (with its own default iteration limit, 2 x (sides + soft sides): HCCI 2 x (42 + 24)); the
+    // condensed interior point when a soft side lacks Z; Riccati above 40 unknowns
+    const fs::path d = temp_dir("auto");
+    auto method_of = [&](const nlohmann::json& spec, const std::string& tag) {
+        const fs::path in = d / (tag + ".json"), out = d / tag;
+        std::ofstream(in) << spec.dump();
+        const CommandResult r = run("generate " + in.string() + " -o " + out.string() + " -q");
+        EXPECT_EQ(r.code, 0) << r.output;
+        const std::string h = read(out / "hcci_qp.h"), c = read(out / "hcci_solver.c");
+        const auto p = h.find("#define HCCI_QP_METHOD \"");
+        const std::string method = p == std::string::npos ? "" : h.substr(p + 24, h.find('"', p + 24) - p - 24);
+        const bool limit132 = c.find("s->opt.qp_max_iterations = 132;") != std::string::npos;
+        return method + (limit132 ? " 132" : "");
+    };
+    nlohmann::json spec = nlohmann::json::parse(read(kHcci));
+    EXPECT_EQ(method_of(spec, "as_is"), "active_set 132");
+    nlohmann::json linear_only = spec;
+    linear_only["mpc"]["outputs"][0]["Zl"] = 0.0;
+    EXPECT_EQ(method_of(linear_only, "no_Zl"), "condensed");
+    nlohmann::json long_horizon = spec;
+    long_horizon["mpc"]["horizon"] = 15;  // N NU = 45
+    EXPECT_EQ(method_of(long_horizon, "n15"), "riccati");
+    fs::remove_all(d);
 }
