@@ -15,7 +15,8 @@
 // CA50 reference; per cycle the observer memory, the observer update's data and the references are
 // recorded. The timed cycle is what the controller does once per engine cycle: the observer update,
 // z0, references, solve. The scenario is cycled through; at its start each solver is re-initialised, as
-// it was when the scenario was recorded.
+// it was when the scenario was recorded. The RTI figures replay a second loop, recorded the same way
+// but closed by real-time iterations, so that each RTI step starts from its own plan.
 #include <benchmark/benchmark.h>
 
 #include <sched.h>
@@ -86,7 +87,11 @@ SpecInfo read_spec_info(const std::string& path) {
 const double kLevels[] = {0.2, 0.5, 0.3, 0.7, 0.4, 0.8, 0.2, 0.6, 0.4, 0.8, 0.3, 0.6, 0.4};
 constexpr int kSegment = 50;
 
-nb::Scenario record_scenario(const nb::Variant& v, const SpecInfo& si, int cycles, unsigned seed) {
+// rti: the loop is closed by real-time iterations (prepare, then feedback) instead of full solves, as
+// run_rti() replays it: each RTI step then starts from the plan it made itself for the input that was
+// applied. (Replaying the SQP loop instead would apply the SQP's inputs and measurements to RTI's plan,
+// a mismatch no real loop has: its feedback QPs took 23 active-set changes, against 6 here.)
+nb::Scenario record_scenario(const nb::Variant& v, const SpecInfo& si, int cycles, unsigned seed, bool rti) {
     const int nx = v.nx, ny = v.ny, nu = v.nu;
     auto inst = v.make();
     nb::Scenario sc;
@@ -139,7 +144,17 @@ nb::Scenario record_scenario(const nb::Variant& v, const SpecInfo& si, int cycle
         if (ny > 1) r[1] = si.y_lo[1] + 6.0 / 17.0 * (si.y_hi[1] - si.y_lo[1]);
         sc.ref.insert(sc.ref.end(), r.begin(), r.end());
         sc.cycles = k + 1;
-        const int st = inst->cycle(sc, k);
+        int st;
+        if (!rti) {
+            st = inst->cycle(sc, k);
+        } else if (k == 0) {  // as run_rti(): re-initialised, the first feedback prepares at the measured z0
+            inst->reset();
+            inst->set_rti(true);
+            st = inst->rti_feedback(sc, 0);
+        } else {
+            inst->rti_prepare(sc, k);
+            st = inst->rti_feedback(sc, k);
+        }
         if (std::getenv("NMPC_BENCH_DEBUG")) {
             const nb::SolveStats t = inst->stats();
             std::printf("record %d: status %d sqp %d qp_it %d ref0 %.3f u", k, st, t.sqp_iterations, t.qp_iterations, r[0]);
@@ -314,7 +329,7 @@ std::vector<const nb::Variant*> primary_variants() {
     return out;
 }
 
-void latency_report(const nb::Scenario& sc, long n, const std::vector<std::string>& names) {
+void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, const std::vector<std::string>& names) {
     std::vector<const nb::Variant*> vs;
     if (names.empty()) vs = primary_variants();
     for (const auto& name : names) {
@@ -347,8 +362,8 @@ void latency_report(const nb::Scenario& sc, long n, const std::vector<std::strin
                         q.iter.min(), q.iter.max(), q.failures);
         }
         {
-            const RtiResult r2 = run_rti(*v, sc, n);
-            print_dist_header("RTI (prepare before the measurement, feedback after it)", r2.step.v.size());
+            const RtiResult r2 = run_rti(*v, sc_rti, n);
+            print_dist_header("RTI (prepare before the measurement, feedback after it; the loop recorded with RTI)", r2.step.v.size());
             print_dist_row("preparation (shift, linearise)", r2.prepare);
             print_dist_row("feedback (observer + QP + plan)", r2.feedback);
             print_dist_row("whole RTI step", r2.step);
@@ -614,7 +629,8 @@ void info_report(const nb::Scenario& sc, bool timing_of_tools) {
 
 // ---------------------------------------------------------------- Google Benchmark
 
-nb::Scenario* g_scenario = nullptr;
+nb::Scenario* g_scenario = nullptr;      // the loop closed by full SQP solves
+nb::Scenario* g_rti_scenario = nullptr;  // the loop closed by real-time iterations
 
 void register_benchmarks() {
     for (const auto& vref : nb::variants()) {
@@ -673,7 +689,7 @@ void register_benchmarks() {
             static const char* names[] = {"rti_prepare/", "rti_feedback/", "rti_step/"};
             benchmark::RegisterBenchmark((names[phase] + tag).c_str(), [v, phase](benchmark::State& state) {
                 auto inst = v->make();
-                const nb::Scenario& sc = *g_scenario;
+                const nb::Scenario& sc = *g_rti_scenario;
                 int k = 0;
                 for (auto _ : state) {
                     if (k == 0) {
@@ -746,11 +762,14 @@ int main(int argc, char** argv) {
     const nb::Variant* primary = find_variant(kPrimary);
     if (!primary) { std::fprintf(stderr, "nmpc_bench: variant %s not compiled in\n", kPrimary); return 2; }
     const SpecInfo si = read_spec_info(NMPCGEN_BENCH_SPEC);
-    nb::Scenario sc = record_scenario(*primary, si, cycles, 12345);
+    nb::Scenario sc = record_scenario(*primary, si, cycles, 12345, false);
+    nb::Scenario sc_rti = record_scenario(*primary, si, cycles, 12345, true);
     g_scenario = &sc;
-    std::printf("nmpc_bench: scenario of %d closed-loop cycles recorded with %s (%s)\n", sc.cycles, kPrimary, NMPCGEN_BENCH_SPEC);
+    g_rti_scenario = &sc_rti;
+    std::printf("nmpc_bench: scenarios of %d closed-loop cycles recorded with %s (%s), one closed by SQP solves, one by RTI\n",
+                sc.cycles, kPrimary, NMPCGEN_BENCH_SPEC);
     if (info) info_report(sc, true);
-    if (latency > 0) latency_report(sc, latency, names);
+    if (latency > 0) latency_report(sc, sc_rti, latency, names);
     if (scaling > 0) scaling_report(sc, scaling, csv);
     if (gbench || smoke) {
         register_benchmarks();
