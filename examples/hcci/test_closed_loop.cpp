@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -213,6 +214,38 @@ INSTANTIATE_TEST_SUITE_P(Cases, ClosedLoopRun,
                                            RunCase{"rti_noise_on", true, hcci_cl::Mode::rti, "nominal"},
                                            RunCase{"sqp_sensor_effects", true, hcci_cl::Mode::sqp, "sensor_effects"}),
                          [](const ::testing::TestParamInfo<RunCase>& i) { return std::string(i.param.name); });
+
+// RTI's feedback returns the control without simulating the plan (it keeps the QP's linearised
+// prediction); the next prepare() must still linearise at the model's exact response to the applied
+// input, the state z_1 that a simulation of the plan gives: bit for bit, since it is the same evaluation.
+TEST(RtiStep, PreparesAtTheModelsResponseToTheAppliedInput) {
+    auto s = std::make_unique<hcci_solver>();
+    hcci_solver_init(s.get());
+    s->opt.rti = 1;
+    hcci_model m;
+    hcci_model_init(&m);
+    hcci_real u[HCCI_NU];
+    for (int j = 0; j < HCCI_NU; ++j) u[j] = (s->g_lower[j] + s->g_upper[j]) / 2;
+    hcci_real ref[HCCI_NY];
+    for (int o = 0; o < HCCI_NY; ++o) ref[o] = s->y_ref[0][o];
+    for (int k = 0; k < 12; ++k) {
+        hcci_real y_meas[HCCI_NY];
+        hcci_model_observe(&m, u, m.y_prev, y_meas);  // the model is the plant: y = its own prediction
+        for (int o = 0; o < HCCI_NY; ++o) m.y_prev[o] = y_meas[o];
+        hcci_solver_set_initial_state(s.get(), m.x, m.y_prev, u);
+        ref[0] = k < 6 ? 2.5 : 4.5;  // a step, so that the plan moves
+        hcci_solver_set_reference_all(s.get(), ref);
+        hcci_solver_feedback(s.get());
+        ASSERT_EQ(s->stats.status, HCCI_SUCCESS) << "cycle " << k;
+        EXPECT_EQ(s->plan_simulated, 0) << "feedback left the simulation out";
+        hcci_real pu[HCCI_N][HCCI_NU], py[HCCI_N][HCCI_NY], px[HCCI_N + 1][HCCI_NX];
+        hcci_solver_get_plan(s.get(), pu, py, px);
+        hcci_solver_prepare(s.get());
+        for (int a = 0; a < HCCI_NX; ++a) EXPECT_EQ(s->z0_lin[a], px[1][a]) << "cycle " << k << " LSTM state " << a;
+        for (int j = 0; j < HCCI_NU; ++j) EXPECT_EQ(s->z0_lin[HCCI_NX + HCCI_NF + j], pu[0][j]) << "cycle " << k << " input " << j;
+        hcci_solver_get_control(s.get(), u);
+    }
+}
 
 TEST(ClosedLoopConfig, RejectsBadValues) {
     hcci_cl::Config cfg;

@@ -618,15 +618,24 @@ static int hcci_plan_finite(const hcci_solver *s)
     return 1;
 }
 
+/* What z, y, row hold when finish() is called */
+enum {
+    HCCI_TRAJ_STALE = 0,     /* not the plan's: simulate it */
+    HCCI_TRAJ_SIMULATED = 1, /* the forward simulation of du from z_0 (merit_backtracking) */
+    HCCI_TRAJ_LINEAR = 2     /* RTI: the QP's linearised prediction of its step */
+};
+
 /* Final step of every solve: plan from the iterate, clamped to the hardware bounds, with the predicted
- * trajectory the model's response to the returned controls; failures return the fallback. simulated says
- * that z, y, row already are the forward simulation of du from z_0 (merit_backtracking): then the
- * simulation is repeated only when clamping changed the plan. */
-static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI_N][HCCI_NU], int simulated)
+ * trajectory the model's response to the returned controls; failures return the fallback. A simulated
+ * trajectory is simulated again only when clamping changed the plan. RTI's feedback keeps its linearised
+ * prediction (for the cost and the NaN check) and leaves the simulation to get_plan() and prepare(), after
+ * the control is out: plan_simulated says which one z, y hold. */
+static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI_N][HCCI_NU], int traj)
 {
     int i, j, changed;
     const int failed = status == HCCI_NAN_DETECTED || status == HCCI_QP_FAILURE || status == HCCI_INFEASIBLE;
-    changed = failed || !simulated;
+    int linear = !failed && traj == HCCI_TRAJ_LINEAR;
+    changed = failed || traj == HCCI_TRAJ_STALE;
     if (!failed)
         hcci_plan_from_du(s);
     for (i = 0; i < HCCI_N; ++i)
@@ -639,6 +648,8 @@ static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI
                 changed = 1;
             s->u[i][j] = u;
         }
+    if (linear)
+        changed = 0; /* (clamping moves an input by the QP's rounding at most) */
     if (changed) {
         for (i = 0; i < HCCI_NZ; ++i)
             s->z[0][i] = s->z0[i]; /* the measured z_0 (RTI linearised at a predicted one) */
@@ -647,6 +658,7 @@ static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI
     }
     if (!failed && !hcci_plan_finite(s)) {
         status = HCCI_NAN_DETECTED;
+        linear = 0;
         for (i = 0; i < HCCI_N; ++i)
             for (j = 0; j < HCCI_NU; ++j)
                 s->u[i][j] = hcci_clamp(fallback[i][j], s->g_lower[j], s->g_upper[j]);
@@ -659,6 +671,7 @@ static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI
                                    s->y, s->row);
     s->stats.status = status;
     s->has_plan = 1;
+    s->plan_simulated = !linear;
     return status;
 }
 
@@ -785,6 +798,52 @@ static int hcci_line_search(hcci_solver *s, int last, int *status)
     return 0;
 }
 
+/* RTI's prediction of its step from the linearisation (z, y, row at z0_lin and the shifted plan; A, B in the
+ * QP, Yz, Yu, C, D): z_i + dz_i, y_i + Yz dz_i + Yu du_i, row_i + C dz_i + D du_i, with dz_0 = z_0 - z0_lin.
+ * It costs O(N NZ (NY + NG)) instead of N model evaluations; get_plan() and the next prepare() simulate
+ * the plan exactly when they need it. */
+static void hcci_linear_prediction(hcci_solver *s)
+{
+    const hcci_qp *qp = &s->qp;
+    int i, a, k, c;
+    for (i = 0; i <= HCCI_N; ++i) {
+        for (k = 0; k < HCCI_NY && (i < HCCI_N || HCCI_HAS_TERMINAL); ++k) {
+            hcci_real d = 0;
+            for (c = 0; c < HCCI_NZ; ++c)
+                d += s->Yz[i][k][c] * qp->dz[i][c];
+            for (c = 0; c < HCCI_NU && i < HCCI_N; ++c)
+                d += s->Yu[i][k][c] * qp->du[i][c];
+            s->y[i][k] += d;
+        }
+        for (k = 0; k < HCCI_NG && i < HCCI_N; ++k) {
+            hcci_real d = 0;
+            for (c = 0; c < HCCI_NZ; ++c)
+                d += qp->C[i][k][c] * qp->dz[i][c];
+            for (c = 0; c < HCCI_NU; ++c)
+                d += qp->D[i][k][c] * qp->du[i][c];
+            s->row[i][k] += d;
+        }
+        for (a = 0; a < HCCI_NZ; ++a)
+            s->z[i][a] = i == 0 ? s->z0[a] : s->z[i][a] + qp->dz[i][a];
+    }
+}
+
+/* z_1 of the plan, the model's response to u_0 from the plan's z_0 (exact: z, y may hold RTI's linearised
+ * prediction) */
+static void hcci_plan_next_state(const hcci_solver *s, hcci_real z1[HCCI_NZ])
+{
+    hcci_real du0[HCCI_NU], y0[HCCI_NY];
+    int j;
+    if (s->plan_simulated) {
+        for (j = 0; j < HCCI_NZ; ++j)
+            z1[j] = s->z[1][j];
+        return;
+    }
+    for (j = 0; j < HCCI_NU; ++j)
+        du0[j] = s->u[0][j] - s->z[0][HCCI_IU + j];
+    hcci_stage_eval(s->z[0], du0, z1, y0, NULL, NULL, NULL, NULL);
+}
+
 /* ---- drivers ---- */
 
 int hcci_solver_solve(hcci_solver *s)
@@ -855,7 +914,8 @@ int hcci_solver_solve(hcci_solver *s)
             }
         }
     }
-    status = hcci_finish(s, status, (const hcci_real (*)[HCCI_NU])fallback, simulated);
+    status = hcci_finish(s, status, (const hcci_real (*)[HCCI_NU])fallback,
+                             simulated ? HCCI_TRAJ_SIMULATED : HCCI_TRAJ_STALE);
     s->stats.time_total = HCCI_CLOCK_SECONDS() - t_start;
     return status;
 }
@@ -867,8 +927,11 @@ int hcci_solver_prepare(hcci_solver *s)
     hcci_reset_stats(s);
     hcci_residual_weights(s);
     /* linearise at the state the previous plan predicted for this cycle (or the last measurement) */
-    for (a = 0; a < HCCI_NZ; ++a)
-        s->z0_lin[a] = s->has_plan ? s->z[1][a] : s->z0[a];
+    if (s->has_plan)
+        hcci_plan_next_state(s, s->z0_lin);
+    else
+        for (a = 0; a < HCCI_NZ; ++a)
+            s->z0_lin[a] = s->z0[a];
     hcci_initial_guess(s, s->z0_lin);
     hcci_du_from_plan(s, s->z0_lin);
     for (a = 0; a < HCCI_NZ; ++a)
@@ -913,9 +976,10 @@ int hcci_solver_feedback(hcci_solver *s)
             for (j = 0; j < HCCI_NU; ++j)
                 s->du[i][j] += s->qp.du[i][j];
         /* RTI is one full-step iteration by definition; as in acados a solved QP reports SUCCESS */
+        hcci_linear_prediction(s);
     }
-    /* the plan must start from the measured up, whatever z0_lin held */
-    status = hcci_finish(s, status, (const hcci_real (*)[HCCI_NU])fallback, 0);
+    status = hcci_finish(s, status, (const hcci_real (*)[HCCI_NU])fallback,
+                             status == HCCI_SUCCESS ? HCCI_TRAJ_LINEAR : HCCI_TRAJ_STALE);
     s->prepared = 0;
     s->stats.time_feedback = HCCI_CLOCK_SECONDS() - t0;
     s->stats.time_total = s->stats.time_linearize + s->stats.time_feedback;
@@ -964,6 +1028,7 @@ int hcci_solver_init(hcci_solver *s)
         for (j = 0; j < HCCI_NU; ++j)
             s->u[i][j] = s->du[i][j] = 0;
     s->has_plan = 0;
+    s->plan_simulated = 1;
     s->prepared = 0;
     s->mu_merit = 10;
     s->merit_mu = -1;
@@ -1046,7 +1111,22 @@ void hcci_solver_get_control(const hcci_solver *s, hcci_real u0[HCCI_NU])
 void hcci_solver_get_plan(const hcci_solver *s, hcci_real u[][HCCI_NU], hcci_real y[][HCCI_NY],
                               hcci_real x[][HCCI_NX])
 {
+    hcci_real z[HCCI_N + 1][HCCI_NZ], yy[HCCI_N][HCCI_NY], du[HCCI_NU];
     int i, j;
+    for (j = 0; j < HCCI_NZ; ++j)
+        z[0][j] = s->z[0][j];
+    for (i = 0; i < HCCI_N; ++i) {
+        if (s->plan_simulated || (y == NULL && x == NULL)) {
+            for (j = 0; j < HCCI_NZ; ++j)
+                z[i + 1][j] = s->z[i + 1][j];
+            for (j = 0; j < HCCI_NY; ++j)
+                yy[i][j] = s->y[i][j];
+        } else { /* after an RTI feedback: the simulation of the plan, which feedback() left out */
+            for (j = 0; j < HCCI_NU; ++j)
+                du[j] = s->u[i][j] - (i == 0 ? z[0][HCCI_IU + j] : s->u[i - 1][j]);
+            hcci_stage_eval(z[i], du, z[i + 1], yy[i], NULL, NULL, NULL, NULL);
+        }
+    }
     for (i = 0; i <= HCCI_N; ++i) {
         if (i < HCCI_N) {
             if (u != NULL)
@@ -1054,11 +1134,11 @@ void hcci_solver_get_plan(const hcci_solver *s, hcci_real u[][HCCI_NU], hcci_rea
                     u[i][j] = s->u[i][j];
             if (y != NULL)
                 for (j = 0; j < HCCI_NY; ++j)
-                    y[i][j] = s->y[i][j];
+                    y[i][j] = yy[i][j];
         }
         if (x != NULL)
             for (j = 0; j < HCCI_NX; ++j)
-                x[i][j] = s->z[i][j];
+                x[i][j] = z[i][j];
     }
 }
 

@@ -61,7 +61,7 @@ typedef struct {
     hcci_real kkt_stationarity; /* ||H d||_inf of the last QP = NLP stationarity at its iterate */
     hcci_real kkt_constraint;   /* largest hard-row violation (normalised) + largest defect */
     hcci_real defect;           /* largest |F(z_i, du_i) - z_{i+1}| of the last iterate (0 with line search) */
-    hcci_real cost;             /* merit function of the returned plan */
+    hcci_real cost;             /* merit function of the returned plan (RTI: of its linearised prediction) */
     /* seconds; the line search's full-step trial also evaluates the Jacobians of the next QP (except in the
      * last iteration): that model time counts in time_line_search, not in time_linearize */
     double time_total, time_linearize, time_qp, time_line_search, time_feedback;
@@ -85,6 +85,8 @@ typedef struct {
     hcci_real z[HCCI_N + 1][HCCI_NZ];      /* states of the current iterate */
     hcci_real y[HCCI_N + 1][HCCI_NY];      /* outputs of the current iterate (y_N: terminal) */
     int has_plan;                                      /* a previous solve left a plan to shift */
+    int plan_simulated;                                /* z, y are the plan's simulation (else RTI's linear
+                                                        * prediction: get_plan() simulates) */
     int prepared;                                      /* RTI: prepare() done */
 
     /* ---- linearisation and QP ---- */
@@ -139,7 +141,8 @@ int hcci_solver_feedback(hcci_solver *s);
 /* Results */
 void hcci_solver_get_control(const hcci_solver *s, hcci_real u0[HCCI_NU]);
 /* Predicted trajectories, a forward simulation of the returned plan from z_0: u[i], y[i] for stages
- * 0..N-1 and x[i] (LSTM state) for 0..N. Any pointer may be NULL. */
+ * 0..N-1 and x[i] (LSTM state) for 0..N. Any pointer may be NULL. After an RTI feedback, which leaves the
+ * simulation out of its latency, y and x cost N model evaluations here (u alone costs none). */
 void hcci_solver_get_plan(const hcci_solver *s, hcci_real u[][HCCI_NU], hcci_real y[][HCCI_NY],
                               hcci_real x[][HCCI_NX]);
 const hcci_stats *hcci_solver_get_stats(const hcci_solver *s);
