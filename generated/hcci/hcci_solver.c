@@ -412,18 +412,23 @@ static void hcci_build_qp(hcci_solver *s)
             }
         }
 #endif
-        /* Gauss-Newton Hessian H = 2 J'J + rho I (symmetric) and gradient g = 2 J'r */
+        /* Gauss-Newton Hessian H = 2 J'J + rho I and gradient g = 2 J'r, a whole row of H at a time in a
+         * local sum: a fixed trip count the compiler vectorises (the lower triangle by dot products over
+         * the NY rows took 3x the instructions). H is symmetric to the bit: (2a)b = (2b)a exactly. */
         for (a = 0; a < n; ++a) {
-            hcci_real gs = 0;
-            for (k = 0; k < HCCI_NY; ++k)
-                gs += 2 * Jy[k][a] * r[k];
-            gv[a] = gs;
-            for (c = 0; c <= a; ++c) {
-                hcci_real h = a == c ? s->opt.regularization : 0;
-                for (k = 0; k < HCCI_NY; ++k)
-                    h += 2 * Jy[k][a] * Jy[k][c];
-                H[a][c] = H[c][a] = h;
+            hcci_real acc[HCCI_NZ + HCCI_NU], gs = 0;
+            for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
+                acc[c] = 0;
+            acc[a] = s->opt.regularization;
+            for (k = 0; k < HCCI_NY; ++k) {
+                const hcci_real w = 2 * Jy[k][a];
+                gs += w * r[k];
+                for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
+                    acc[c] += w * Jy[k][c];
             }
+            gv[a] = gs;
+            for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
+                H[a][c] = acc[c];
         }
         if (i < HCCI_N)
             for (k = 0; k < HCCI_NU; ++k) {
