@@ -654,7 +654,8 @@ static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI
             s->u[i][j] = u;
         }
     if (linear)
-        changed = 0; /* (clamping moves an input by the QP's rounding at most) */
+        changed = 0; /* the prediction stays the QP's (clamping moves an input by the QP's tolerance at
+                      * most); get_plan() and prepare() simulate the clamped plan */
     if (changed) {
         for (i = 0; i < HCCI_NZ; ++i)
             s->z[0][i] = s->z0[i]; /* the measured z_0 (RTI linearised at a predicted one) */
