@@ -46,7 +46,11 @@ public:
     // a copy of the QP of the last linearisation (data part), for the QP-only benchmark
     virtual void snapshot_qp() = 0;
     virtual size_t qp_snapshots() const = 0;
-    virtual int solve_qp_snapshot(size_t j) = 0;  // returns the QP status
+    virtual int solve_qp_snapshot(size_t j) = 0;  // solves snapshot j where it lies; returns the QP status
+    // copies snapshot j into one working QP struct (untimed), which solve_loaded_qp() then solves: the
+    // struct is in the cache, as the solver's own QP is after build_qp() wrote it
+    virtual void load_qp_snapshot(size_t j) = 0;
+    virtual int solve_loaded_qp() = 0;
     virtual int last_qp_iterations() const = 0;
     // the model with Jacobians / forward only, at observer point k of the scenario (v from u_obs, y_prev)
     virtual void model_step_jac(const Scenario& s, int k) = 0;

@@ -286,13 +286,17 @@ struct QpResultDist {
     long failures = 0;
 };
 
-QpResultDist run_qp(nb::Instance& inst, long n) {
+// in_cache: each recorded QP is first copied into one working struct (untimed), as the solver's QP is
+// warm in the cache after build_qp(); else the recorded structs are solved where they lie, one after
+// the other (512 of 72 kB for HCCI's active set: every solve starts with its struct out of the caches)
+QpResultDist run_qp(nb::Instance& inst, long n, bool in_cache = true) {
     QpResultDist r;
     const size_t m = inst.qp_snapshots();
     for (long it = -static_cast<long>(std::min<size_t>(m, 200)); it < n; ++it) {
         const size_t j = static_cast<size_t>((it + static_cast<long>(m) * 1000) % static_cast<long>(m));
+        if (in_cache) inst.load_qp_snapshot(j);
         const auto t0 = Clock::now();
-        const int st = inst.solve_qp_snapshot(j);
+        const int st = in_cache ? inst.solve_loaded_qp() : inst.solve_qp_snapshot(j);
         const auto t1 = Clock::now();
         if (it < 0) continue;
         r.time.v.push_back(std::chrono::duration<double>(t1 - t0).count());
@@ -355,9 +359,11 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
         std::printf("\n");
         {
             auto inst = qp_instance(*v, sc, 512);
-            const QpResultDist q = run_qp(*inst, n);
+            const QpResultDist q = run_qp(*inst, n, true);
+            const QpResultDist qc = run_qp(*inst, n, false);
             print_dist_header("one QP, cold start (recorded QPs of the scenario, " + std::to_string(inst->qp_snapshots()) + " distinct)", q.time.v.size());
-            print_dist_row("QP solve", q.time);
+            print_dist_row("QP solve (struct in cache)", q.time);
+            print_dist_row("QP solve (struct not cached)", qc.time);
             std::printf("  IPM iterations: median %.0f, mean %.2f, min %.0f, max %.0f; failures %ld\n", q.iter.median(), q.iter.mean(),
                         q.iter.min(), q.iter.max(), q.failures);
         }
@@ -663,13 +669,16 @@ void register_benchmarks() {
             auto inst = qp_instance(*v, *g_scenario, 256);
             size_t j = 0;
             double it = 0;
-            for (auto _ : state) {
-                benchmark::DoNotOptimize(inst->solve_qp_snapshot(j));
+            for (auto _ : state) {  // the struct in the cache, as in run_qp()
+                inst->load_qp_snapshot(j);
+                const auto t0 = Clock::now();
+                benchmark::DoNotOptimize(inst->solve_loaded_qp());
+                state.SetIterationTime(std::chrono::duration<double>(Clock::now() - t0).count());
                 it += inst->last_qp_iterations();
                 j = (j + 1) % inst->qp_snapshots();
             }
             state.counters["ipm_it"] = it / static_cast<double>(state.iterations());
-        })->Unit(benchmark::kMicrosecond);
+        })->UseManualTime()->Unit(benchmark::kMicrosecond);
         if (v->N != 3) continue;  // the rest only for the N = 3 variants
         using ModelCall = void (nmpc_bench::Instance::*)(const nmpc_bench::Scenario&, int);
         const std::pair<const char*, ModelCall> model_calls[] = {{"model_step_jac/", &nmpc_bench::Instance::model_step_jac},
