@@ -247,46 +247,6 @@ TEST(RtiStep, PreparesAtTheModelsResponseToTheAppliedInput) {
     }
 }
 
-// The active set's hot start in RTI's feedback (qp.warm_start, from the last feedback's active set) is a
-// start, not an approximation: the QP's solution is exact either way, so the controls of a hot-started
-// RTI loop equal a cold one's to rounding (1e-9 of the input's range; measured 0 on HCCI).
-TEST(RtiStep, HotStartedFeedbackGivesTheColdControls) {
-#ifdef HCCI_QP_NX
-    auto warm = std::make_unique<hcci_solver>(), cold = std::make_unique<hcci_solver>();
-    hcci_solver_init(warm.get());
-    hcci_solver_init(cold.get());
-    warm->opt.rti = cold->opt.rti = 1;
-    warm->opt.qp_warm_start = 1;
-    cold->opt.qp_warm_start = 0;
-    hcci_model m;
-    hcci_model_init(&m);
-    hcci_real u[HCCI_NU], ref[HCCI_NY];
-    for (int j = 0; j < HCCI_NU; ++j) u[j] = (warm->g_lower[j] + warm->g_upper[j]) / 2;
-    for (int o = 0; o < HCCI_NY; ++o) ref[o] = warm->y_ref[0][o];
-    for (int k = 0; k < 40; ++k) {
-        hcci_real y_meas[HCCI_NY];
-        hcci_model_observe(&m, u, m.y_prev, y_meas);
-        for (int o = 0; o < HCCI_NY; ++o) m.y_prev[o] = y_meas[o];
-        ref[0] = (k / 10) % 2 ? 4.5 : 2.5;
-        hcci_real uc[HCCI_NU];
-        for (hcci_solver* s : {warm.get(), cold.get()}) {
-            hcci_solver_set_initial_state(s, m.x, m.y_prev, u);
-            hcci_solver_set_reference_all(s, ref);
-            hcci_solver_feedback(s);
-            ASSERT_EQ(s->stats.status, HCCI_SUCCESS) << "cycle " << k;
-        }
-        hcci_solver_get_control(warm.get(), u);
-        hcci_solver_get_control(cold.get(), uc);
-        for (int j = 0; j < HCCI_NU; ++j)
-            EXPECT_NEAR(u[j], uc[j], 1e-9 * (warm->g_upper[j] - warm->g_lower[j])) << "cycle " << k << " input " << j;
-        hcci_solver_prepare(warm.get());
-        hcci_solver_prepare(cold.get());
-    }
-#else
-    GTEST_SKIP() << "the linked solver's QP method is not the active set";
-#endif
-}
-
 TEST(ClosedLoopConfig, RejectsBadValues) {
     hcci_cl::Config cfg;
     cfg.cycles = 0;

@@ -966,11 +966,6 @@ int hcci_solver_feedback(hcci_solver *s)
             fallback[i][j] = s->u[i][j];
     for (a = 0; a < HCCI_NZ; ++a)
         s->qp.dz0[a] = s->z0[a] - s->z0_lin[a];
-    /* hot start from the last solve's active set (in RTI: the last feedback's, the same stages one cycle
-     * earlier; kept only if dual feasible, else cold): 42 % fewer changes on the HCCI loop
-     * (docs/performance.md, "Speedups measured"). The interior points stay cold here: warm, the float
-     * Riccati loop left its references (loop_driver_float_riccati_rti). */
-    s->qp.warm_start = s->opt.qp_warm_start && s->has_plan;
     qs = hcci_qp_solve_prepared(&s->qp);
     t1 = HCCI_CLOCK_SECONDS();
     s->stats.time_qp = t1 - t0;
