@@ -289,7 +289,7 @@ struct QpResultDist {
 // in_cache: each recorded QP is first copied into one working struct (untimed), as the solver's QP is
 // warm in the cache after build_qp(); else the recorded structs are solved where they lie, one after
 // the other (512 of 72 kB for HCCI's active set: every solve starts with its struct out of the caches)
-QpResultDist run_qp(nb::Instance& inst, long n, bool in_cache = true) {
+QpResultDist run_qp(nb::Instance& inst, long n, bool in_cache) {
     QpResultDist r;
     const size_t m = inst.qp_snapshots();
     for (long it = -static_cast<long>(std::min<size_t>(m, 200)); it < n; ++it) {
@@ -406,7 +406,8 @@ void scaling_report(const nb::Scenario& sc, long n, const std::string& csv) {
     for (const nb::Variant* v : vs) {
         const LatencyResult r = run_full(*v, sc, n);
         auto inst = qp_instance(*v, sc, 256);
-        const QpResultDist q = run_qp(*inst, n);
+        // not cached, as docs/performance_scaling.csv was measured (before the in-cache mode existed)
+        const QpResultDist q = run_qp(*inst, n, false);
         const double qmed = q.time.median(), it = q.iter.mean();
         // per iteration: the QP time over its iteration count, median over the recorded QPs
         Dist per_it;
