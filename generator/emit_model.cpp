@@ -1,3 +1,5 @@
+
+
 #include "emit_model.hpp"
 
 #include <cctype>
@@ -66,11 +68,19 @@ std::string activation_text(const Activation& a) {
     }
 }
 
-// Rows a Jacobian kernel sums at a time (a divisor of `rows`): two in double, four in float (measured
-// with nmpc_bench, gcc 12 -O3 SSE2: more rows are slower in double, fewer in float).
+// Rows a dense or LSTM kernel sums at a time, as one vector per input (a divisor of `rows`): two in double,
+// four in float, one SSE2 register (measured with gcc 12 -O3: four rows in double were no faster for the
+// Jacobians and 10 % more instructions for the values).
 int row_block(const ModelIR& ir, int rows) {
     if (ir.precision == Precision::Float && rows % 4 == 0) return 4;
     return rows % 2 == 0 ? 2 : 1;
+}
+
+Matrix transposed(const Matrix& m) {
+    Matrix t{m.cols, m.rows, std::vector<double>(m.data.size())};
+    for (int r = 0; r < m.rows; ++r)
+        for (int c = 0; c < m.cols; ++c) t.data[static_cast<size_t>(c) * m.rows + r] = m.at(r, c);
+    return t;
 }
 
 std::string upper(std::string s) {
@@ -121,6 +131,7 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
         ld.set("in", std::to_string(l.in));
         ld.set("out", std::to_string(l.out));
         const std::string fn = ir.name + "_l" + std::to_string(l.index);
+        ld.set("skip_zero_inputs", l.skip_zero_inputs);
         data layer_entry;
         std::string jac_call;
         if (l.kind == Layer::Kind::Dense) {
@@ -130,7 +141,7 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             ld.set("row_block", std::to_string(row_block(ir, l.out)));
             ld.set("seed_text", l.index == 0 ? std::string("the normalised network inputs")
                                              : "h, the outputs of layer " + std::to_string(ir.reseed_layer));
-            ld.set("weights", c_rows(l.weights, p));
+            ld.set("weights_t", c_rows(transposed(l.weights), p));
             ld.set("bias", c_list(l.bias, p));
             ld.set("activation_call", activation_call(ir, l.activation));
             ld.set("activation_text", activation_text(l.activation));
@@ -149,7 +160,7 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             std::string order;
             for (const auto& g : l.spec_gate_order) order += (order.empty() ? "" : ", ") + g;
             ld.set("gate_order_text", order);
-            ld.set("input_weights", c_rows(l.input_weights, p));
+            ld.set("input_weights_t", c_rows(transposed(l.input_weights), p));
             ld.set("recurrent_weights", c_rows(l.recurrent_weights, p));
             ld.set("bias", c_list(l.lstm_bias, p));
             ld.set("updated", l.output_updated_hidden);

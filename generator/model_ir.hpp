@@ -22,6 +22,9 @@ struct LayerIR {
     // a dense layer whose inputs are the columns (the first layer, or the first after the re-seed point):
     // its J_in is the identity and is not stored
     bool seeded = false;
+    // the previous layer is a dense ReLU: many of this layer's inputs are exactly zero, with an all-zero
+    // Jacobian row, and the kernels sum only the others
+    bool skip_zero_inputs = false;
     // dense
     Matrix weights;
     std::vector<double> bias;
