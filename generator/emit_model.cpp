@@ -68,10 +68,15 @@ std::string activation_text(const Activation& a) {
     }
 }
 
-// Rows a dense or LSTM kernel sums at a time, as one vector per input (a divisor of `rows`): two in double,
-// four in float, one SSE2 register (measured with gcc 12 -O3: four rows in double were no faster for the
-// Jacobians and 10 % more instructions for the values).
-int row_block(const ModelIR& ir, int rows) {
+// Rows a kernel sums at a time, one vector of rows per input (a divisor of `rows`). Measured with gcc 12
+// -O3, SSE2, HCCI (tests/bench/loop_driver.sh under callgrind and an interleaved timing of the model):
+// - with Jacobians, four rows in both precisions: each column of T_in is broadcast once for four rows
+//   (double, against two rows: 8 % fewer instructions in model_step_jac and 4-7 % faster);
+// - values only, one SSE2 register of rows: two in double, four in float (four rows in double took 1.2x
+//   the time of two).
+int jacobian_row_block(int rows) { return rows % 4 == 0 ? 4 : rows % 2 == 0 ? 2 : 1; }
+
+int value_row_block(const ModelIR& ir, int rows) {
     if (ir.precision == Precision::Float && rows % 4 == 0) return 4;
     return rows % 2 == 0 ? 2 : 1;
 }
@@ -138,7 +143,8 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             d.set("use_" + activation_name(l.activation.kind), true);
             ld.set("cols", std::to_string(l.jac_cols_in));
             ld.set("seeded", l.seeded);
-            ld.set("row_block", std::to_string(row_block(ir, l.out)));
+            ld.set("row_block", std::to_string(jacobian_row_block(l.out)));
+            ld.set("value_row_block", std::to_string(value_row_block(ir, l.out)));
             ld.set("seed_text", l.index == 0 ? std::string("the normalised network inputs")
                                              : "h, the outputs of layer " + std::to_string(ir.reseed_layer));
             ld.set("weights_t", c_rows(transposed(l.weights), p));
@@ -164,7 +170,8 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             ld.set("recurrent_weights", c_rows(l.recurrent_weights, p));
             ld.set("bias", c_list(l.lstm_bias, p));
             ld.set("updated", l.output_updated_hidden);
-            ld.set("row_block", std::to_string(row_block(ir, 4 * l.units)));
+            ld.set("row_block", std::to_string(jacobian_row_block(4 * l.units)));
+            ld.set("value_row_block", std::to_string(value_row_block(ir, 4 * l.units)));
             ld.set("output_text", l.output_updated_hidden ? "the updated hidden state h(k)" : "the previous hidden state h(k-1)");
             const std::string NAMEL = ir.name_upper + "_L" + std::to_string(l.index);
             ld.set("output_source", l.output_updated_hidden ? "(x_next + " + NAMEL + "_X0 + " + NAMEL + "_H)" : std::string("h"));

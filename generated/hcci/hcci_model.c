@@ -297,7 +297,7 @@ static void hcci_l1_forward(const hcci_real in[HCCI_L1_IN], hcci_real out[HCCI_L
 static void hcci_l1_forward_jac(const hcci_real T_in[HCCI_L1_IN * (HCCI_L1_COLS + 1)],
                                    hcci_real T_out[HCCI_L1_OUT * (HCCI_L1_COLS + 1)])
 {
-    enum { T = HCCI_L1_COLS + 1, RB = 2 };
+    enum { T = HCCI_L1_COLS + 1, RB = 4 };
     int live[HCCI_L1_IN], nl = 0, i, j, q, r, c;
     for (j = 0; j < HCCI_L1_IN; ++j) {
         int nonzero = 0; /* branch-free: which units are off changes from call to call */
@@ -543,7 +543,7 @@ static void hcci_l2_forward(const hcci_real in[HCCI_L2_IN], hcci_real out[HCCI_L
 static void hcci_l2_forward_jac(const hcci_real T_in[HCCI_L2_IN * (HCCI_L2_COLS + 1)],
                                    hcci_real T_out[HCCI_L2_OUT * (HCCI_L2_COLS + 1)])
 {
-    enum { T = HCCI_L2_COLS + 1, RB = 2 };
+    enum { T = HCCI_L2_COLS + 1, RB = 4 };
     int live[HCCI_L2_IN], nl = 0, i, j, q, r, c;
     for (j = 0; j < HCCI_L2_IN; ++j) {
         int nonzero = 0; /* branch-free: which units are off changes from call to call */
@@ -889,7 +889,7 @@ static void hcci_l3_forward_jac(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_
                                      hcci_real T_out[HCCI_L3_H * (HCCI_L3_COLS + 1)],
                                      hcci_real A[HCCI_NX][HCCI_NX], hcci_real B[HCCI_NX][HCCI_NV])
 {
-    enum { H = HCCI_L3_H, CI = HCCI_L3_COLS_IN, CO = HCCI_L3_COLS, TI = CI + 1, TO = CO + 1, RB = 2 };
+    enum { H = HCCI_L3_H, CI = HCCI_L3_COLS_IN, CO = HCCI_L3_COLS, TI = CI + 1, TO = CO + 1, RB = 4 };
     const hcci_real *c = x + HCCI_L3_X0, *h = x + HCCI_L3_X0 + H;
     const hcci_real (*wr)[H] = hcci_l3_recurrent_weight;
     hcci_real zt[4 * H][TI], z[4 * H];
@@ -1320,7 +1320,7 @@ static void hcci_l5_forward(const hcci_real in[HCCI_L5_IN], hcci_real out[HCCI_L
 static void hcci_l5_forward_jac(const hcci_real T_in[HCCI_L5_IN * (HCCI_L5_COLS + 1)],
                                    hcci_real T_out[HCCI_L5_OUT * (HCCI_L5_COLS + 1)])
 {
-    enum { T = HCCI_L5_COLS + 1, RB = 2 };
+    enum { T = HCCI_L5_COLS + 1, RB = 4 };
     int live[HCCI_L5_IN], nl = 0, i, j, q, r, c;
     for (j = 0; j < HCCI_L5_IN; ++j) {
         int nonzero = 0; /* branch-free: which units are off changes from call to call */
@@ -1447,7 +1447,7 @@ static void hcci_l6_forward(const hcci_real in[HCCI_L6_IN], hcci_real out[HCCI_L
 static void hcci_l6_forward_jac(const hcci_real T_in[HCCI_L6_IN * (HCCI_L6_COLS + 1)],
                                    hcci_real T_out[HCCI_L6_OUT * (HCCI_L6_COLS + 1)])
 {
-    enum { T = HCCI_L6_COLS + 1, RB = 2 };
+    enum { T = HCCI_L6_COLS + 1, RB = 4 };
     int live[HCCI_L6_IN], nl = 0, i, j, q, r, c;
     for (j = 0; j < HCCI_L6_IN; ++j) {
         int nonzero = 0; /* branch-free: which units are off changes from call to call */
