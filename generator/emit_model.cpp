@@ -1,5 +1,3 @@
-
-
 #include "emit_model.hpp"
 
 #include <cctype>
@@ -68,24 +66,18 @@ std::string activation_text(const Activation& a) {
     }
 }
 
-// Rows a kernel sums at a time, one vector of rows per input (a divisor of `rows`). Measured with gcc 12
-// -O3, SSE2, HCCI (tests/bench/loop_driver.sh under callgrind and an interleaved timing of the model):
-// - with Jacobians, four rows in both precisions: each column of T_in is broadcast once for four rows
-//   (double, against two rows: 8 % fewer instructions in model_step_jac and 4-7 % faster);
-// - values only, one SSE2 register of rows: two in double, four in float (four rows in double took 1.2x
-//   the time of two).
-int jacobian_row_block(int rows) { return rows % 4 == 0 ? 4 : rows % 2 == 0 ? 2 : 1; }
-
-int value_row_block(const ModelIR& ir, int rows) {
+// Rows a Jacobian kernel sums at a time (a divisor of `rows`): two in double, four in float (measured
+// with nmpc_bench, gcc 12 -O3 SSE2: more rows are slower in double, fewer in float).
+int row_block(const ModelIR& ir, int rows) {
     if (ir.precision == Precision::Float && rows % 4 == 0) return 4;
     return rows % 2 == 0 ? 2 : 1;
 }
 
-Matrix transposed(const Matrix& m) {
-    Matrix t{m.cols, m.rows, std::vector<double>(m.data.size())};
-    for (int r = 0; r < m.rows; ++r)
-        for (int c = 0; c < m.cols; ++c) t.data[static_cast<size_t>(c) * m.rows + r] = m.at(r, c);
-    return t;
+// Rows the value-only dense kernel sums at a time (a divisor of `rows`): two in double, which gcc 12 -O3
+// packs into one SSE2 multiply-add per input (0.82 -> 0.67 us per HCCI forward pass, interleaved timing);
+// one in float, where blocks of two or four rows took 10-17 % more instructions than the plain sums.
+int value_row_block(const ModelIR& ir, int rows) {
+    return ir.precision == Precision::Double && rows % 2 == 0 ? 2 : 1;
 }
 
 std::string upper(std::string s) {
@@ -143,11 +135,11 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             d.set("use_" + activation_name(l.activation.kind), true);
             ld.set("cols", std::to_string(l.jac_cols_in));
             ld.set("seeded", l.seeded);
-            ld.set("row_block", std::to_string(jacobian_row_block(l.out)));
+            ld.set("row_block", std::to_string(row_block(ir, l.out)));
             ld.set("value_row_block", std::to_string(value_row_block(ir, l.out)));
             ld.set("seed_text", l.index == 0 ? std::string("the normalised network inputs")
                                              : "h, the outputs of layer " + std::to_string(ir.reseed_layer));
-            ld.set("weights_t", c_rows(transposed(l.weights), p));
+            ld.set("weights", c_rows(l.weights, p));
             ld.set("bias", c_list(l.bias, p));
             ld.set("activation_call", activation_call(ir, l.activation));
             ld.set("activation_text", activation_text(l.activation));
@@ -166,12 +158,11 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             std::string order;
             for (const auto& g : l.spec_gate_order) order += (order.empty() ? "" : ", ") + g;
             ld.set("gate_order_text", order);
-            ld.set("input_weights_t", c_rows(transposed(l.input_weights), p));
+            ld.set("input_weights", c_rows(l.input_weights, p));
             ld.set("recurrent_weights", c_rows(l.recurrent_weights, p));
             ld.set("bias", c_list(l.lstm_bias, p));
             ld.set("updated", l.output_updated_hidden);
-            ld.set("row_block", std::to_string(jacobian_row_block(4 * l.units)));
-            ld.set("value_row_block", std::to_string(value_row_block(ir, 4 * l.units)));
+            ld.set("row_block", std::to_string(row_block(ir, 4 * l.units)));
             ld.set("output_text", l.output_updated_hidden ? "the updated hidden state h(k)" : "the previous hidden state h(k-1)");
             const std::string NAMEL = ir.name_upper + "_L" + std::to_string(l.index);
             ld.set("output_source", l.output_updated_hidden ? "(x_next + " + NAMEL + "_X0 + " + NAMEL + "_H)" : std::string("h"));

@@ -102,7 +102,7 @@ ModelIR build_model_ir(const Spec& s) {
         l.index = static_cast<int>(i);
         l.in = width;
         l.jac_cols_in = cols;
-        l.skip_zero_inputs = i > 0 && s.layers[i - 1].kind == Layer::Kind::Dense &&
+        l.skip_zero_inputs = s.precision == Precision::Double && i > 0 && s.layers[i - 1].kind == Layer::Kind::Dense &&
                              s.layers[i - 1].activation.kind == Activation::Kind::Relu;
         if (L.kind == Layer::Kind::Dense) {
             l.out = L.weights.rows;

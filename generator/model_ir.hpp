@@ -23,7 +23,8 @@ struct LayerIR {
     // its J_in is the identity and is not stored
     bool seeded = false;
     // the previous layer is a dense ReLU: many of this layer's inputs are exactly zero, with an all-zero
-    // Jacobian row, and the kernels sum only the others
+    // Jacobian row, and the Jacobian kernel sums only the others (double only: in float gcc 12 vectorises
+    // the sum over the index list with gathers, 1.6x the instructions of the plain sum)
     bool skip_zero_inputs = false;
     // dense
     Matrix weights;
