@@ -2,6 +2,9 @@
 // every activation, shuffled gate orders) and on the repository's specs, and what PyTorch computed.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
+
 #include "model_registry.hpp"
 #include "test_points.hpp"
 
@@ -82,6 +85,41 @@ TEST(GeneratedModel, StepJacAgreesWithStepOnValues) {
             EXPECT_EQ(max_rel_dev(x2, x1), 0.0);
             EXPECT_EQ(max_rel_dev(y2, y1), 0.0);
         }
+    }
+}
+
+TEST(GeneratedModel, ANaNInputMakesEveryOutputThatDependsOnItNaNAsInPyTorch) {
+    // A NaN network input (a failed sensor fed back, a corrupted packet) must not come out as a number:
+    // no activation may turn it into one (PyTorch's relu(NaN) is NaN; a ReLU written s > 0 ? s : 0 gives
+    // 0), and the Jacobian kernels after a ReLU, which skip the rows that are exact zeros, must not skip
+    // one holding a NaN. "Depends on it": D(k, 0) or B(i, 0) nonzero at the same point with v(0) finite
+    // (an LSTM that outputs its previous hidden state passes v to the next state only). step and step_jac
+    // alike; their derivatives need not be NaN (relu'(NaN) is 0 here as in PyTorch's autograd).
+    for (const GeneratedModel& m : generated_models()) {
+        SCOPED_TRACE(m.name);
+        const Spec spec = load_or_die(m.spec_path);
+        PointSampler pts(spec, 4);
+        const Eigen::VectorXd x = pts.state(m.nx), v = pts.network_input();
+        Eigen::VectorXd x0, y0, x1, y1, x2, y2, vn = v;
+        Eigen::MatrixXd A, B, C, D, An, Bn, Cn, Dn;
+        m.step_jac(x, v, x0, y0, A, B, C, D);
+        vn(0) = std::numeric_limits<double>::quiet_NaN();
+        m.step(x, vn, x1, y1);
+        m.step_jac(x, vn, x2, y2, An, Bn, Cn, Dn);
+        int dependent = 0;
+        for (int k = 0; k < m.ny; ++k) {
+            if (D(k, 0) == 0) continue;
+            ++dependent;
+            EXPECT_TRUE(std::isnan(y1(k))) << "step: y[" << k << "] = " << y1(k);
+            EXPECT_TRUE(std::isnan(y2(k))) << "step_jac: y[" << k << "] = " << y2(k);
+        }
+        for (int i = 0; i < m.nx; ++i) {
+            if (B(i, 0) == 0) continue;
+            ++dependent;
+            EXPECT_TRUE(std::isnan(x1(i))) << "step: x_next[" << i << "] = " << x1(i);
+            EXPECT_TRUE(std::isnan(x2(i))) << "step_jac: x_next[" << i << "] = " << x2(i);
+        }
+        EXPECT_GT(dependent, 0);
     }
 }
 
