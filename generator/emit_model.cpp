@@ -111,6 +111,7 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
 
     // Activations used, so that only their functions are emitted (no unused static functions).
     for (const char* k : {"linear", "tanh", "sigmoid", "relu", "elu", "softplus", "hard_sigmoid"}) d.set(std::string("use_") + k, false);
+    d.set("use_skip_zero_inputs", false);
 
     // Layer blocks, and the calls that chain them with two ping-pong buffers: a/b for the values (step),
     // Ta/Tb for the (value | Jacobian) rows (step_jac); the re-seed layer's rows go aside into Jh, and a
@@ -129,6 +130,7 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
         ld.set("out", std::to_string(l.out));
         const std::string fn = ir.name + "_l" + std::to_string(l.index);
         ld.set("skip_zero_inputs", l.skip_zero_inputs);
+        if (l.skip_zero_inputs) d.set("use_skip_zero_inputs", true);
         data layer_entry;
         std::string jac_call;
         if (l.kind == Layer::Kind::Dense) {

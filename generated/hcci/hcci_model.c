@@ -61,6 +61,22 @@ static hcci_real hcci_act_relu(hcci_real s, hcci_real *d)
 
 
 
+/* The rows of T (n rows of t entries: a layer's inputs with their Jacobian rows) that are not all zero,
+ * into live; returns their count. Branch-free: which ReLU units are off changes from call to call. A row
+ * holding a NaN or an infinity counts as nonzero. */
+static int hcci_nonzero_rows(const hcci_real *T, int n, int t, int live[])
+{
+    int j, c, nl = 0;
+    for (j = 0; j < n; ++j) {
+        int nonzero = 0;
+        for (c = 0; c < t; ++c)
+            nonzero |= T[j * t + c] != 0;
+        live[nl] = j;
+        nl += nonzero;
+    }
+    return nl;
+}
+
 /* ---- Layer 0: dense 5 -> 16, relu ---- */
 #define HCCI_L0_IN 5
 #define HCCI_L0_OUT 16
@@ -324,14 +340,8 @@ static void hcci_l1_forward_jac(const hcci_real T_in[HCCI_L1_IN * (HCCI_L1_COLS 
                                    hcci_real T_out[HCCI_L1_OUT * (HCCI_L1_COLS + 1)])
 {
     enum { T = HCCI_L1_COLS + 1, RB = 2 };
-    int live[HCCI_L1_IN], nl = 0, i, j, q, r, c;
-    for (j = 0; j < HCCI_L1_IN; ++j) {
-        int nonzero = 0; /* branch-free: which units are off changes from call to call */
-        for (c = 0; c < T; ++c)
-            nonzero |= T_in[j * T + c] != 0;
-        live[nl] = j;
-        nl += nonzero;
-    }
+    int live[HCCI_L1_IN], i, q, r, c;
+    const int nl = hcci_nonzero_rows(T_in, HCCI_L1_IN, T, live);
 
     for (i = 0; i < HCCI_L1_OUT; i += RB) {
         hcci_real acc[RB][T];
@@ -604,14 +614,8 @@ static void hcci_l2_forward_jac(const hcci_real T_in[HCCI_L2_IN * (HCCI_L2_COLS 
                                    hcci_real T_out[HCCI_L2_OUT * (HCCI_L2_COLS + 1)])
 {
     enum { T = HCCI_L2_COLS + 1, RB = 2 };
-    int live[HCCI_L2_IN], nl = 0, i, j, q, r, c;
-    for (j = 0; j < HCCI_L2_IN; ++j) {
-        int nonzero = 0; /* branch-free: which units are off changes from call to call */
-        for (c = 0; c < T; ++c)
-            nonzero |= T_in[j * T + c] != 0;
-        live[nl] = j;
-        nl += nonzero;
-    }
+    int live[HCCI_L2_IN], i, q, r, c;
+    const int nl = hcci_nonzero_rows(T_in, HCCI_L2_IN, T, live);
 
     for (i = 0; i < HCCI_L2_OUT; i += RB) {
         hcci_real acc[RB][T];
@@ -918,14 +922,8 @@ static void hcci_l3_forward_jac(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_
     const hcci_real (*wr)[H] = hcci_l3_recurrent_weight;
     hcci_real zt[4 * H][TI], z[4 * H];
     /* only the inputs whose row of T_in is not all zero, as in the dense layers (the previous layer is a ReLU) */
-    int live[HCCI_L3_IN], nl = 0, r, q, j, k, l;
-    for (j = 0; j < HCCI_L3_IN; ++j) {
-        int nonzero = 0; /* branch-free: which units are off changes from call to call */
-        for (k = 0; k < TI; ++k)
-            nonzero |= T_in[j * TI + k] != 0;
-        live[nl] = j;
-        nl += nonzero;
-    }
+    int live[HCCI_L3_IN], r, q, j, k, l;
+    const int nl = hcci_nonzero_rows(T_in, HCCI_L3_IN, TI, live);
 
     for (r = 0; r < 4 * H; r += RB) { /* RB gate rows at a time, as in the dense layers */
         hcci_real acc[RB][TI];
@@ -1361,14 +1359,8 @@ static void hcci_l5_forward_jac(const hcci_real T_in[HCCI_L5_IN * (HCCI_L5_COLS 
                                    hcci_real T_out[HCCI_L5_OUT * (HCCI_L5_COLS + 1)])
 {
     enum { T = HCCI_L5_COLS + 1, RB = 2 };
-    int live[HCCI_L5_IN], nl = 0, i, j, q, r, c;
-    for (j = 0; j < HCCI_L5_IN; ++j) {
-        int nonzero = 0; /* branch-free: which units are off changes from call to call */
-        for (c = 0; c < T; ++c)
-            nonzero |= T_in[j * T + c] != 0;
-        live[nl] = j;
-        nl += nonzero;
-    }
+    int live[HCCI_L5_IN], i, q, r, c;
+    const int nl = hcci_nonzero_rows(T_in, HCCI_L5_IN, T, live);
 
     for (i = 0; i < HCCI_L5_OUT; i += RB) {
         hcci_real acc[RB][T];
@@ -1466,14 +1458,8 @@ static void hcci_l6_forward_jac(const hcci_real T_in[HCCI_L6_IN * (HCCI_L6_COLS 
                                    hcci_real T_out[HCCI_L6_OUT * (HCCI_L6_COLS + 1)])
 {
     enum { T = HCCI_L6_COLS + 1, RB = 2 };
-    int live[HCCI_L6_IN], nl = 0, i, j, q, r, c;
-    for (j = 0; j < HCCI_L6_IN; ++j) {
-        int nonzero = 0; /* branch-free: which units are off changes from call to call */
-        for (c = 0; c < T; ++c)
-            nonzero |= T_in[j * T + c] != 0;
-        live[nl] = j;
-        nl += nonzero;
-    }
+    int live[HCCI_L6_IN], i, q, r, c;
+    const int nl = hcci_nonzero_rows(T_in, HCCI_L6_IN, T, live);
 
     for (i = 0; i < HCCI_L6_OUT; i += RB) {
         hcci_real acc[RB][T];
