@@ -74,7 +74,8 @@ int row_block(const ModelIR& ir, int rows) {
 }
 
 // Rows the value-only dense kernel sums at a time (a divisor of `rows`): two in double, which gcc 12 -O3
-// packs into one SSE2 multiply-add per input (0.82 -> 0.67 us per HCCI forward pass, interleaved timing);
+// packs into one SSE2 multiply-add per input (0.82 -> 0.67 us per HCCI forward pass, interleaved timing,
+// measured with the ReLU of before 2026-12-14);
 // one in float, where blocks of two or four rows took 10-17 % more instructions than the plain sums.
 int value_row_block(const ModelIR& ir, int rows) {
     return ir.precision == Precision::Double && rows % 2 == 0 ? 2 : 1;

@@ -102,8 +102,6 @@ ModelIR build_model_ir(const Spec& s) {
         l.index = static_cast<int>(i);
         l.in = width;
         l.jac_cols_in = cols;
-        l.skip_zero_inputs = s.precision == Precision::Double && i > 0 && s.layers[i - 1].kind == Layer::Kind::Dense &&
-                             s.layers[i - 1].activation.kind == Activation::Kind::Relu;
         if (L.kind == Layer::Kind::Dense) {
             l.out = L.weights.rows;
             l.weights = L.weights;
@@ -134,6 +132,13 @@ ModelIR build_model_ir(const Spec& s) {
     // first layer starts from the identity like the layer after the re-seed point.
     if (!ir.layers.empty() && ir.layers.front().kind == Layer::Kind::Dense) ir.layers.front().seeded = true;
     choose_reseed(ir);
+    // After the re-seed choice: a seeded layer reads plain values, not rows of T_in, and has nothing to skip.
+    for (size_t i = 1; i < ir.layers.size(); ++i) {
+        const LayerIR& prev = ir.layers[i - 1];
+        LayerIR& l = ir.layers[i];
+        l.skip_zero_inputs = ir.precision == Precision::Double && !l.seeded && prev.kind == Layer::Kind::Dense &&
+                             prev.activation.kind == Activation::Kind::Relu;
+    }
     // The ping-pong buffers hold (value | Jacobian) rows of every layer but the re-seed layer's (kept
     // aside), and (v | identity) when the first layer is an LSTM; an LSTM also holds its 4*units gate
     // pre-activations in the kernel's own locals.

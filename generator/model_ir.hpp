@@ -22,9 +22,9 @@ struct LayerIR {
     // a dense layer whose inputs are the columns (the first layer, or the first after the re-seed point):
     // its J_in is the identity and is not stored
     bool seeded = false;
-    // the previous layer is a dense ReLU: many of this layer's inputs are exactly zero, with an all-zero
-    // Jacobian row, and the Jacobian kernel sums only the others (double only: in float gcc 12 vectorises
-    // the sum over the index list with gathers, 1.6x the instructions of the plain sum)
+    // not seeded, and the previous layer is a dense ReLU: many of this layer's inputs are exactly zero, with
+    // an all-zero Jacobian row, and the Jacobian kernel sums only the others (double only: in float gcc 12
+    // vectorises the sum over the index list with gathers, 1.6x the instructions of the plain sum)
     bool skip_zero_inputs = false;
     // dense
     Matrix weights;
