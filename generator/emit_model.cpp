@@ -118,6 +118,13 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
     // Ta/Tb for the (value | Jacobian) rows (step_jac); the re-seed layer's rows go aside into Jh, and a
     // seeded layer reads plain values from `seed`.
     data layers{data::type::list};
+    // The Jacobian calls in three parts: the lead block's (with the LSTM after it handled by the template),
+    // the middle, and the trail block's (docs/performance.md, "The Jacobian cache"). The blocks' value
+    // calls read `seed` and chain through a/b, each ReLU layer's on/off pattern added to the block's key.
+    const bool lead_cache = ir.lead_end > 0, trail_cache = ir.trail_block;
+    data lead_layers{data::type::list}, mid_layers{data::type::list}, trail_layers{data::type::list};
+    std::string key_in = "seed";  // the value buffer the next block layer reads
+    d.set("use_cache_b", false);  // a block of two layers or more chains through b as well
     std::string architecture = std::to_string(ir.nv);
     bool in_a = true;          // the current activation lives in buffer a (else b)
     std::string t_cur = "Ta";  // the buffer holding the current (value | Jacobian) rows
@@ -148,7 +155,7 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             ld.set("activation_text", activation_text(l.activation));
             layer_entry.set("kernel", render_template("dense_layer.c.mustache", ld));
             layer_entry.set("forward_call", fn + "_forward(" + in_buf + ", " + out_buf + ");");
-            if (l.seeded && l.index > 0)
+            if (l.seeded && l.index > 0 && !trail_cache)
                 jac_call = "for (i = 0; i < " + ir.name_upper + "_RESEED_W; ++i) /* re-seed: the values of h */\n"
                            "        seed[i] = Jh[i * (" + ir.name_upper + "_RESEED_COLS + 1)];\n    ";
             jac_call += fn + "_forward_jac(" + (l.seeded ? "seed" : t_cur) + ", " + t_out + ");";
@@ -165,6 +172,7 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             ld.set("recurrent_weights", c_rows(l.recurrent_weights, p));
             ld.set("bias", c_list(l.lstm_bias, p));
             ld.set("updated", l.output_updated_hidden);
+            ld.set("lead_cached", lead_cache && l.index == ir.lead_end);
             ld.set("row_block", std::to_string(row_block(ir, 4 * l.units)));
             ld.set("output_text", l.output_updated_hidden ? "the updated hidden state h(k)" : "the previous hidden state h(k-1)");
             const std::string NAMEL = ir.name_upper + "_L" + std::to_string(l.index);
@@ -176,11 +184,61 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
         }
         layer_entry.set("jac_call", jac_call);
         layers.push_back(layer_entry);
+        const bool in_lead = lead_cache && l.index < ir.lead_end;
+        const bool in_trail = trail_cache && l.index > ir.reseed_layer;
+        if (in_lead || in_trail) {
+            if (l.index == 0 || l.index == ir.reseed_layer + 1) key_in = "seed";
+            const std::string key_out = key_in == "a" ? "b" : "a";
+            data e;
+            e.set("jac_call", jac_call);
+            std::string call = fn + "_forward(" + key_in + ", " + key_out + ");";
+            if (l.activation.kind == Activation::Kind::Relu)
+                call += "\n            " + ir.name + "_relu_key(" + key_out + ", " + std::to_string(l.out) + ", key, &bit);";
+            e.set("value_call", call);
+            (in_lead ? lead_layers : trail_layers).push_back(e);
+            if (key_out == "b") d.set("use_cache_b", true);
+            key_in = key_out;
+            if (in_lead && l.index + 1 == ir.lead_end) {
+                d.set("lead_values", key_out);
+                d.set("lead_t_in", t_out);
+            }
+            if (in_trail) d.set("trail_values", key_out);
+        } else if (lead_cache && l.index == ir.lead_end) {
+            d.set("lead_t_out", t_out);
+        } else {
+            data e;
+            e.set("jac_call", jac_call);
+            mid_layers.push_back(e);
+        }
         in_a = !in_a;
         t_cur = t_out;
         cols = l.jac_cols_out;
     }
     d.set("layers", layers);
+    d.set("lead_layers", lead_layers);
+    d.set("mid_layers", mid_layers);
+    d.set("trail_layers", trail_layers);
+    d.set("lead_cache", lead_cache);
+    d.set("trail_cache", trail_cache);
+    d.set("use_cache", lead_cache || trail_cache);
+    d.set("cache_blocks", std::to_string(static_cast<int>(lead_cache) + static_cast<int>(trail_cache)));
+    d.set("jac_cache_entries", std::to_string(ir.jac_cache_entries));
+    d.set("lead_index", std::to_string(ir.lead_end));
+    d.set("lead_words", std::to_string(cache_key_words(ir.lead_relu_units)));
+    d.set("lead_relu_units", std::to_string(ir.lead_relu_units));
+    d.set("lead_text", ir.lead_end == 1 ? std::string("layer 0") : "layers 0.." + std::to_string(ir.lead_end - 1));
+    {
+        const int first = ir.reseed_layer + 1, last = static_cast<int>(ir.layers.size()) - 1;
+        d.set("trail_text", first == last ? "layer " + std::to_string(first)
+                                          : "layers " + std::to_string(first) + ".." + std::to_string(last));
+    }
+    d.set("lead_gate_rows", lead_cache ? std::to_string(4 * ir.layers[static_cast<size_t>(ir.lead_end)].units) : "0");
+    d.set("trail_words", std::to_string(cache_key_words(ir.trail_relu_units)));
+    d.set("trail_relu_units", std::to_string(ir.trail_relu_units));
+    {
+        bool any_relu_key = ir.lead_relu_units > 0 || ir.trail_relu_units > 0;
+        d.set("use_relu_key", any_relu_key);
+    }
     d.set("architecture", architecture);
     d.set("last_buf", in_a ? "a" : "b");
     d.set("last_jac", t_cur);

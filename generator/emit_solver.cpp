@@ -83,6 +83,7 @@ void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet
     d.set("qp_max_iterations", std::to_string(so.qp_max_iterations));
     d.set("qp_tolerance", c_literal(so.qp_tolerance, p));
     d.set("qp_warm_start", so.qp_warm_start ? "1" : "0");
+    d.set("jacobian_cache", so.jacobian_cache ? "1" : "0");
 
     // one of the two QP solvers, so that <name>_qp_solve exists once (docs/performance.md)
     d.set("qp_condensed", o.qp_condensed ? data::type::bool_true : data::type::bool_false);

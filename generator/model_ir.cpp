@@ -73,6 +73,32 @@ void choose_reseed(ModelIR& ir) {
     }
 }
 
+bool piecewise_linear(const LayerIR& l) {
+    return l.kind == Layer::Kind::Dense &&
+           (l.activation.kind == Activation::Kind::Relu || l.activation.kind == Activation::Kind::Linear);
+}
+
+int relu_units(const LayerIR& l) { return l.activation.kind == Activation::Kind::Relu ? l.out : 0; }
+
+// The piecewise-linear blocks whose Jacobians the generated code caches (ModelIR::lead_end, trail_block).
+void choose_cached_blocks(ModelIR& ir) {
+    const int n = static_cast<int>(ir.layers.size());
+    int a = 0;
+    while (a < n && piecewise_linear(ir.layers[static_cast<size_t>(a)])) ++a;
+    if (a > 0 && a < n && ir.layers[static_cast<size_t>(a)].kind == Layer::Kind::Lstm) {
+        ir.lead_end = a;
+        for (int i = 0; i < a; ++i) ir.lead_relu_units += relu_units(ir.layers[static_cast<size_t>(i)]);
+    }
+    if (ir.reseed_layer >= 0) {
+        ir.trail_block = true;
+        for (int i = ir.reseed_layer + 1; i < n; ++i) {
+            ir.trail_block = ir.trail_block && piecewise_linear(ir.layers[static_cast<size_t>(i)]);
+            ir.trail_relu_units += relu_units(ir.layers[static_cast<size_t>(i)]);
+        }
+        if (!ir.trail_block) ir.trail_relu_units = 0;
+    }
+}
+
 }  // namespace
 
 ModelIR build_model_ir(const Spec& s) {
@@ -132,6 +158,7 @@ ModelIR build_model_ir(const Spec& s) {
     // first layer starts from the identity like the layer after the re-seed point.
     if (!ir.layers.empty() && ir.layers.front().kind == Layer::Kind::Dense) ir.layers.front().seeded = true;
     choose_reseed(ir);
+    choose_cached_blocks(ir);
     // After the re-seed choice: a seeded layer reads plain values, not rows of T_in, and has nothing to skip.
     for (size_t i = 1; i < ir.layers.size(); ++i) {
         const LayerIR& prev = ir.layers[i - 1];

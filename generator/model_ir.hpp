@@ -60,8 +60,22 @@ struct ModelIR {
     std::vector<double> output_offset, output_scale;  // y = offset + scale * y_n
     std::vector<LayerIR> layers;
     int parameter_count = 0;  // learnable parameters (weights + biases)
+    // Piecewise-linear blocks (docs/performance.md, "The Jacobian cache"). A run of dense ReLU/linear layers
+    // that starts from the identity has a Jacobian that depends only on which ReLU units are on, so the
+    // generated code can keep the Jacobians of recent on/off patterns and skip their products.
+    // Lead block: layers [0, lead_end) are dense ReLU/linear and layer lead_end is the first LSTM; the
+    // cached quantity is that LSTM's gate Jacobian in the v columns (4 units x NV). 0: no lead block.
+    int lead_end = 0, lead_relu_units = 0;
+    // Trail block: every layer after the re-seed point is dense ReLU/linear; the cached quantity is
+    // dy_n/dh (NY x reseed_width).
+    bool trail_block = false;
+    int trail_relu_units = 0;
+    int jac_cache_entries = 4;  // per block; measured hit rates on the HCCI loop in docs/performance.md
 };
 
 ModelIR build_model_ir(const Spec& validated_spec);
+
+// Key words (32 bits of on/off each, at least one) for a block with `relu_units` ReLU units.
+inline int cache_key_words(int relu_units) { return relu_units > 32 ? (relu_units + 31) / 32 : 1; }
 
 }  // namespace nmpcgen

@@ -105,6 +105,7 @@ struct SolverOptions {
     double qp_tolerance = 1e-8;  // float specs: 1e-6 unless given (see spec_validate)
     bool qp_tolerance_given = false;
     bool qp_warm_start = true;   // SQP iterations after the first start the QP from the previous multipliers
+    bool jacobian_cache = true;  // model Jacobians through the cache of piecewise-linear blocks (opt.jacobian_cache)
 };
 
 struct Mpc {

@@ -39,7 +39,10 @@ endfunction()
 # Random networks: double with one and two LSTM layers, float ("name;seed;LSTM layers;precision"); then
 # fixed structures for the Jacobian's re-seeding (generator/model_ir.cpp, choose_reseed): an LSTM last,
 # first, alone, two LSTMs, two with one last, a narrow dense layer after the LSTM ("name;seed;layers;
-# precision", random_spec --layers; the last width is the output count).
+# precision", random_spec --layers; the last width is the output count); and networks with piecewise-linear
+# (ReLU/linear) blocks for the Jacobian cache (model_ir.cpp, choose_cached_blocks): both blocks with a
+# two-word key, in double and float, the lead block alone, a block of linear layers only (no ReLU bit),
+# the trail block alone.
 set(RANDOM_SPECS "")
 foreach(cfg IN ITEMS "rd1;1;1;double" "rd2;2;1;double" "rd3;3;1;double" "rd4;4;1;double" "rd5;5;1;double" "rd6;6;1;double"
                      "rdl1;11;2;double" "rdl2;12;2;double" "rdl3;13;2;double"
@@ -47,7 +50,12 @@ foreach(cfg IN ITEMS "rd1;1;1;double" "rd2;2;1;double" "rd3;3;1;double" "rd4;4;1
                      "rs_lstm_last;31;dense:7,lstm:0;double" "rs_lstm_first;32;lstm:5,dense:9,dense:0;double"
                      "rs_lstm_only;33;lstm:0;double" "rs_two_lstm;34;dense:6,lstm:4,dense:5,lstm:3,dense:8,dense:0;double"
                      "rs_two_lstm_last;35;lstm:5,dense:6,lstm:0;double" "rs_narrow;36;dense:8,lstm:6,dense:9,dense:2,dense:12,dense:0;double"
-                     "rsf_lstm_last;37;dense:7,lstm:0;float" "rsf_narrow;38;dense:8,lstm:6,dense:9,dense:2,dense:12,dense:0;float")
+                     "rsf_lstm_last;37;dense:7,lstm:0;float" "rsf_narrow;38;dense:8,lstm:6,dense:9,dense:2,dense:12,dense:0;float"
+                     "rs_pl_blocks;39;dense:20:relu,dense:24:relu,dense:6:linear,lstm:3,dense:10:relu,dense:0:linear;double"
+                     "rsf_pl_blocks;40;dense:20:relu,dense:24:relu,dense:6:linear,lstm:3,dense:10:relu,dense:0:linear;float"
+                     "rs_pl_lead_only;41;dense:9:relu,lstm:4,dense:7:tanh,dense:0:linear;double"
+                     "rs_pl_linear;42;dense:5:linear,lstm:3,dense:0:linear;double"
+                     "rs_pl_trail_only;43;dense:6:tanh,lstm:4,dense:12:relu,dense:8:relu,dense:0:relu;double")
   list(GET cfg 0 name)
   list(GET cfg 1 seed)
   list(GET cfg 2 structure)
@@ -246,6 +254,16 @@ foreach(cfg IN ITEMS "1;41;1;double" "2;42;2;double" "3;43;3;double" "5;45;5;dou
     list(APPEND QP_METHOD_SPECS ${spec})
   endforeach()
 endforeach()
+# rqpl3: ReLU layers around the LSTM, so both of the model's Jacobian-cache blocks (see below)
+set(RQPL3_SPEC ${NMPCGEN_TEST_GEN}/specs/rqpl3.json)
+add_custom_command(OUTPUT ${RQPL3_SPEC}
+  COMMAND random_spec --seed 44 --name rqpl3 --precision double --horizon 3
+          --layers dense:12:relu,dense:8:relu,lstm:3,dense:10:relu,dense:0:linear --out ${RQPL3_SPEC}
+  DEPENDS random_spec VERBATIM)
+nmpcgen_test_ocp(rqpl3 ${RQPL3_SPEC})
+list(APPEND QP_METHOD_SPECS ${RQPL3_SPEC})
+add_test(NAME verify_rqpl3 COMMAND nmpcgen verify ${RQPL3_SPEC} --scenarios 8)
+set_tests_properties(verify_rqpl3 PROPERTIES PASS_REGULAR_EXPRESSION "verify: PASS" TIMEOUT 300)
 target_sources(qp_tests PRIVATE ${NMPCGEN_TEST_QP_SOURCES})
 foreach(name IN ITEMS rqr3 rqc3 rqa3 rqr10 rqc10 rqa10 rqr30 rqc30 rqrf3 rqcf3 rqaf3)
   add_test(NAME verify_${name} COMMAND nmpcgen verify ${NMPCGEN_TEST_GEN}/specs/${name}.json --scenarios 8)
@@ -256,13 +274,31 @@ add_test(NAME qp_method_specs_match_json_schema
           ${QP_METHOD_SPECS})
 # each method's generated C (double and float) under the strict warning flags, gcc, clang and C++
 set(QP_METHOD_STRICT_SPECS "")
-foreach(name IN ITEMS rqr3 rqc3 rqa3 rqrf3 rqcf3 rqaf3)
+foreach(name IN ITEMS rqr3 rqc3 rqa3 rqrf3 rqcf3 rqaf3 rqpl3)
   list(APPEND QP_METHOD_STRICT_SPECS ${NMPCGEN_TEST_GEN}/specs/${name}.json)
 endforeach()
 add_test(NAME generated_c_strict_compile_qp_methods
   COMMAND ${CMAKE_COMMAND} -DNMPCGEN=$<TARGET_FILE:nmpcgen> "-DSPECS=${QP_METHOD_STRICT_SPECS}" -DWORK=${CMAKE_CURRENT_BINARY_DIR}/strict_qp
           -P ${CMAKE_CURRENT_SOURCE_DIR}/strict_compile.cmake)
 set_tests_properties(generated_c_strict_compile_qp_methods PROPERTIES TIMEOUT 600)
+# The Jacobian cache changes no number: a solver with it and one without run the same closed loop, and
+# every cycle's plan must be equal (support/cache_equivalence_driver.c.in). HCCI (both blocks), an OCP with
+# both blocks (rqpl3: ReLU layers around the LSTM) and random networks without or with blocks by chance.
+function(nmpcgen_cache_equivalence_test name dir)
+  string(TOUPPER ${name} NAME_UPPER)
+  set(NAME ${name})
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/support/cache_equivalence_driver.c.in ${CMAKE_CURRENT_BINARY_DIR}/cache_equivalence/cache_equivalence_${name}.c @ONLY)
+  add_executable(cache_equivalence_${name} ${CMAKE_CURRENT_BINARY_DIR}/cache_equivalence/cache_equivalence_${name}.c
+                 ${dir}/${name}_model.c ${dir}/${name}_qp.c ${dir}/${name}_solver.c)
+  target_include_directories(cache_equivalence_${name} PRIVATE ${dir})
+  target_link_libraries(cache_equivalence_${name} PRIVATE m)
+  add_test(NAME cache_equivalence_${name} COMMAND cache_equivalence_${name})
+endfunction()
+nmpcgen_cache_equivalence_test(hcci ${PROJECT_SOURCE_DIR}/generated/hcci)
+foreach(name IN ITEMS rqpl3 rq3 rq10 rqf3)
+  nmpcgen_cache_equivalence_test(${name} ${NMPCGEN_TEST_GEN}/ocp_${name})
+endforeach()
+
 # (and every QP method forced, without the heap)
 foreach(name IN ITEMS rqc10 rqr3 rqa3)
   nmpcgen_no_heap_test(${name} ${NMPCGEN_TEST_GEN}/ocp_${name})

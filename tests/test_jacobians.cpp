@@ -2,6 +2,10 @@
 // central finite differences of the generated model itself.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
+#include <utility>
+
 #include <Eigen/Dense>
 #include <unsupported/Eigen/AutoDiff>
 
@@ -109,4 +113,92 @@ TEST(Jacobians, StructureOfTheHcciModel) {
             if (i != j) EXPECT_EQ(A(i, j), 0.0);
     EXPECT_GT(B.norm(), 0.0);
     EXPECT_GT(D.norm(), 0.0);
+}
+
+// ---- The Jacobian cache (<name>_model.h, docs/performance.md "The Jacobian cache") ----
+
+namespace {
+
+// Equal entry by entry, NaN equal to NaN (a NaN input must come out the same way with and without cache)
+bool identical(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+    if (a.rows() != b.rows() || a.cols() != b.cols()) return false;
+    for (Eigen::Index i = 0; i < a.size(); ++i)
+        if (!(a.data()[i] == b.data()[i] || (std::isnan(a.data()[i]) && std::isnan(b.data()[i])))) return false;
+    return true;
+}
+
+struct StepJacResult {
+    Eigen::VectorXd xn, y;
+    Eigen::MatrixXd A, B, C, D;
+    bool operator==(const StepJacResult& o) const {
+        return identical(xn, o.xn) && identical(y, o.y) && identical(A, o.A) && identical(B, o.B) && identical(C, o.C) &&
+               identical(D, o.D);
+    }
+};
+
+StepJacResult step_jac_of(const GeneratedModel& m, bool cached, const Eigen::VectorXd& x, const Eigen::VectorXd& v) {
+    StepJacResult r;
+    (cached ? m.step_jac_cached : m.step_jac)(x, v, r.xn, r.y, r.A, r.B, r.C, r.D);
+    return r;
+}
+
+}  // namespace
+
+TEST(JacobianCache, HitsAndMissesGiveExactlyTheNumbersOfStepJac) {
+    // The cache is exact, not an approximation: a block's Jacobian is a function of its ReLU pattern, and
+    // a hit takes it from the same kernels' earlier result. So every number must be equal (==, no
+    // tolerance) to step_jac's, on a miss, on the hit right after it, and after evictions: 60 points with
+    // different patterns cycle through the 4 entries per block, and each is asked again at once (a
+    // pattern just stored or found must hit: cache_blocks more hits). One point has a NaN input.
+    for (const GeneratedModel& m : generated_models()) {
+        SCOPED_TRACE(m.name);
+        const Spec spec = load_or_die(m.spec_path);
+        PointSampler pts(spec, 6);
+        m.cache_reset();
+        for (int t = 0; t < 60; ++t) {
+            const Eigen::VectorXd x = pts.state(m.nx);
+            Eigen::VectorXd v = pts.network_input();
+            if (t == 30) v(0) = std::numeric_limits<double>::quiet_NaN();
+            const StepJacResult plain = step_jac_of(m, false, x, v);
+            EXPECT_TRUE(step_jac_of(m, true, x, v) == plain) << "point " << t << ", first call";
+            const auto before = m.cache_counts();
+            EXPECT_TRUE(step_jac_of(m, true, x, v) == plain) << "point " << t << ", repeated";
+            const auto after = m.cache_counts();
+            EXPECT_EQ(after.first - before.first, static_cast<unsigned long>(m.cache_blocks));
+            EXPECT_EQ(after.second - before.second, static_cast<unsigned long>(m.cache_blocks)) << "point " << t;
+        }
+    }
+}
+
+TEST(JacobianCache, FindsThePiecewiseLinearBlocksOfTheNetwork) {
+    // Lead block: dense ReLU/linear layers from the input up to the first LSTM; trail block: every layer
+    // after the re-seed point, all dense ReLU/linear (tests/CMakeLists.txt gives the structures).
+    const std::pair<const char*, int> expected[] = {{"hcci", 2},         {"rs_pl_blocks", 2}, {"rsf_pl_blocks", 2},
+                                                    {"rs_pl_lead_only", 1}, {"rs_pl_linear", 1}, {"rs_pl_trail_only", 1},
+                                                    {"rs_lstm_only", 0}};
+    for (const auto& [name, blocks] : expected) {
+        const GeneratedModel* m = find_generated_model(name);
+        ASSERT_NE(m, nullptr) << name;
+        EXPECT_EQ(m->cache_blocks, blocks) << name;
+    }
+}
+
+TEST(JacobianCache, ADifferentPatternMissesAndTheHcciLoopsPatternsRepeat) {
+    // HCCI: the same point twice hits both blocks; a point far away (another ReLU pattern) misses at
+    // least one of them; a point 1e-9 (relative) from the first shares its patterns and hits.
+    const GeneratedModel* m = find_generated_model("hcci");
+    ASSERT_NE(m, nullptr);
+    const Spec spec = load_or_die(m->spec_path);
+    PointSampler pts(spec, 7);
+    const Eigen::VectorXd x = pts.state(m->nx), v = pts.network_input();
+    m->cache_reset();
+    step_jac_of(*m, true, x, v);
+    EXPECT_EQ(m->cache_counts(), std::make_pair(2ul, 0ul));
+    step_jac_of(*m, true, x, v * (1 + 1e-9));
+    EXPECT_EQ(m->cache_counts(), std::make_pair(4ul, 2ul));
+    Eigen::VectorXd far = v;
+    for (Eigen::Index i = 0; i < far.size(); ++i) far(i) = spec.input_scaling.offset[static_cast<size_t>(i)] - 3 * (v(i) - spec.input_scaling.offset[static_cast<size_t>(i)]);
+    step_jac_of(*m, true, x, far);
+    EXPECT_EQ(m->cache_counts().first, 6ul);
+    EXPECT_LT(m->cache_counts().second, 4ul);
 }

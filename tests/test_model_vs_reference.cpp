@@ -23,11 +23,12 @@ double tolerance(const GeneratedModel& m) { return m.is_float ? 1e-5 : 1e-12; }
 
 TEST(GeneratedModel, AllTestSpecsAreCompiledIn) {
     // 12 random networks + 8 fixed structures (rs*: LSTM last/first/alone, two LSTMs, narrow layers; the
-    // Jacobian's re-seeding) + the torch oracle + the repository specs
-    EXPECT_GE(generated_models().size(), 22u);
+    // Jacobian's re-seeding) + 5 with piecewise-linear blocks (rs*_pl_*: the Jacobian cache) + the torch
+    // oracle + the repository specs
+    EXPECT_GE(generated_models().size(), 27u);
     int structures = 0;
     for (const GeneratedModel& m : generated_models()) structures += m.name.rfind("rs", 0) == 0;
-    EXPECT_EQ(structures, 8);
+    EXPECT_EQ(structures, 13);
 }
 
 TEST(GeneratedModel, OneStepEqualsReferenceAtRandomPoints) {

@@ -77,6 +77,41 @@ static int hcci_nonzero_rows(const hcci_real *T, int n, int t, int live[])
     return nl;
 }
 
+/* Adds the on/off state of n ReLU outputs (on: a > 0, which is s > 0) to a cache key, bit by bit from *bit */
+static void hcci_relu_key(const hcci_real *a, int n, unsigned long key[], int *bit)
+{
+    int j;
+    for (j = 0; j < n; ++j, ++*bit)
+        key[*bit / 32] |= (unsigned long)(a[j] > 0) << (*bit % 32);
+}
+
+/* The entry of a block's cache whose key (words unsigned longs) equals key, or -1 */
+static int hcci_cache_find(const unsigned long *keys, int used, int words, const unsigned long *key)
+{
+    int e, w;
+    for (e = 0; e < used; ++e) {
+        int same = 1;
+        for (w = 0; w < words; ++w)
+            same &= keys[e * words + w] == key[w];
+        if (same)
+            return e;
+    }
+    return -1;
+}
+
+/* The entry a new key goes into (the free ones first, then the oldest), with the key stored */
+static int hcci_cache_insert(unsigned long *keys, int *used, int *next, int words, const unsigned long *key)
+{
+    const int e = *next;
+    int w;
+    for (w = 0; w < words; ++w)
+        keys[e * words + w] = key[w];
+    *next = (e + 1) % HCCI_JAC_CACHE_ENTRIES;
+    if (*used < HCCI_JAC_CACHE_ENTRIES)
+        ++*used;
+    return e;
+}
+
 /* ---- Layer 0: dense 5 -> 16, relu ---- */
 #define HCCI_L0_IN 5
 #define HCCI_L0_OUT 16
@@ -905,24 +940,19 @@ static void hcci_l3_forward(const hcci_real in[HCCI_L3_IN], const hcci_real x[HC
         out[j] = (x_next + HCCI_L3_X0 + HCCI_L3_H)[j];
 }
 
-/* The same with Jacobians. Row k of T_in is (in_k, d in_k / d columns) over the CI columns of J_in, T_out
- * likewise over CO. zt = (b, 0) + Wi T_in: row r is (Wi in + b, Wi J_in) for gate row r, so that the value
- * rides along with its derivatives as in the dense layers; then z = zt[.][0] + Wr h. The columns of
- * Jz = dz/d(columns) are Wi J_in (those of J_in), 0 (this layer's c) and Wr (its h):
+/* The same with Jacobians, in two parts. Row k of T_in is (in_k, d in_k / d columns) over the CI columns
+ * of J_in, T_out likewise over CO. gate_rows: zt = (b, 0) + Wi T_in, row r is (Wi in + b, Wi J_in) for gate
+ * row r, so that the value rides along with its derivatives as in the dense layers. cell_jac: z = zt[.][0] +
+ * Wr h; the columns of Jz = dz/d(columns) are Wi J_in (those of J_in), 0 (this layer's c) and Wr (its h):
  * dc' = f dc + c df + i dg + g di  (dc: identity on this layer's c columns)
  * dh' = tanh(c') do + o (1 - tanh(c')^2) dc'
  * Rows of c' and h' go straight into A (state columns) and B (input columns). */
-static void hcci_l3_forward_jac(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_IN + 1)],
-                                     const hcci_real x[HCCI_NX], hcci_real x_next[HCCI_NX],
-                                     hcci_real T_out[HCCI_L3_H * (HCCI_L3_COLS + 1)],
-                                     hcci_real A[HCCI_NX][HCCI_NX], hcci_real B[HCCI_NX][HCCI_NV])
+static void hcci_l3_gate_rows(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_IN + 1)],
+                                   hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN + 1])
 {
-    enum { H = HCCI_L3_H, CI = HCCI_L3_COLS_IN, CO = HCCI_L3_COLS, TI = CI + 1, TO = CO + 1, RB = 2 };
-    const hcci_real *c = x + HCCI_L3_X0, *h = x + HCCI_L3_X0 + H;
-    const hcci_real (*wr)[H] = hcci_l3_recurrent_weight;
-    hcci_real zt[4 * H][TI], z[4 * H];
+    enum { H = HCCI_L3_H, TI = HCCI_L3_COLS_IN + 1, RB = 2 };
     /* only the inputs whose row of T_in is not all zero, as in the dense layers (the previous layer is a ReLU) */
-    int live[HCCI_L3_IN], r, q, j, k, l;
+    int live[HCCI_L3_IN], r, q, k, l;
     const int nl = hcci_nonzero_rows(T_in, HCCI_L3_IN, TI, live);
 
     for (r = 0; r < 4 * H; r += RB) { /* RB gate rows at a time, as in the dense layers */
@@ -943,6 +973,32 @@ static void hcci_l3_forward_jac(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_
             for (k = 0; k < TI; ++k)
                 zt[r + q][k] = acc[q][k];
     }
+}
+
+/* zt[.][0] = Wi in + b alone, each row summed over the inputs in order as in gate_rows (the inputs it skips
+ * are exact zeros): the Jacobian columns of zt come from the Jacobian cache */
+static void hcci_l3_gate_values(const hcci_real in[HCCI_L3_IN],
+                                     hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN + 1])
+{
+    int r, j;
+    for (r = 0; r < 4 * HCCI_L3_H; ++r) {
+        hcci_real s = hcci_l3_bias[r];
+        for (j = 0; j < HCCI_L3_IN; ++j)
+            s += hcci_l3_input_weight[r][j] * in[j];
+        zt[r][0] = s;
+    }
+}
+
+static void hcci_l3_cell_jac(hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN + 1],
+                                  const hcci_real x[HCCI_NX], hcci_real x_next[HCCI_NX],
+                                  hcci_real T_out[HCCI_L3_H * (HCCI_L3_COLS + 1)],
+                                  hcci_real A[HCCI_NX][HCCI_NX], hcci_real B[HCCI_NX][HCCI_NV])
+{
+    enum { H = HCCI_L3_H, CI = HCCI_L3_COLS_IN, CO = HCCI_L3_COLS, TO = CO + 1 };
+    const hcci_real *c = x + HCCI_L3_X0, *h = x + HCCI_L3_X0 + H;
+    const hcci_real (*wr)[H] = hcci_l3_recurrent_weight;
+    hcci_real z[4 * H];
+    int r, j, k;
     for (r = 0; r < 4 * H; ++r) {
         z[r] = zt[r][0];
         for (j = 0; j < H; ++j)
@@ -994,6 +1050,7 @@ static void hcci_l3_forward_jac(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_
 
     }
 }
+
 
 
 /* ---- Layer 4: dense 4 -> 32, relu ---- */
@@ -1527,43 +1584,134 @@ void hcci_model_step(const hcci_real x[HCCI_NX], const hcci_real v[HCCI_NV],
         y[i] = hcci_output_offset[i] + hcci_output_scale[i] * b[i];
 }
 
+void hcci_jac_cache_init(hcci_jac_cache *cache)
+{
+    cache->lead_used = cache->lead_next = 0;
+    cache->trail_used = cache->trail_next = 0;
+    cache->lookups = cache->hits = 0;
+}
+
 void hcci_model_step_jac(const hcci_real x[HCCI_NX], const hcci_real v[HCCI_NV],
                              hcci_real x_next[HCCI_NX], hcci_real y[HCCI_NY],
                              hcci_real A[HCCI_NX][HCCI_NX], hcci_real B[HCCI_NX][HCCI_NV],
                              hcci_real C[HCCI_NY][HCCI_NX], hcci_real D[HCCI_NY][HCCI_NV])
 {
+    hcci_model_step_jac_cached(NULL, x, v, x_next, y, A, B, C, D);
+}
+
+void hcci_model_step_jac_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX],
+                                    const hcci_real v[HCCI_NV], hcci_real x_next[HCCI_NX],
+                                    hcci_real y[HCCI_NY], hcci_real A[HCCI_NX][HCCI_NX],
+                                    hcci_real B[HCCI_NX][HCCI_NV], hcci_real C[HCCI_NY][HCCI_NX],
+                                    hcci_real D[HCCI_NY][HCCI_NV])
+{
     /* Ta, Tb: a layer's activations with their Jacobian, row i = (a_i, d a_i / d columns); the v columns
      * are those of the normalised inputs until B and D are scaled at the end */
     hcci_real seed[HCCI_MAX_WIDTH]; /* the plain input of a layer that starts from the identity */
     hcci_real Ta[HCCI_MAX_JAC], Tb[HCCI_MAX_JAC];
+    hcci_real a[HCCI_MAX_WIDTH], b[HCCI_MAX_WIDTH]; /* a block's values alone, for its cache key */
     hcci_real Jh[HCCI_RESEED_W * (HCCI_RESEED_COLS + 1)]; /* rows (h_k, dh_k/d[v|x]) of layer 3 */
+    hcci_real yn[HCCI_NY], dyh[HCCI_NY][HCCI_RESEED_W]; /* y_n and dy_n/dh */
     int k;
     int i, c;
+
     for (i = 0; i < HCCI_NV; ++i)
         seed[i] = (v[i] - hcci_input_offset[i]) * hcci_input_inv_scale[i];
 
-    hcci_l0_forward_jac(seed, Tb);
-    hcci_l1_forward_jac(Tb, Ta);
-    hcci_l2_forward_jac(Ta, Tb);
-    hcci_l3_forward_jac(Tb, x, x_next, Jh, A, B);
-    for (i = 0; i < HCCI_RESEED_W; ++i) /* re-seed: the values of h */
-        seed[i] = Jh[i * (HCCI_RESEED_COLS + 1)];
-    hcci_l4_forward_jac(seed, Ta);
-    hcci_l5_forward_jac(Ta, Tb);
-    hcci_l6_forward_jac(Tb, Ta);
+    {
+        /* The lead block, layers 0..2: dense ReLU/linear layers from the identity. Their Jacobian, and with it the
+         * Jacobian of layer 3's gate pre-activations in the v columns (Wi J_in), depend only on which of
+         * their 64 ReLU units are on. The values come first, the Jacobian from the cache when it has
+         * that pattern; otherwise from the layers' Jacobian kernels, and into the cache. */
+        hcci_real zt[16][HCCI_NV + 1];
+        unsigned long key[2] = {0};
+        int bit = 0, e = -1, r;
+        (void)bit;
+        if (cache != NULL) {
+            hcci_l0_forward(seed, a);
+            hcci_relu_key(a, 16, key, &bit);
+            hcci_l1_forward(a, b);
+            hcci_relu_key(b, 16, key, &bit);
+            hcci_l2_forward(b, a);
+            hcci_relu_key(a, 32, key, &bit);
+            e = hcci_cache_find(&cache->lead_key[0][0], cache->lead_used, 2, key);
+            ++cache->lookups;
+        }
+        if (e >= 0) {
+            ++cache->hits;
+            hcci_l3_gate_values(a, zt);
+            for (r = 0; r < 16; ++r)
+                for (c = 0; c < HCCI_NV; ++c)
+                    zt[r][1 + c] = cache->lead_gates[e][r][c];
+        } else {
+            hcci_l0_forward_jac(seed, Tb);
+            hcci_l1_forward_jac(Tb, Ta);
+            hcci_l2_forward_jac(Ta, Tb);
+            hcci_l3_gate_rows(Tb, zt);
+            if (cache != NULL) {
+                e = hcci_cache_insert(&cache->lead_key[0][0], &cache->lead_used, &cache->lead_next, 2, key);
+                for (r = 0; r < 16; ++r)
+                    for (c = 0; c < HCCI_NV; ++c)
+                        cache->lead_gates[e][r][c] = zt[r][1 + c];
+            }
+        }
+        hcci_l3_cell_jac(zt, x, x_next, Jh, A, B);
+    }
 
-    /* output scaling and the chain rule: [D C] = diag(scale) (dy/dh) (dh/d[v|x]), dy/dh from Ta;
-     * columns dh/d[v|x] does not carry are 0 */
+
+    {
+        /* The trail block, layers 4..6: dense ReLU/linear layers from the identity on h. dy_n/dh depends only on
+         * which of their 48 ReLU units are on; cached as in the lead block. */
+        unsigned long key[2] = {0};
+        int bit = 0, e = -1;
+        (void)bit;
+        for (i = 0; i < HCCI_RESEED_W; ++i) /* re-seed: the values of h */
+            seed[i] = Jh[i * (HCCI_RESEED_COLS + 1)];
+        if (cache != NULL) {
+            hcci_l4_forward(seed, a);
+            hcci_relu_key(a, 32, key, &bit);
+            hcci_l5_forward(a, b);
+            hcci_relu_key(b, 16, key, &bit);
+            hcci_l6_forward(b, a);
+            e = hcci_cache_find(&cache->trail_key[0][0], cache->trail_used, 2, key);
+            ++cache->lookups;
+        }
+        if (e >= 0) {
+            ++cache->hits;
+            for (i = 0; i < HCCI_NY; ++i) {
+                yn[i] = a[i];
+                for (k = 0; k < HCCI_RESEED_W; ++k)
+                    dyh[i][k] = cache->trail_dyh[e][i][k];
+            }
+        } else {
+            hcci_l4_forward_jac(seed, Ta);
+            hcci_l5_forward_jac(Ta, Tb);
+            hcci_l6_forward_jac(Tb, Ta);
+            for (i = 0; i < HCCI_NY; ++i) {
+                yn[i] = Ta[i * (HCCI_RESEED_W + 1)];
+                for (k = 0; k < HCCI_RESEED_W; ++k)
+                    dyh[i][k] = Ta[i * (HCCI_RESEED_W + 1) + 1 + k];
+            }
+            if (cache != NULL) {
+                e = hcci_cache_insert(&cache->trail_key[0][0], &cache->trail_used, &cache->trail_next, 2, key);
+                for (i = 0; i < HCCI_NY; ++i)
+                    for (k = 0; k < HCCI_RESEED_W; ++k)
+                        cache->trail_dyh[e][i][k] = dyh[i][k];
+            }
+        }
+    }
+
+    /* output scaling and the chain rule: [D C] = diag(scale) (dy/dh) (dh/d[v|x]); columns dh/d[v|x] does not
+     * carry are 0 */
     for (i = 0; i < HCCI_NY; ++i) {
         const hcci_real s = hcci_output_scale[i];
-        const hcci_real *t = Ta + i * (HCCI_RESEED_W + 1);
-        y[i] = hcci_output_offset[i] + s * t[0];
+        y[i] = hcci_output_offset[i] + s * yn[i];
         for (c = 0; c < HCCI_NV; ++c)
             D[i][c] = 0;
         for (c = 0; c < HCCI_NX; ++c)
             C[i][c] = 0;
         for (k = 0; k < HCCI_RESEED_W; ++k) {
-            const hcci_real w = s * t[1 + k];
+            const hcci_real w = s * dyh[i][k];
             const hcci_real *jh = Jh + k * (HCCI_RESEED_COLS + 1) + 1;
             for (c = 0; c < HCCI_NV; ++c)
                 D[i][c] += w * jh[c];

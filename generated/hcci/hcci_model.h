@@ -7,7 +7,8 @@
  * v: the network input vector (see HCCI_NV below), physical units;
  * y: the model outputs, physical units. Scaling is part of the model:
  *   v_n = (v - input_offset) / input_scale,   y = output_offset + output_scale * y_n.
- * No heap, no static mutable data, no I/O: only <math.h>. All functions are reentrant.
+ * No heap, no static mutable data, no I/O: only <math.h>. All functions are reentrant: the Jacobian cache
+ * below is caller-owned memory, like the observer's.
  */
 #ifndef HCCI_MODEL_H
 #define HCCI_MODEL_H
@@ -66,6 +67,37 @@ void hcci_model_step_jac(const hcci_real x[HCCI_NX], const hcci_real v[HCCI_NV],
                              hcci_real x_next[HCCI_NX], hcci_real y[HCCI_NY],
                              hcci_real A[HCCI_NX][HCCI_NX], hcci_real B[HCCI_NX][HCCI_NV],
                              hcci_real C[HCCI_NY][HCCI_NX], hcci_real D[HCCI_NY][HCCI_NV]);
+
+/* Jacobian cache. A run of dense ReLU/linear layers that starts from the identity (the layers before the
+ * first LSTM, or those after the re-seed point of model.c) has a Jacobian that depends only on which of its
+ * ReLU units are on. step_jac_cached keeps the Jacobians of the last HCCI_JAC_CACHE_ENTRIES on/off
+ * patterns of each such block and, when the pattern repeats, computes the block's values only. The
+ * results are the same numbers as step_jac's, hit or miss (docs/performance.md, "The Jacobian cache").
+ * Lead block: layers 0..2 (64 ReLU units); cached: the gate Jacobian of layer 3 in v.
+ * Trail block: layers 4..6 (48 ReLU units); cached: dy_n/dh.
+
+ * The cache depends only on the network's weights, so it never goes stale. */
+#define HCCI_JAC_CACHE_ENTRIES 4 /* per block */
+#define HCCI_JAC_CACHE_BLOCKS 2 /* piecewise-linear blocks cached (lookups per step_jac_cached) */
+typedef struct {
+    unsigned long lead_key[HCCI_JAC_CACHE_ENTRIES][2]; /* on/off of the ReLU units, 32 per word */
+    hcci_real lead_gates[HCCI_JAC_CACHE_ENTRIES][16][HCCI_NV]; /* d(gate pre-activations)/d(normalised v) */
+    int lead_used, lead_next; /* entries filled; the entry the next miss replaces */
+    unsigned long trail_key[HCCI_JAC_CACHE_ENTRIES][2];
+    hcci_real trail_dyh[HCCI_JAC_CACHE_ENTRIES][HCCI_NY][4]; /* dy_n/dh */
+    int trail_used, trail_next;
+    unsigned long lookups, hits; /* block lookups and hits since init (wrapping), for monitoring */
+} hcci_jac_cache;
+
+/* Empties the cache and zeroes its counters. */
+void hcci_jac_cache_init(hcci_jac_cache *cache);
+
+/* step_jac with the cache (NULL: none, the same as step_jac). */
+void hcci_model_step_jac_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX],
+                                    const hcci_real v[HCCI_NV], hcci_real x_next[HCCI_NX],
+                                    hcci_real y[HCCI_NY], hcci_real A[HCCI_NX][HCCI_NX],
+                                    hcci_real B[HCCI_NX][HCCI_NV], hcci_real C[HCCI_NY][HCCI_NX],
+                                    hcci_real D[HCCI_NY][HCCI_NV]);
 
 /* Observer update, once per cycle after the measurement: advances m->x with the inputs u applied in this
  * cycle and the outputs measured in the previous one (m->y_prev), then stores y_measured as m->y_prev.

@@ -95,8 +95,9 @@ static hcci_real hcci_clamp(hcci_real x, hcci_real lo, hcci_real hi)
 
 /* ---- stage evaluation ----
  * z_next = F(z, du), y = outputs of the stage. With Jacobians (Fz != NULL) also
- *   Fz = dz_next/dz, Fu = dz_next/ddu, Yz = dy/dz, Yu = dy/ddu  (docs/formulation.md). */
-static void hcci_stage_eval(const hcci_real z[HCCI_NZ], const hcci_real du[HCCI_NU],
+ *   Fz = dz_next/dz, Fu = dz_next/ddu, Yz = dy/dz, Yu = dy/ddu  (docs/formulation.md), through the model's
+ * Jacobian cache when cache != NULL. */
+static void hcci_stage_eval(hcci_jac_cache *cache, const hcci_real z[HCCI_NZ], const hcci_real du[HCCI_NU],
                                 hcci_real z_next[HCCI_NZ], hcci_real y[HCCI_NY],
                                 hcci_real Fz[HCCI_NZ][HCCI_NZ], hcci_real Fu[HCCI_NZ][HCCI_NU],
                                 hcci_real Yz[HCCI_NY][HCCI_NZ], hcci_real Yu[HCCI_NY][HCCI_NU])
@@ -115,7 +116,7 @@ static void hcci_stage_eval(const hcci_real z[HCCI_NZ], const hcci_real du[HCCI_
     } else {
         hcci_real Ax[HCCI_NX][HCCI_NX], Bv[HCCI_NX][HCCI_NV];
         hcci_real Cy[HCCI_NY][HCCI_NX], Dy[HCCI_NY][HCCI_NV];
-        hcci_model_step_jac(z, v, z_next, y, Ax, Bv, Cy, Dy);
+        hcci_model_step_jac_cached(cache, z, v, z_next, y, Ax, Bv, Cy, Dy);
         for (i = 0; i < HCCI_NZ; ++i) {
             for (j = 0; j < HCCI_NZ; ++j)
                 Fz[i][j] = 0;
@@ -216,6 +217,12 @@ static hcci_real hcci_row_scale(int g)
     return hcci_row_kind[g] == 2 ? hcci_s_y[hcci_row_index[g]] : hcci_s_u[hcci_row_index[g]];
 }
 
+/* the Jacobian cache the options ask for */
+static hcci_jac_cache *hcci_cache_of(hcci_solver *s)
+{
+    return s->opt.jacobian_cache ? &s->jac_cache : NULL;
+}
+
 /* ---- forward simulation and merit ---- */
 
 /* z_1..z_N, y_0..y_{N-1} (and y_N for the terminal cost) from z_0 and du; row values too. With jac, also the
@@ -227,9 +234,9 @@ static void hcci_simulate(hcci_solver *s, hcci_real (*du)[HCCI_NU], hcci_real (*
     int i;
     for (i = 0; i < HCCI_N; ++i) {
         if (jac)
-            hcci_stage_eval(z[i], du[i], z[i + 1], y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i]);
+            hcci_stage_eval(hcci_cache_of(s), z[i], du[i], z[i + 1], y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i]);
         else
-            hcci_stage_eval(z[i], du[i], z[i + 1], y[i], NULL, NULL, NULL, NULL);
+            hcci_stage_eval(NULL, z[i], du[i], z[i + 1], y[i], NULL, NULL, NULL, NULL);
         hcci_rows(z[i], du[i], y[i], row[i]);
     }
 #if HCCI_HAS_TERMINAL
@@ -237,9 +244,9 @@ static void hcci_simulate(hcci_solver *s, hcci_real (*du)[HCCI_NU], hcci_real (*
         hcci_real zero[HCCI_NU] = {0}, zt[HCCI_NZ];
         if (jac) {
             hcci_real Fz[HCCI_NZ][HCCI_NZ], Fu[HCCI_NZ][HCCI_NU];
-            hcci_stage_eval(z[HCCI_N], zero, zt, y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N]);
+            hcci_stage_eval(hcci_cache_of(s), z[HCCI_N], zero, zt, y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N]);
         } else {
-            hcci_stage_eval(z[HCCI_N], zero, zt, y[HCCI_N], NULL, NULL, NULL, NULL);
+            hcci_stage_eval(NULL, z[HCCI_N], zero, zt, y[HCCI_N], NULL, NULL, NULL, NULL);
         }
     }
 #endif
@@ -329,7 +336,7 @@ static hcci_real hcci_linearize_at_iterate(hcci_solver *s)
     hcci_real defect = 0, znext[HCCI_NZ];
     int i, a;
     for (i = 0; i < HCCI_N; ++i) {
-        hcci_stage_eval(s->z[i], s->du[i], znext, s->y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i]);
+        hcci_stage_eval(hcci_cache_of(s), s->z[i], s->du[i], znext, s->y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i]);
         hcci_rows(s->z[i], s->du[i], s->y[i], s->row[i]);
         for (a = 0; a < HCCI_NZ; ++a) {
             const hcci_real d = znext[a] - s->z[i + 1][a];
@@ -341,7 +348,7 @@ static hcci_real hcci_linearize_at_iterate(hcci_solver *s)
 #if HCCI_HAS_TERMINAL
     {
         hcci_real Fz[HCCI_NZ][HCCI_NZ], Fu[HCCI_NZ][HCCI_NU], zero[HCCI_NU] = {0};
-        hcci_stage_eval(s->z[HCCI_N], zero, znext, s->y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N]);
+        hcci_stage_eval(hcci_cache_of(s), s->z[HCCI_N], zero, znext, s->y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N]);
     }
 #endif
     return defect;
@@ -847,7 +854,7 @@ static void hcci_plan_next_state(const hcci_solver *s, hcci_real z1[HCCI_NZ])
     }
     for (j = 0; j < HCCI_NU; ++j)
         du0[j] = s->u[0][j] - s->z[0][HCCI_IU + j];
-    hcci_stage_eval(s->z[0], du0, z1, y0, NULL, NULL, NULL, NULL);
+    hcci_stage_eval(NULL, s->z[0], du0, z1, y0, NULL, NULL, NULL, NULL);
 }
 
 /* ---- drivers ---- */
@@ -912,7 +919,7 @@ int hcci_solver_solve(hcci_solver *s)
         hcci_real zn[HCCI_NZ], yy[HCCI_NY];
         s->stats.defect = 0;
         for (i = 0; i < HCCI_N; ++i) {
-            hcci_stage_eval(s->z[i], s->du[i], zn, yy, NULL, NULL, NULL, NULL);
+            hcci_stage_eval(NULL, s->z[i], s->du[i], zn, yy, NULL, NULL, NULL, NULL);
             for (a = 0; a < HCCI_NZ; ++a) {
                 const hcci_real d = zn[a] > s->z[i + 1][a] ? zn[a] - s->z[i + 1][a] : s->z[i + 1][a] - zn[a];
                 if (d > s->stats.defect)
@@ -1028,6 +1035,8 @@ int hcci_solver_init(hcci_solver *s)
     s->opt.qp_tolerance = 1e-08;
     s->opt.qp_warm_start = 1;
     s->opt.warm_start = 1;
+    s->opt.jacobian_cache = 1;
+    hcci_jac_cache_init(&s->jac_cache);
     for (i = 0; i < HCCI_NZ; ++i)
         s->z0[i] = s->z0_lin[i] = 0;
     for (i = 0; i < HCCI_N; ++i)
@@ -1130,7 +1139,7 @@ void hcci_solver_get_plan(const hcci_solver *s, hcci_real u[][HCCI_NU], hcci_rea
         } else { /* after an RTI feedback: the simulation of the plan, which feedback() left out */
             for (j = 0; j < HCCI_NU; ++j)
                 du[j] = s->u[i][j] - (i == 0 ? z[0][HCCI_IU + j] : s->u[i - 1][j]);
-            hcci_stage_eval(z[i], du, z[i + 1], yy[i], NULL, NULL, NULL, NULL);
+            hcci_stage_eval(NULL, z[i], du, z[i + 1], yy[i], NULL, NULL, NULL, NULL);
         }
     }
     for (i = 0; i <= HCCI_N; ++i) {

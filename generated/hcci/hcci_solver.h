@@ -47,6 +47,8 @@ typedef struct {
     hcci_real qp_tolerance;
     int qp_warm_start;             /* 1: SQP iterations after the first warm-start their QP from the previous one's multipliers */
     int warm_start;                /* 1: start from the shifted previous plan, 0: hold the last input */
+    int jacobian_cache;            /* 1: model Jacobians through jac_cache (the same numbers, fewer operations when
+                                    * a block's ReLU pattern repeats: hcci_model.h), 0: step_jac every time */
 } hcci_options;
 
 /* Statistics of the last solve (or feedback). Times are 0 unless a clock is configured, see
@@ -99,6 +101,7 @@ typedef struct {
     hcci_real mu_merit;                            /* penalty on hard output rows in the merit */
     hcci_real merit_cur, merit_mu;                 /* merit of the current iterate, at penalty merit_mu */
     hcci_qp qp;
+    hcci_jac_cache jac_cache;                      /* used when opt.jacobian_cache; emptied by init */
     hcci_stats stats;
 } hcci_solver;
 

@@ -6,6 +6,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace nmpc_bench {
@@ -54,6 +55,10 @@ public:
     virtual int last_qp_iterations() const = 0;
     // the model with Jacobians / forward only, at observer point k of the scenario (v from u_obs, y_prev)
     virtual void model_step_jac(const Scenario& s, int k) = 0;
+    virtual void model_step_jac_cached(const Scenario& s, int k) = 0;  // through the instance's own model cache
+    // (lookups, hits) of the solver's Jacobian cache since the last reset(), and of the instance's model cache
+    virtual std::pair<unsigned long, unsigned long> solver_cache_counts() const = 0;
+    virtual std::pair<unsigned long, unsigned long> model_cache_counts() const = 0;
     virtual void model_step(const Scenario& s, int k) = 0;
     virtual void model_observe(const Scenario& s, int k) = 0;  // the observer update alone
     // the network itself as the plant of the recording: x and y_prev of the plant, one step
@@ -88,6 +93,7 @@ struct OpCounts {
 // cycle's last QP alone, at cycle k of the scenario (cycles 0..k run before, as in the timed loop)
 struct FlopReport {
     OpCounts step_jac, step, cycle, qp;
+    OpCounts step_jac_hit;  // step_jac_cached when both blocks hit (the same point a second time)
     int qp_iterations = 0;
 };
 

@@ -211,6 +211,7 @@ void print_dist_header(const std::string& title, size_t n) {
 struct LatencyResult {
     Dist total, lin, qp, per_qp, ls, qp_iter, sqp_iter;
     std::map<int, long> status;
+    unsigned long cache_lookups = 0, cache_hits = 0;  // the solver's Jacobian cache over the timed cycles
 };
 
 LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, bool warm_up = true) {
@@ -218,12 +219,22 @@ LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, boo
     LatencyResult r;
     r.total.v.reserve(static_cast<size_t>(n));
     const long warm = warm_up ? std::min<long>(sc.cycles, 1000) : 0;
+    std::pair<unsigned long, unsigned long> cache_before{0, 0};
     for (long it = -warm; it < n; ++it) {
         const int k = static_cast<int>(((it % sc.cycles) + sc.cycles) % sc.cycles);
-        if (k == 0) inst->reset();
+        if (k == 0) {
+            inst->reset();
+            cache_before = {0, 0};
+        }
         const auto t0 = Clock::now();
         const int st = inst->cycle(sc, k);
         const auto t1 = Clock::now();
+        const auto cache_after = inst->solver_cache_counts();
+        if (it >= 0) {
+            r.cache_lookups += cache_after.first - cache_before.first;
+            r.cache_hits += cache_after.second - cache_before.second;
+        }
+        cache_before = cache_after;
         if (it < 0) continue;
         const nb::SolveStats s = inst->stats();
         r.total.v.push_back(std::chrono::duration<double>(t1 - t0).count());
@@ -306,8 +317,14 @@ QpResultDist run_qp(nb::Instance& inst, long n, bool in_cache) {
     return r;
 }
 
-Dist run_model(const nb::Variant& v, const nb::Scenario& sc, long n, int what) {
-    auto inst = v.make();
+// what: 0 step_jac, 1 step, 2 observer update, 3 step_jac through the Jacobian cache; on `use` if given
+Dist run_model(const nb::Variant& v, const nb::Scenario& sc, long n, int what, nb::Instance* use = nullptr) {
+    std::unique_ptr<nb::Instance> own;
+    if (!use) {
+        own = v.make();
+        use = own.get();
+    }
+    nb::Instance* inst = use;
     Dist d;
     // batches of 16 calls: one call (~1-3 us) is close to the clock's resolution and overhead
     constexpr int kBatch = 16;
@@ -317,6 +334,7 @@ Dist run_model(const nb::Variant& v, const nb::Scenario& sc, long n, int what) {
         for (int b = 0; b < kBatch; ++b) {
             const int k = (k0 + b) % sc.cycles;
             if (what == 0) inst->model_step_jac(sc, k);
+            else if (what == 3) inst->model_step_jac_cached(sc, k);
             else if (what == 1) inst->model_step(sc, k);
             else inst->model_observe(sc, k);
         }
@@ -357,6 +375,12 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
         std::printf("  status counts:");
         for (const auto& [st, c] : r.status) std::printf(" %d: %ld", st, c);
         std::printf("\n");
+        if (r.cache_lookups > 0)
+            std::printf("  Jacobian cache: %.1f %% of %lu block lookups hit (%.1f lookups per cycle)\n",
+                        100.0 * static_cast<double>(r.cache_hits) / static_cast<double>(r.cache_lookups), r.cache_lookups,
+                        static_cast<double>(r.cache_lookups) / static_cast<double>(r.total.v.size()));
+        else
+            std::printf("  Jacobian cache: not used (opt.jacobian_cache = 0, or no piecewise-linear block)\n");
         {
             auto inst = qp_instance(*v, sc, 512);
             const QpResultDist q = run_qp(*inst, n, true);
@@ -380,6 +404,15 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
             const long m = std::max<long>(1000, n / 10);
             print_dist_header("model (batches of 16 calls; per call)", static_cast<size_t>(m));
             print_dist_row("model step with Jacobians", run_model(*v, sc, m, 0));
+            {
+                auto probe = v->make();  // the hit rate of the cached run below, on the same points
+                const Dist d = run_model(*v, sc, m, 3, probe.get());
+                const auto c = probe->model_cache_counts();
+                print_dist_row("  through the Jacobian cache", d);
+                if (c.first > 0)
+                    std::printf("  (the cached calls: %.1f %% of %lu block lookups hit; consecutive observer points of the scenario)\n",
+                                100.0 * static_cast<double>(c.second) / static_cast<double>(c.first), c.first);
+            }
             print_dist_row("model step (forward only)", run_model(*v, sc, m, 1));
             print_dist_row("observer update", run_model(*v, sc, m, 2));
         }
@@ -626,6 +659,8 @@ void info_report(const nb::Scenario& sc, bool timing_of_tools) {
         std::printf("  %s (%s QP):\n", v->name.c_str(), v->qp_method.c_str());
         std::printf("    model step with Jacobians: %lld flops (+ %lld exp/tanh), %s us median -> %.2f GFLOP/s = %.2f x the scalar rate's time\n",
                     r.step_jac.flops(), r.step_jac.transcendental, us(tj.median()).c_str(), gj, peak / gj);
+        std::printf("    model step with Jacobians through the Jacobian cache, both blocks hit: %lld flops (+ %lld exp/tanh)\n",
+                    r.step_jac_hit.flops(), r.step_jac_hit.transcendental);
         std::printf("    model step (forward only): %lld flops (+ %lld exp/tanh), %s us median -> %.2f GFLOP/s\n", r.step.flops(),
                     r.step.transcendental, us(tf.median()).c_str(), gf);
         std::printf("    one full cycle (cycle %d of the scenario): %lld flops (+ %lld exp/tanh, %lld sqrt); its last QP: %lld flops in %d IPM iterations (%lld per iteration)\n",

@@ -1,8 +1,8 @@
-// Writes a variant of a spec for the benchmark: another name, horizon, QP method or precision, the
+// Writes a variant of a spec for the benchmark: another name, horizon, QP method, precision or Jacobian cache, the
 // network and everything else unchanged.
 //   spec_variant --in SPEC --out FILE --name NAME [--horizon N] [--qp-method auto|riccati|condensed|active_set]
 //                [--qp-max-iterations n]
-//                [--precision double|float]
+//                [--precision double|float] [--jacobian-cache true|false]
 #include <fstream>
 #include <iostream>
 #include <string>
@@ -12,7 +12,7 @@
 using json = nlohmann::json;
 
 int main(int argc, char** argv) {
-    std::string in, out, name, method, precision;
+    std::string in, out, name, method, precision, jacobian_cache;
     int horizon = 0, qp_max_iterations = 0;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string k = argv[i], v = argv[i + 1];
@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
         else if (k == "--qp-method") method = v;
         else if (k == "--precision") precision = v;
         else if (k == "--qp-max-iterations") qp_max_iterations = std::stoi(v);
+        else if (k == "--jacobian-cache") jacobian_cache = v;
         else { std::cerr << "spec_variant: unknown option " << k << "\n"; return 2; }
     }
     if (in.empty() || out.empty() || name.empty()) {
@@ -43,6 +44,7 @@ int main(int argc, char** argv) {
                 o["reference"] = json::array({o["reference"][0]});
     }
     if (!method.empty()) mpc["solver"]["qp"]["method"] = method;
+    if (!jacobian_cache.empty()) mpc["solver"]["jacobian_cache"] = jacobian_cache == "true";
     if (qp_max_iterations > 0) mpc["solver"]["qp"]["max_iterations"] = qp_max_iterations;
     if (!precision.empty()) {
         spec["precision"] = precision;

@@ -4,6 +4,7 @@
 
 #include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -17,6 +18,13 @@ struct GeneratedModel {
     std::function<void(const Eigen::VectorXd& x, const Eigen::VectorXd& v, Eigen::VectorXd& xn, Eigen::VectorXd& y)> step;
     std::function<void(const Eigen::VectorXd& x, const Eigen::VectorXd& v, Eigen::VectorXd& xn, Eigen::VectorXd& y,
                        Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C, Eigen::MatrixXd& D)> step_jac;
+    // step_jac_cached through one cache the adapter owns: cache_reset empties it, cache_counts gives its
+    // (lookups, hits); cache_blocks is <NAME>_JAC_CACHE_BLOCKS
+    std::function<void(const Eigen::VectorXd& x, const Eigen::VectorXd& v, Eigen::VectorXd& xn, Eigen::VectorXd& y,
+                       Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C, Eigen::MatrixXd& D)> step_jac_cached;
+    std::function<void()> cache_reset;
+    std::function<std::pair<unsigned long, unsigned long>()> cache_counts;
+    int cache_blocks = 0;
     std::function<Eigen::VectorXd(const Eigen::VectorXd& u, const Eigen::VectorXd& y_prev)> network_input;
     // observe over a sequence: returns the state after each cycle (rows) from model_init
     std::function<Eigen::MatrixXd(const Eigen::MatrixXd& u, const Eigen::MatrixXd& y)> observe_sequence;

@@ -1,7 +1,7 @@
 // Writes a random but valid spec: random numbers of dense layers before, between and after one or two
 // LSTM layers, random widths, every activation, random gate orders and LSTM output modes, random
 // network-input layout and scaling. Used to test generated C against the reference on many networks.
-//   random_spec --seed K --name NAME --precision double|float --lstm 1|2 [--layers dense:W,lstm:H,..] [--horizon N]
+//   random_spec --seed K --name NAME --precision double|float --lstm 1|2 [--layers dense:W[:act],lstm:H,..] [--horizon N]
 //               [--qp-method auto|riccati|condensed] --out FILE
 // With --horizon, an mpc section is added: random weights, hard input bounds, some rate bounds, hard and
 // soft output bounds, terminal weight sometimes, both globalisations.
@@ -80,9 +80,10 @@ int main(int argc, char** argv) {
                          "elu", json{{"type", "hard_sigmoid"}, {"slope", 0.2}, {"offset", 0.5}}};
     json layers = json::array();
     int width = nv;
-    auto dense = [&](int out_w) {
+    // act: the activation's name, or empty for a random one
+    auto dense = [&](int out_w, const std::string& act = "") {
         layers.push_back({{"type", "dense"}, {"weights", matrix(out_w, width, 1.5 / std::sqrt(width))},
-                          {"bias", vec(out_w, 0.3)}, {"activation", acts[pick(0, 7)]}});
+                          {"bias", vec(out_w, 0.3)}, {"activation", act.empty() ? acts[pick(0, 7)] : json(act)}});
         width = out_w;
     };
     auto lstm = [&](int H) {
@@ -96,18 +97,21 @@ int main(int argc, char** argv) {
         width = H;
     };
     if (!layout.empty()) {
-        // explicit structure "dense:W,lstm:H,...": the last layer's width is the number of outputs
-        std::vector<std::pair<std::string, int>> items;
+        // explicit structure "dense:W[:activation],lstm:H,...": the last layer's width is the number of
+        // outputs; a dense layer without an activation gets a random one
+        struct Item { std::string type; int width; std::string activation; };
+        std::vector<Item> items;
         std::stringstream ss(layout);
         for (std::string item; std::getline(ss, item, ',');) {
-            const auto colon = item.find(':');
-            items.emplace_back(item.substr(0, colon), colon == std::string::npos ? 0 : std::stoi(item.substr(colon + 1)));
+            const auto colon = item.find(':'), colon2 = item.find(':', colon == std::string::npos ? colon : colon + 1);
+            items.push_back({item.substr(0, colon), colon == std::string::npos ? 0 : std::stoi(item.substr(colon + 1)),
+                             colon2 == std::string::npos ? std::string() : item.substr(colon2 + 1)});
         }
         for (size_t k = 0; k < items.size(); ++k) {
-            const int w = k + 1 == items.size() ? ny : items[k].second;
-            if (items[k].first == "lstm") lstm(w);
-            else if (items[k].first == "dense") dense(w);
-            else { std::cerr << "random_spec: --layers: unknown layer type \"" << items[k].first << "\"\n"; return 2; }
+            const int w = k + 1 == items.size() ? ny : items[k].width;
+            if (items[k].type == "lstm") lstm(w);
+            else if (items[k].type == "dense") dense(w, items[k].activation);
+            else { std::cerr << "random_spec: --layers: unknown layer type \"" << items[k].type << "\"\n"; return 2; }
         }
     } else {
         for (int L = 0; L < n_lstm; ++L) {
