@@ -180,6 +180,21 @@ TEST(SpecValidation, QpWarmStartIsABooleanDefaultingToTrue) {
     EXPECT_EQ(errors_of(j), Errors{"mpc.solver.qp.warm_start: expected true or false, got a number"});
 }
 
+TEST(SpecValidation, JacobianCacheIsABooleanDefaultingToTrue) {
+    json j = valid_spec();
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}]})");
+    Diagnostics d;
+    auto spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_TRUE(spec->mpc->solver.jacobian_cache);
+    j["mpc"]["solver"]["jacobian_cache"] = false;
+    spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_FALSE(spec->mpc->solver.jacobian_cache);
+    j["mpc"]["solver"]["jacobian_cache"] = "yes";
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.jacobian_cache: expected true or false, got a string"});
+}
+
 TEST(SpecValidation, ActiveSetNeedsAQuadraticPenaltyOnEverySoftSide) {
     // the active-set QP method makes a soft side's slack an unknown with the cost 1/2 Z s^2 + z s: a
     // side with Z = 0 is rejected, naming the field; the interior-point methods accept it
