@@ -636,6 +636,13 @@ void ReferenceSolver::set_output_bounds(int o, double lower, double upper) {
     throw std::invalid_argument("set_output_bounds: output " + std::to_string(o) + " has no constraint row");
 }
 
+void ReferenceSolver::adopt_plan(const Eigen::MatrixXd& u) {
+    if (u.rows() != N_ || u.cols() != nu_) throw std::invalid_argument("adopt_plan: expected an N x NU plan");
+    require_z0();
+    RefResult res;
+    finish(res, u, z0_);
+}
+
 void ReferenceSolver::reset() {
     have_plan_ = false;
     prepared_ = false;

@@ -223,6 +223,10 @@ public:
     void set_output_bounds(int o, double lower, double upper);
     // Forget the plan: the next solve starts as the first one after construction.
     void reset();
+    // Adopt a plan (N x NU, physical; clamped to the hardware bounds) as if this solver had returned it at
+    // the current z_0: the next solve warm-starts from it. For lockstep comparisons (nmpcgen verify): after
+    // this solver's QP failed where the solver under test succeeded, both continue from the same plan.
+    void adopt_plan(const Eigen::MatrixXd& u);
 
     // ---- solving ----
     // SQP (or, with options.mode == Rti, prepare() followed by feedback()).

@@ -442,6 +442,9 @@ int run_verify(const VerifyOptions& opt) {
             const MatrixXd ug = plan_of(a, pos);
             if (rs == RefStatus::QpFailure && static_cast<int>(a[0]) != 4) {
                 ++reference_failures;
+                // the reference's fallback is not the generated plan: without this, the next cycles would
+                // compare solves from different warm starts (SQP only; RTI keeps its own linearisation)
+                if (mode == 0) r.adopt_plan(ug);
             } else
             dev[mode == 0 ? "first control (closed loop)" : "RTI closed loop"].add(scale_u(ug).row(0).transpose(), scale_u(ur).row(0).transpose());
             if (opt.verbose)

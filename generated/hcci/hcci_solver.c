@@ -426,7 +426,6 @@ static void hcci_build_qp(hcci_solver *s)
             hcci_real acc[HCCI_NZ + HCCI_NU], gs = 0;
             for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
                 acc[c] = 0;
-            acc[a] = s->opt.regularization;
             for (k = 0; k < HCCI_NY; ++k) {
                 const hcci_real w = 2 * Jy[k][a];
                 gs += w * r[k];
@@ -436,6 +435,8 @@ static void hcci_build_qp(hcci_solver *s)
             gv[a] = gs;
             for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
                 H[a][c] = acc[c];
+            H[a][a] += s->opt.regularization; /* after the sum: acc indexed by a kept acc out of registers
+                                               * (build_qp 11.48 -> 11.20 M instructions, 300-cycle loop) */
         }
         if (i < HCCI_N)
             for (k = 0; k < HCCI_NU; ++k) {
