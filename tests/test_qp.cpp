@@ -445,3 +445,33 @@ TEST(GeneratedQp, CondensedMethodTurnsInputRowsIntoSimpleBounds) {
     }
     EXPECT_GT(rate_cases, 0);  // some test QP must have room for the rate rows
 }
+
+TEST(GeneratedQp, SkippingTheDynamicsMultipliersChangesNothingElse) {
+    // The SQP sets skip_dynamics_multipliers (it never reads pi). Every other result must be the very
+    // same numbers (==: the flag only leaves out the adjoint recursion after the solve); the condensed
+    // methods then leave pi as the zeroed struct had it, the Riccati method computes it anyway.
+    for (const auto& g : generated_qps()) {
+        SCOPED_TRACE(g.name);
+        std::mt19937 rng(1500 + g.N);
+        QpProblem p = random_qp(g.N, g.nz, g.nu, g.ng, rng);
+        const int iters = g.method == "active_set" ? 10 * g.N * g.ng : 100;
+        const double tol = g.is_float ? 1e-4 : 1e-10;
+        const QpResult full = g.solve(p, iters, tol);
+        p.skip_dynamics_multipliers = true;
+        const QpResult skip = g.solve(p, iters, tol);
+        EXPECT_EQ(skip.status, full.status);
+        EXPECT_EQ(skip.iterations, full.iterations);
+        for (int i = 0; i < g.N; ++i) {
+            EXPECT_EQ(skip.du[i], full.du[i]);
+            EXPECT_EQ(skip.lam_lg[i], full.lam_lg[i]);
+            EXPECT_EQ(skip.lam_ug[i], full.lam_ug[i]);
+            EXPECT_EQ(skip.sl[i], full.sl[i]);
+            EXPECT_EQ(skip.su[i], full.su[i]);
+            if (g.method == "riccati")
+                EXPECT_EQ(skip.pi[i], full.pi[i]);
+            else
+                EXPECT_EQ(skip.pi[i], Eigen::VectorXd::Zero(g.nz));
+        }
+        for (int i = 0; i <= g.N; ++i) EXPECT_EQ(skip.dz[i], full.dz[i]);
+    }
+}

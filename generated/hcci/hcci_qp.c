@@ -363,7 +363,8 @@ static int hcci_qp_cholesky(hcci_real L[HCCI_QP_NW][HCCI_QP_NW])
  * du_i = v_i - v_{i-1} from the cumulative V (v_i from U); dz by the dynamics from dz0; the dynamics multipliers by the adjoint recursion
  *   pi_{N-1} = Q_N dz_N + q_N,
  *   pi_{i-1} = Q_i dz_i + q_i + S_i'du_i + A_i'pi_i - C_i'(lam_lg_i - lam_ug_i)   (i = N-1..1),
- * which is the stationarity in dz_i (docs/formulation.md); stationarity in du_i is then rV. A non-finite
+ * which is the stationarity in dz_i (docs/formulation.md; left out with skip_dynamics_multipliers);
+ * stationarity in du_i is then rV. A non-finite
  * primal entry becomes 0 (failed solves), so no NaN leaves. */
 static void hcci_qp_finish(hcci_qp *qp, int sanitize)
 {
@@ -398,7 +399,7 @@ static void hcci_qp_finish(hcci_qp *qp, int sanitize)
                 s += qp->B[i][a][c] * qp->du[i][c];
             qp->dz[i + 1][a] = (sanitize && !(s - s == 0)) ? (hcci_real)0 : s;
         }
-    for (i = HCCI_N; i >= 1; --i)
+    for (i = HCCI_N; i >= 1 && !qp->skip_dynamics_multipliers; --i)
         for (a = 0; a < HCCI_NZ; ++a) {
             hcci_real s = qp->q[i][a];
             for (c = 0; c < HCCI_NZ; ++c)

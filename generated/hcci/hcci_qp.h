@@ -55,6 +55,10 @@ typedef struct {
      * The active-set method instead hot-starts from the constraints active at the end of the last solve
      * (its active[], n_active, slack_var[]), if their equality-constrained minimum is dual feasible */
     int warm_start;
+    /* 1: leave pi (the dynamics multipliers) unchanged. The SQP never reads them, and in the condensed
+     * methods they cost an adjoint recursion over the stages after the solve; the Riccati method gets
+     * them from its own recursion and ignores this. 0 (a zeroed struct): pi is computed. */
+    int skip_dynamics_multipliers;
 
     /* ---- solution ---- */
     hcci_real dz[HCCI_N + 1][HCCI_NZ], du[HCCI_N][HCCI_NU];

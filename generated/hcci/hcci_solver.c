@@ -468,6 +468,7 @@ static void hcci_build_qp(hcci_solver *s)
     qp->max_iterations = s->opt.qp_max_iterations;
     qp->tolerance = s->opt.qp_tolerance;
     qp->warm_start = 0; /* solve_qp_at_iterate decides */
+    qp->skip_dynamics_multipliers = 1; /* the SQP reads du, dz and the row multipliers only */
 }
 
 /* ||H d||_inf: the NLP's stationarity residual at the QP's linearisation point (docs/formulation.md) */

@@ -16,6 +16,7 @@ struct QpProblem {
     std::vector<Eigen::VectorXd> b, q, r, lg, ug, zl, zu, Zl, Zu;
     std::vector<std::vector<int>> has_lg, has_ug, soft;
     Eigen::VectorXd dz0;
+    bool skip_dynamics_multipliers = false;  // the QP struct's flag of that name
 };
 
 struct QpResult {
