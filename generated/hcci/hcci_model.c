@@ -8,7 +8,9 @@
  * so the dense layers before the first LSTM propagate just NV directions. The Jacobian kernels pass rows
  * (a_i, d a_i / d columns) from layer to layer, the value in front, so that one loop forms both. The v
  * columns are those of the normalised inputs (B and D are scaled at the end): a dense first layer starts
- * from the identity and forms no product.
+ * from the identity and forms no product. The Jacobian kernels are static inline: each is called once,
+ * but next to the Jacobian cache's two paths gcc 12 stopped inlining them on its own, which made the
+ * step with Jacobians 1.1x slower (interleaved timing).
  * Re-seeding: after layer 3 only dense layers follow, and its output h is narrower than the
  * columns it carries. Its rows (h, dh/d[v|x]) are kept aside (Jh), the layers after it propagate d/dh
  * (HCCI_RESEED_W columns) and dy/d[v|x] = (dy/dh)(dh/d[v|x]) is formed once at the end.
@@ -212,7 +214,7 @@ static void hcci_l0_forward(const hcci_real in[HCCI_L0_IN], hcci_real out[HCCI_L
 
 /* and T_out = (out, J_out) with J_out = diag(act'(W in + b)) W: this layer's inputs are the columns
  * (the normalised network inputs), so J_in is the identity and there is no product to form */
-static void hcci_l0_forward_jac(const hcci_real in[HCCI_L0_IN],
+static inline void hcci_l0_forward_jac(const hcci_real in[HCCI_L0_IN],
                                    hcci_real T_out[HCCI_L0_OUT * (HCCI_L0_COLS + 1)])
 {
     enum { T = HCCI_L0_COLS + 1 };
@@ -371,7 +373,7 @@ static void hcci_l1_forward(const hcci_real in[HCCI_L1_IN], hcci_real out[HCCI_L
  * a quarter to a half of them on the HCCI loop. The test is on the whole row, so a NaN or an infinity is
  * never skipped. */
 
-static void hcci_l1_forward_jac(const hcci_real T_in[HCCI_L1_IN * (HCCI_L1_COLS + 1)],
+static inline void hcci_l1_forward_jac(const hcci_real T_in[HCCI_L1_IN * (HCCI_L1_COLS + 1)],
                                    hcci_real T_out[HCCI_L1_OUT * (HCCI_L1_COLS + 1)])
 {
     enum { T = HCCI_L1_COLS + 1, RB = 2 };
@@ -645,7 +647,7 @@ static void hcci_l2_forward(const hcci_real in[HCCI_L2_IN], hcci_real out[HCCI_L
  * a quarter to a half of them on the HCCI loop. The test is on the whole row, so a NaN or an infinity is
  * never skipped. */
 
-static void hcci_l2_forward_jac(const hcci_real T_in[HCCI_L2_IN * (HCCI_L2_COLS + 1)],
+static inline void hcci_l2_forward_jac(const hcci_real T_in[HCCI_L2_IN * (HCCI_L2_COLS + 1)],
                                    hcci_real T_out[HCCI_L2_OUT * (HCCI_L2_COLS + 1)])
 {
     enum { T = HCCI_L2_COLS + 1, RB = 2 };
@@ -947,7 +949,7 @@ static void hcci_l3_forward(const hcci_real in[HCCI_L3_IN], const hcci_real x[HC
  * dc' = f dc + c df + i dg + g di  (dc: identity on this layer's c columns)
  * dh' = tanh(c') do + o (1 - tanh(c')^2) dc'
  * Rows of c' and h' go straight into A (state columns) and B (input columns). */
-static void hcci_l3_gate_rows(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_IN + 1)],
+static inline void hcci_l3_gate_rows(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_IN + 1)],
                                    hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN + 1])
 {
     enum { H = HCCI_L3_H, TI = HCCI_L3_COLS_IN + 1, RB = 2 };
@@ -977,7 +979,7 @@ static void hcci_l3_gate_rows(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_COLS_IN
 
 /* zt[.][0] = Wi in + b alone, each row summed over the inputs in order as in gate_rows (the inputs it skips
  * are exact zeros): the Jacobian columns of zt come from the Jacobian cache */
-static void hcci_l3_gate_values(const hcci_real in[HCCI_L3_IN],
+static inline void hcci_l3_gate_values(const hcci_real in[HCCI_L3_IN],
                                      hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN + 1])
 {
     int r, j;
@@ -989,7 +991,7 @@ static void hcci_l3_gate_values(const hcci_real in[HCCI_L3_IN],
     }
 }
 
-static void hcci_l3_cell_jac(hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN + 1],
+static inline void hcci_l3_cell_jac(hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN + 1],
                                   const hcci_real x[HCCI_NX], hcci_real x_next[HCCI_NX],
                                   hcci_real T_out[HCCI_L3_H * (HCCI_L3_COLS + 1)],
                                   hcci_real A[HCCI_NX][HCCI_NX], hcci_real B[HCCI_NX][HCCI_NV])
@@ -1189,7 +1191,7 @@ static void hcci_l4_forward(const hcci_real in[HCCI_L4_IN], hcci_real out[HCCI_L
 
 /* and T_out = (out, J_out) with J_out = diag(act'(W in + b)) W: this layer's inputs are the columns
  * (h, the outputs of layer 3), so J_in is the identity and there is no product to form */
-static void hcci_l4_forward_jac(const hcci_real in[HCCI_L4_IN],
+static inline void hcci_l4_forward_jac(const hcci_real in[HCCI_L4_IN],
                                    hcci_real T_out[HCCI_L4_OUT * (HCCI_L4_COLS + 1)])
 {
     enum { T = HCCI_L4_COLS + 1 };
@@ -1412,7 +1414,7 @@ static void hcci_l5_forward(const hcci_real in[HCCI_L5_IN], hcci_real out[HCCI_L
  * a quarter to a half of them on the HCCI loop. The test is on the whole row, so a NaN or an infinity is
  * never skipped. */
 
-static void hcci_l5_forward_jac(const hcci_real T_in[HCCI_L5_IN * (HCCI_L5_COLS + 1)],
+static inline void hcci_l5_forward_jac(const hcci_real T_in[HCCI_L5_IN * (HCCI_L5_COLS + 1)],
                                    hcci_real T_out[HCCI_L5_OUT * (HCCI_L5_COLS + 1)])
 {
     enum { T = HCCI_L5_COLS + 1, RB = 2 };
@@ -1511,7 +1513,7 @@ static void hcci_l6_forward(const hcci_real in[HCCI_L6_IN], hcci_real out[HCCI_L
  * a quarter to a half of them on the HCCI loop. The test is on the whole row, so a NaN or an infinity is
  * never skipped. */
 
-static void hcci_l6_forward_jac(const hcci_real T_in[HCCI_L6_IN * (HCCI_L6_COLS + 1)],
+static inline void hcci_l6_forward_jac(const hcci_real T_in[HCCI_L6_IN * (HCCI_L6_COLS + 1)],
                                    hcci_real T_out[HCCI_L6_OUT * (HCCI_L6_COLS + 1)])
 {
     enum { T = HCCI_L6_COLS + 1, RB = 2 };
