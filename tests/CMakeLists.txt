@@ -212,17 +212,23 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)
 endif()
 
+# A C driver (support/<kind>_driver.c.in, @NAME@ and @NAME_UPPER@ filled in) linked with the generated
+# solver <name> in <dir>: the executable <kind>_<name> and its test of the same name.
+function(nmpcgen_solver_driver_test kind name dir)
+  string(TOUPPER ${name} NAME_UPPER)
+  set(NAME ${name})
+  set(src ${CMAKE_CURRENT_BINARY_DIR}/${kind}/${kind}_${name}.c)
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/support/${kind}_driver.c.in ${src} @ONLY)
+  add_executable(${kind}_${name} ${src} ${dir}/${name}_model.c ${dir}/${name}_qp.c ${dir}/${name}_solver.c)
+  target_include_directories(${kind}_${name} PRIVATE ${dir})
+  target_link_libraries(${kind}_${name} PRIVATE m)
+  add_test(NAME ${kind}_${name} COMMAND ${kind}_${name})
+endfunction()
+
 # No heap at all: the generated solver linked with a malloc/calloc/realloc/free that abort, run through
 # SQP and RTI cycles (support/no_heap_driver.c.in); --self-test checks that the replacement is in force.
 function(nmpcgen_no_heap_test name dir)
-  string(TOUPPER ${name} NAME_UPPER)
-  set(NAME ${name})
-  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/support/no_heap_driver.c.in ${CMAKE_CURRENT_BINARY_DIR}/no_heap/no_heap_${name}.c @ONLY)
-  add_executable(no_heap_${name} ${CMAKE_CURRENT_BINARY_DIR}/no_heap/no_heap_${name}.c
-                 ${dir}/${name}_model.c ${dir}/${name}_qp.c ${dir}/${name}_solver.c)
-  target_include_directories(no_heap_${name} PRIVATE ${dir})
-  target_link_libraries(no_heap_${name} PRIVATE m)
-  add_test(NAME no_heap_${name} COMMAND no_heap_${name})
+  nmpcgen_solver_driver_test(no_heap ${name} ${dir})
   # must die of SIGABRT (exit status 134 in sh): the replacement malloc is the one that is called
   add_test(NAME no_heap_${name}_self_test COMMAND sh -c "\"$1\" --self-test; test $? -eq 134" sh $<TARGET_FILE:no_heap_${name}>)
 endfunction()
@@ -284,19 +290,9 @@ set_tests_properties(generated_c_strict_compile_qp_methods PROPERTIES TIMEOUT 60
 # The Jacobian cache changes no number: a solver with it and one without run the same closed loop, and
 # every cycle's plan must be equal (support/cache_equivalence_driver.c.in). HCCI (both blocks), an OCP with
 # both blocks (rqpl3: ReLU layers around the LSTM) and random networks without or with blocks by chance.
-function(nmpcgen_cache_equivalence_test name dir)
-  string(TOUPPER ${name} NAME_UPPER)
-  set(NAME ${name})
-  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/support/cache_equivalence_driver.c.in ${CMAKE_CURRENT_BINARY_DIR}/cache_equivalence/cache_equivalence_${name}.c @ONLY)
-  add_executable(cache_equivalence_${name} ${CMAKE_CURRENT_BINARY_DIR}/cache_equivalence/cache_equivalence_${name}.c
-                 ${dir}/${name}_model.c ${dir}/${name}_qp.c ${dir}/${name}_solver.c)
-  target_include_directories(cache_equivalence_${name} PRIVATE ${dir})
-  target_link_libraries(cache_equivalence_${name} PRIVATE m)
-  add_test(NAME cache_equivalence_${name} COMMAND cache_equivalence_${name})
-endfunction()
-nmpcgen_cache_equivalence_test(hcci ${PROJECT_SOURCE_DIR}/generated/hcci)
+nmpcgen_solver_driver_test(cache_equivalence hcci ${PROJECT_SOURCE_DIR}/generated/hcci)
 foreach(name IN ITEMS rqpl3 rq3 rq10 rqf3)
-  nmpcgen_cache_equivalence_test(${name} ${NMPCGEN_TEST_GEN}/ocp_${name})
+  nmpcgen_solver_driver_test(cache_equivalence ${name} ${NMPCGEN_TEST_GEN}/ocp_${name})
 endforeach()
 
 # (and every QP method forced, without the heap)

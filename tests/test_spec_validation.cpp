@@ -165,34 +165,38 @@ TEST(SpecValidation, FloatSpecsDefaultToAQpToleranceOf1e4) {
     EXPECT_EQ(spec->mpc->solver.qp_tolerance, 1e-8);
 }
 
-TEST(SpecValidation, QpWarmStartIsABooleanDefaultingToTrue) {
+namespace {
+
+// A boolean solver option at `path` under mpc.solver: true when absent, false when given so, and the
+// exact error for a value of another type.
+void expect_boolean_option_defaulting_to_true(const std::vector<std::string>& path, bool SolverOptions::*field,
+                                              const json& wrong, const std::string& error) {
     json j = valid_spec();
     j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}]})");
     Diagnostics d;
     auto spec = load_spec_text(j.dump(), d);
     ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_TRUE(spec->mpc->solver.qp_warm_start);
-    j["mpc"]["solver"]["qp"]["warm_start"] = false;
+    EXPECT_TRUE(spec->mpc->solver.*field);
+    json* at = &j["mpc"]["solver"];
+    for (size_t k = 0; k + 1 < path.size(); ++k) at = &(*at)[path[k]];
+    (*at)[path.back()] = false;
     spec = load_spec_text(j.dump(), d);
     ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_FALSE(spec->mpc->solver.qp_warm_start);
-    j["mpc"]["solver"]["qp"]["warm_start"] = 1;
-    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.qp.warm_start: expected true or false, got a number"});
+    EXPECT_FALSE(spec->mpc->solver.*field);
+    (*at)[path.back()] = wrong;
+    EXPECT_EQ(errors_of(j), Errors{error});
+}
+
+}  // namespace
+
+TEST(SpecValidation, QpWarmStartIsABooleanDefaultingToTrue) {
+    expect_boolean_option_defaulting_to_true({"qp", "warm_start"}, &SolverOptions::qp_warm_start, 1,
+                                             "mpc.solver.qp.warm_start: expected true or false, got a number");
 }
 
 TEST(SpecValidation, JacobianCacheIsABooleanDefaultingToTrue) {
-    json j = valid_spec();
-    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}]})");
-    Diagnostics d;
-    auto spec = load_spec_text(j.dump(), d);
-    ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_TRUE(spec->mpc->solver.jacobian_cache);
-    j["mpc"]["solver"]["jacobian_cache"] = false;
-    spec = load_spec_text(j.dump(), d);
-    ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_FALSE(spec->mpc->solver.jacobian_cache);
-    j["mpc"]["solver"]["jacobian_cache"] = "yes";
-    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.jacobian_cache: expected true or false, got a string"});
+    expect_boolean_option_defaulting_to_true({"jacobian_cache"}, &SolverOptions::jacobian_cache, "yes",
+                                             "mpc.solver.jacobian_cache: expected true or false, got a string");
 }
 
 TEST(SpecValidation, ActiveSetNeedsAQuadraticPenaltyOnEverySoftSide) {
