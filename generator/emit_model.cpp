@@ -235,10 +235,7 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
     d.set("lead_gate_rows", lead_cache ? std::to_string(4 * ir.layers[static_cast<size_t>(ir.lead_end)].units) : "0");
     d.set("trail_words", std::to_string(cache_key_words(ir.trail_relu_units)));
     d.set("trail_relu_units", std::to_string(ir.trail_relu_units));
-    {
-        bool any_relu_key = ir.lead_relu_units > 0 || ir.trail_relu_units > 0;
-        d.set("use_relu_key", any_relu_key);
-    }
+    d.set("use_relu_key", ir.lead_relu_units > 0 || ir.trail_relu_units > 0);
     d.set("architecture", architecture);
     d.set("last_buf", in_a ? "a" : "b");
     d.set("last_jac", t_cur);

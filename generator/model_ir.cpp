@@ -89,14 +89,10 @@ void choose_cached_blocks(ModelIR& ir) {
         ir.lead_end = a;
         for (int i = 0; i < a; ++i) ir.lead_relu_units += relu_units(ir.layers[static_cast<size_t>(i)]);
     }
-    if (ir.reseed_layer >= 0) {
-        ir.trail_block = true;
-        for (int i = ir.reseed_layer + 1; i < n; ++i) {
-            ir.trail_block = ir.trail_block && piecewise_linear(ir.layers[static_cast<size_t>(i)]);
-            ir.trail_relu_units += relu_units(ir.layers[static_cast<size_t>(i)]);
-        }
-        if (!ir.trail_block) ir.trail_relu_units = 0;
-    }
+    if (ir.reseed_layer < 0) return;
+    const auto first = ir.layers.begin() + ir.reseed_layer + 1;
+    ir.trail_block = std::all_of(first, ir.layers.end(), piecewise_linear);
+    for (auto l = first; l != ir.layers.end() && ir.trail_block; ++l) ir.trail_relu_units += relu_units(*l);
 }
 
 }  // namespace
