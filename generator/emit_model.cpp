@@ -73,12 +73,24 @@ int row_block(const ModelIR& ir, int rows) {
     return rows % 2 == 0 ? 2 : 1;
 }
 
-// Rows the value-only dense kernel sums at a time (a divisor of `rows`): two in double, which gcc 12 -O3
-// packs into one SSE2 multiply-add per input (0.82 -> 0.67 us per HCCI forward pass, interleaved timing,
-// measured with the ReLU of before 2026-12-14);
-// one in float, where blocks of two or four rows took 10-17 % more instructions than the plain sums.
-int value_row_block(const ModelIR& ir, int rows) {
-    return ir.precision == Precision::Double && rows % 2 == 0 ? 2 : 1;
+// Outputs the value kernels (dense forward, LSTM gates) sum at a time along a row of W' (a divisor of
+// `rows`): 8 in double, 16 in float, two and four SSE2 registers' worth of accumulators per block (measured
+// with gcc 12 -O3: 1.3-1.6x faster than the row pairs of before at 16..32 x 16..32, SSE2 and AVX2).
+int value_block(const ModelIR& ir, int rows) {
+    for (int b = ir.precision == Precision::Float ? 16 : 8; b > 1; b /= 2)
+        if (rows % b == 0) return b;
+    return 1;
+}
+
+// W' (in x out) of a row-major out x in matrix: the kernels read weights by input
+Matrix transposed(const Matrix& m) {
+    Matrix t;
+    t.rows = m.cols;
+    t.cols = m.rows;
+    t.data.resize(m.data.size());
+    for (int r = 0; r < m.rows; ++r)
+        for (int c = 0; c < m.cols; ++c) t.data[static_cast<size_t>(c) * t.cols + r] = m.at(r, c);
+    return t;
 }
 
 std::string upper(std::string s) {
@@ -138,7 +150,8 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
         ld.set("out", std::to_string(l.out));
         const std::string fn = ir.name + "_l" + std::to_string(l.index);
         ld.set("skip_zero_inputs", l.skip_zero_inputs);
-        if (l.skip_zero_inputs) d.set("use_skip_zero_inputs", true);
+        ld.set("skip_zero_values", l.skip_zero_values);
+        if (l.skip_zero_inputs || l.skip_zero_values) d.set("use_skip_zero_inputs", true);
         data layer_entry;
         std::string jac_call;
         if (l.kind == Layer::Kind::Dense) {
@@ -146,10 +159,11 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             ld.set("cols", std::to_string(l.jac_cols_in));
             ld.set("seeded", l.seeded);
             ld.set("row_block", std::to_string(row_block(ir, l.out)));
-            ld.set("value_row_block", std::to_string(value_row_block(ir, l.out)));
+            ld.set("value_block", std::to_string(value_block(ir, l.out)));
             ld.set("seed_text", l.index == 0 ? std::string("the normalised network inputs")
                                              : "h, the outputs of layer " + std::to_string(ir.reseed_layer));
-            ld.set("weights", c_rows(l.weights, p));
+            ld.set("weights_t", c_rows(transposed(l.weights), p));
+            if (l.seeded) ld.set("weights", c_rows(l.weights, p));
             ld.set("bias", c_list(l.bias, p));
             ld.set("activation_call", activation_call(ir, l.activation));
             ld.set("activation_text", activation_text(l.activation));
@@ -168,7 +182,8 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
             std::string order;
             for (const auto& g : l.spec_gate_order) order += (order.empty() ? "" : ", ") + g;
             ld.set("gate_order_text", order);
-            ld.set("input_weights", c_rows(l.input_weights, p));
+            ld.set("input_weights_t", c_rows(transposed(l.input_weights), p));
+            ld.set("value_block", std::to_string(value_block(ir, 4 * l.units)));
             ld.set("recurrent_weights", c_rows(l.recurrent_weights, p));
             ld.set("bias", c_list(l.lstm_bias, p));
             ld.set("updated", l.output_updated_hidden);

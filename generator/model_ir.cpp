@@ -159,8 +159,9 @@ ModelIR build_model_ir(const Spec& s) {
     for (size_t i = 1; i < ir.layers.size(); ++i) {
         const LayerIR& prev = ir.layers[i - 1];
         LayerIR& l = ir.layers[i];
-        l.skip_zero_inputs = ir.precision == Precision::Double && !l.seeded && prev.kind == Layer::Kind::Dense &&
-                             prev.activation.kind == Activation::Kind::Relu;
+        const bool after_relu = prev.kind == Layer::Kind::Dense && prev.activation.kind == Activation::Kind::Relu;
+        l.skip_zero_inputs = ir.precision == Precision::Double && !l.seeded && after_relu;
+        l.skip_zero_values = after_relu;
     }
     // The ping-pong buffers hold (value | Jacobian) rows of every layer but the re-seed layer's (kept
     // aside), and (v | identity) when the first layer is an LSTM; an LSTM also holds its 4*units gate

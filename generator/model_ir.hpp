@@ -26,6 +26,9 @@ struct LayerIR {
     // an all-zero Jacobian row, and the Jacobian kernel sums only the others (double only: in float gcc 12
     // vectorises the sum over the index list with gathers, 1.6x the instructions of the plain sum)
     bool skip_zero_inputs = false;
+    // the previous layer is a dense ReLU: the value kernel (forward pass, any precision) skips the inputs
+    // that are exactly zero; its weights are read along rows of W', with no gathers
+    bool skip_zero_values = false;
     // dense
     Matrix weights;
     std::vector<double> bias;

@@ -69,20 +69,24 @@ static void hcci_qp_to_cumulative(hcci_qp *qp)
                 qp->G[i][j][c] -= qp->G[i][j][c + HCCI_NU];
 }
 
-/* How many rows would have exactly one nonzero entry: in U (cumulative = 0) or in the cumulative V */
-static int hcci_qp_simple_rows(const hcci_qp *qp, int cumulative)
+/* Whether more rows have exactly one nonzero entry in the cumulative V than in U: one pass over G
+ * counts both (an entry of row r in V is G_r[c] - G_r[c + NU], the last block's G_r[c]) */
+static int hcci_qp_cumulative_is_simpler(const hcci_qp *qp)
 {
-    int i, j, c, n = 0;
+    int i, j, c, in_u = 0, in_v = 0;
     for (i = 0; i < HCCI_N; ++i)
         for (j = 0; j < HCCI_NG; ++j) {
-            int nnz = 0;
+            const hcci_real *g = qp->G[i][j];
+            int nnz_u = 0, nnz_v = 0;
             for (c = 0; c < HCCI_QP_NW; ++c) {
-                const hcci_real next = cumulative && c + HCCI_NU < HCCI_QP_NW ? qp->G[i][j][c + HCCI_NU] : (hcci_real)0;
-                nnz += qp->G[i][j][c] - next != 0;
+                const hcci_real next = c + HCCI_NU < HCCI_QP_NW ? g[c + HCCI_NU] : (hcci_real)0;
+                nnz_u += g[c] != 0;
+                nnz_v += g[c] - next != 0;
             }
-            n += nnz == 1;
+            in_u += nnz_u == 1;
+            in_v += nnz_v == 1;
         }
-    return n;
+    return in_v > in_u;
 }
 
 /* Rows with exactly one nonzero entry in V are simple bounds (coefficient and column kept); all others
@@ -111,10 +115,11 @@ static void hcci_qp_row_kinds(hcci_qp *qp)
 }
 
 /* out = M Gam over the nonzero entries of M only. The Jacobians of the du augmentation have many exact
- * zeros (the previous-input rows of A, the input rows of C, a terminal Q without state weights), so each
- * row's nonzeros are listed first, without branches, and the product runs over those rows of Gam: whole
- * rows of HCCI_QP_NW entries. (m is not const: C99 does not convert
- * a pointer to arrays to one to const arrays.) */
+ * zeros (the previous-input rows of A, the input rows of C, a terminal Q without state weights), so the
+ * product runs over the nonzero entries of each row, whole rows of HCCI_QP_NW entries of Gam. A row
+ * without a zero (half of them for HCCI: Q, the state rows of A) takes the plain loop: counting the zeros
+ * vectorises, listing them does not, and the list cost a third of the product (measured). (m is not
+ * const: C99 does not convert a pointer to arrays to one to const arrays.) */
 static void hcci_qp_sparse_times_gam(hcci_real m[][HCCI_NZ], int rows, hcci_real gam[HCCI_NZ][HCCI_QP_NW], hcci_real out[][HCCI_QP_NW])
 {
     int a, e, k, c, n;
@@ -123,16 +128,27 @@ static void hcci_qp_sparse_times_gam(hcci_real m[][HCCI_NZ], int rows, hcci_real
                                         * keeps the compiler from vectorising a sum into out itself */
     for (a = 0; a < rows; ++a) {
         n = 0;
-        for (e = 0; e < HCCI_NZ; ++e) {
-            nz[n] = e;
+        for (e = 0; e < HCCI_NZ; ++e)
             n += m[a][e] != 0;
-        }
         for (c = 0; c < HCCI_QP_NW; ++c)
             acc[c] = 0;
-        for (k = 0; k < n; ++k) {
-            const hcci_real v = m[a][nz[k]];
-            for (c = 0; c < HCCI_QP_NW; ++c)
-                acc[c] += v * gam[nz[k]][c];
+        if (n == HCCI_NZ) {
+            for (e = 0; e < HCCI_NZ; ++e) {
+                const hcci_real v = m[a][e];
+                for (c = 0; c < HCCI_QP_NW; ++c)
+                    acc[c] += v * gam[e][c];
+            }
+        } else {
+            n = 0;
+            for (e = 0; e < HCCI_NZ; ++e) {
+                nz[n] = e;
+                n += m[a][e] != 0;
+            }
+            for (k = 0; k < n; ++k) {
+                const hcci_real v = m[a][nz[k]];
+                for (c = 0; c < HCCI_QP_NW; ++c)
+                    acc[c] += v * gam[nz[k]][c];
+            }
         }
         for (c = 0; c < HCCI_QP_NW; ++c)
             out[a][c] = acc[c];
@@ -200,7 +216,7 @@ static void hcci_qp_condense_matrices(hcci_qp *qp)
     for (a = 0; a < HCCI_QP_NW; ++a)
         for (c = a + 1; c < HCCI_QP_NW; ++c)
             qp->Hc[a][c] = qp->Hc[c][a];
-    qp->cumulative = hcci_qp_simple_rows(qp, 1) > hcci_qp_simple_rows(qp, 0);
+    qp->cumulative = hcci_qp_cumulative_is_simpler(qp);
     if (qp->cumulative)
         hcci_qp_to_cumulative(qp);
     hcci_qp_row_kinds(qp);
@@ -209,46 +225,66 @@ static void hcci_qp_condense_matrices(hcci_qp *qp)
 /* The vectors: the free response gam_0 = dz0, gam_{i+1} = A_i gam_i + b_i, the rows' constants
  * gcon_i = C_i gam_i, and the condensed gradient gc = sum_i Gam_i'(Q_i gam_i + q_i) + E_i'(S_i gam_i + r_i)
  * by its adjoint recursion (no Gam needed):
- *   lam_N = Q_N gam_N + q_N;  gc_k = S_k gam_k + r_k + B_k' lam_{k+1},  lam_k = Q_k gam_k + q_k + A_k' lam_{k+1}. */
+ *   lam_N = Q_N gam_N + q_N;  gc_k = S_k gam_k + r_k + B_k' lam_{k+1},  lam_k = Q_k gam_k + q_k + A_k' lam_{k+1}.
+ * An SQP iterate of the simulated trajectory has dz0 = 0 and b = 0, so gam = 0 throughout: the products
+ * with a zero gam_i are left out (they add exact zeros), which is most of this function's work there. */
 static void hcci_qp_condense_vectors(hcci_qp *qp)
 {
     int i, a, c, j;
     hcci_real lam[HCCI_NZ], next[HCCI_NZ];
-    for (a = 0; a < HCCI_NZ; ++a)
+    int gam_zero[HCCI_N + 1], zero = 1; /* gam_i == 0 */
+    for (a = 0; a < HCCI_NZ; ++a) {
         qp->gam[0][a] = qp->dz0[a];
+        zero &= qp->dz0[a] == 0;
+    }
+    gam_zero[0] = zero;
     for (i = 0; i < HCCI_N; ++i) {
         for (j = 0; j < HCCI_NG; ++j) {
             hcci_real s = 0;
-            for (c = 0; c < HCCI_NZ; ++c)
-                s += qp->C[i][j][c] * qp->gam[i][c];
+            if (!gam_zero[i])
+                for (c = 0; c < HCCI_NZ; ++c)
+                    s += qp->C[i][j][c] * qp->gam[i][c];
             qp->gcon[i][j] = s;
         }
+        zero = 1;
         for (a = 0; a < HCCI_NZ; ++a) {
             hcci_real s = qp->b[i][a];
-            for (c = 0; c < HCCI_NZ; ++c)
-                s += qp->A[i][a][c] * qp->gam[i][c];
+            if (!gam_zero[i])
+                for (c = 0; c < HCCI_NZ; ++c)
+                    s += qp->A[i][a][c] * qp->gam[i][c];
             qp->gam[i + 1][a] = s;
+            zero &= s == 0;
         }
+        gam_zero[i + 1] = zero;
     }
     for (a = 0; a < HCCI_NZ; ++a) {
         hcci_real s = qp->q[HCCI_N][a];
-        for (c = 0; c < HCCI_NZ; ++c)
-            s += qp->Q[HCCI_N][a][c] * qp->gam[HCCI_N][c];
+        if (!gam_zero[HCCI_N])
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->Q[HCCI_N][a][c] * qp->gam[HCCI_N][c];
         lam[a] = s;
     }
     for (i = HCCI_N - 1; i >= 0; --i) {
         for (a = 0; a < HCCI_NU; ++a) {
             hcci_real s = qp->r[i][a];
-            for (c = 0; c < HCCI_NZ; ++c)
-                s += qp->S[i][a][c] * qp->gam[i][c] + qp->B[i][c][a] * lam[c];
+            if (gam_zero[i])
+                for (c = 0; c < HCCI_NZ; ++c)
+                    s += qp->B[i][c][a] * lam[c];
+            else
+                for (c = 0; c < HCCI_NZ; ++c)
+                    s += qp->S[i][a][c] * qp->gam[i][c] + qp->B[i][c][a] * lam[c];
             qp->gc[i * HCCI_NU + a] = s;
         }
         if (i == 0)
             break;
         for (a = 0; a < HCCI_NZ; ++a) {
             hcci_real s = qp->q[i][a];
-            for (c = 0; c < HCCI_NZ; ++c)
-                s += qp->Q[i][a][c] * qp->gam[i][c] + qp->A[i][c][a] * lam[c];
+            if (gam_zero[i])
+                for (c = 0; c < HCCI_NZ; ++c)
+                    s += qp->A[i][c][a] * lam[c];
+            else
+                for (c = 0; c < HCCI_NZ; ++c)
+                    s += qp->Q[i][a][c] * qp->gam[i][c] + qp->A[i][c][a] * lam[c];
             next[a] = s;
         }
         for (a = 0; a < HCCI_NZ; ++a)
@@ -502,9 +538,10 @@ static int hcci_qp_start(hcci_qp *qp)
     }
     if (!qp->hessian_ok)
         return 0;
+    /* (only the first n_x entries of a column are ever read; free_slack() zeroes a new one's) */
     for (c = 0; c < HCCI_QP_NW; ++c)
-        for (a = 0; a < HCCI_QP_NX; ++a)
-            qp->Jc[c][a] = a < HCCI_QP_NW ? qp->Linv[c][a] : (hcci_real)0;
+        for (a = 0; a < HCCI_QP_NW; ++a)
+            qp->Jc[c][a] = qp->Linv[c][a];
     /* V = -Hc^-1 gc = -L^-T (L^-1 gc) */
     for (c = 0; c < HCCI_QP_NW; ++c) {
         hcci_real s = 0;

@@ -421,12 +421,14 @@ static void hcci_build_qp(hcci_solver *s)
 #endif
         /* Gauss-Newton Hessian H = 2 J'J + rho I and gradient g = 2 J'r, a whole row of H at a time in a
          * local sum: a fixed trip count the compiler vectorises (the lower triangle by dot products over
-         * the NY rows took 3x the instructions). H is symmetric to the bit: (2a)b = (2b)a exactly. */
+         * the NY rows took 3x the instructions). H is symmetric to the bit: (2a)b = (2b)a exactly. Without
+         * a terminal cost, stage N has no output rows (Jy = 0, r = 0): H = rho I, g = 0 without the sums. */
         for (a = 0; a < n; ++a) {
             hcci_real acc[HCCI_NZ + HCCI_NU], gs = 0;
+            const int ny = i < HCCI_N || HCCI_HAS_TERMINAL ? HCCI_NY : 0;
             for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
                 acc[c] = 0;
-            for (k = 0; k < HCCI_NY; ++k) {
+            for (k = 0; k < ny; ++k) {
                 const hcci_real w = 2 * Jy[k][a];
                 gs += w * r[k];
                 for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
@@ -471,39 +473,13 @@ static void hcci_build_qp(hcci_solver *s)
     qp->skip_dynamics_multipliers = 1; /* the SQP reads du, dz and the row multipliers only */
 }
 
-/* ||H d||_inf: the NLP's stationarity residual at the QP's linearisation point (docs/formulation.md) */
-static hcci_real hcci_stationarity(const hcci_qp *qp)
+/* Both products of the QP step d = (dz, du) with its Hessian, in one pass over H d:
+ * returns ||H d||_inf over the free unknowns (not dz_0), the NLP's stationarity residual at the QP's
+ * linearisation point (docs/formulation.md), and sets *model to the QP model of the least-squares
+ * decrease g'd + 1/2 d'Hd (the line search's predicted reduction reads it) */
+static hcci_real hcci_step_products(const hcci_qp *qp, hcci_real *model)
 {
-    hcci_real m = 0;
-    int i, a, c;
-    for (i = 0; i <= HCCI_N; ++i) {
-        for (a = 0; a < HCCI_NZ && i > 0; ++a) {
-            hcci_real h = 0;
-            for (c = 0; c < HCCI_NZ; ++c)
-                h += qp->Q[i][a][c] * qp->dz[i][c];
-            if (i < HCCI_N)
-                for (c = 0; c < HCCI_NU; ++c)
-                    h += qp->S[i][c][a] * qp->du[i][c];
-            h = h < 0 ? -h : h;
-            m = h > m ? h : m;
-        }
-        for (a = 0; a < HCCI_NU && i < HCCI_N; ++a) {
-            hcci_real h = 0;
-            for (c = 0; c < HCCI_NZ; ++c)
-                h += qp->S[i][a][c] * qp->dz[i][c];
-            for (c = 0; c < HCCI_NU; ++c)
-                h += qp->R[i][a][c] * qp->du[i][c];
-            h = h < 0 ? -h : h;
-            m = h > m ? h : m;
-        }
-    }
-    return m;
-}
-
-/* QP model of the least-squares decrease g'd + 1/2 d'Hd */
-static hcci_real hcci_model_decrease(const hcci_qp *qp)
-{
-    hcci_real m = 0;
+    hcci_real m = 0, dec = 0;
     int i, a, c;
     for (i = 0; i <= HCCI_N; ++i) {
         for (a = 0; a < HCCI_NZ; ++a) {
@@ -513,7 +489,9 @@ static hcci_real hcci_model_decrease(const hcci_qp *qp)
             if (i < HCCI_N)
                 for (c = 0; c < HCCI_NU; ++c)
                     h += qp->S[i][c][a] * qp->du[i][c];
-            m += (qp->q[i][a] + h / 2) * qp->dz[i][a];
+            dec += (qp->q[i][a] + h / 2) * qp->dz[i][a];
+            h = h < 0 ? -h : h;
+            m = i > 0 && h > m ? h : m;
         }
         for (a = 0; a < HCCI_NU && i < HCCI_N; ++a) {
             hcci_real h = 0;
@@ -521,9 +499,12 @@ static hcci_real hcci_model_decrease(const hcci_qp *qp)
                 h += qp->S[i][a][c] * qp->dz[i][c];
             for (c = 0; c < HCCI_NU; ++c)
                 h += qp->R[i][a][c] * qp->du[i][c];
-            m += (qp->r[i][a] + h / 2) * qp->du[i][a];
+            dec += (qp->r[i][a] + h / 2) * qp->du[i][a];
+            h = h < 0 ? -h : h;
+            m = h > m ? h : m;
         }
     }
+    *model = dec;
     return m;
 }
 
@@ -535,7 +516,7 @@ static hcci_real hcci_model_decrease(const hcci_qp *qp)
 static hcci_real hcci_predicted_decrease(const hcci_solver *s)
 {
     const hcci_qp *qp = &s->qp;
-    hcci_real pred = -hcci_model_decrease(qp);
+    hcci_real pred = -s->qp_model;
     int i, g, c;
     for (i = 0; i < HCCI_N; ++i)
         for (g = 0; g < HCCI_NG; ++g) {
@@ -891,7 +872,7 @@ int hcci_solver_solve(hcci_solver *s)
             status = qs;
             break;
         }
-        s->stats.kkt_stationarity = hcci_stationarity(&s->qp);
+        s->stats.kkt_stationarity = hcci_step_products(&s->qp, &s->qp_model);
         s->stats.kkt_constraint = hcci_hard_violation(s) + s->stats.defect;
         if (s->stats.kkt_stationarity <= s->opt.tol_stationarity && s->stats.kkt_constraint <= s->opt.tol_constraint) {
             status = HCCI_SUCCESS;
@@ -985,7 +966,7 @@ int hcci_solver_feedback(hcci_solver *s)
         qs = HCCI_QP_SUCCESS;
     status = hcci_qp_status_to_solver(qs);
     if (status == HCCI_SUCCESS) {
-        s->stats.kkt_stationarity = hcci_stationarity(&s->qp);
+        s->stats.kkt_stationarity = hcci_step_products(&s->qp, &s->qp_model);
         s->stats.kkt_constraint = hcci_hard_violation(s) + s->stats.defect;
         for (i = 0; i < HCCI_N; ++i)
             for (j = 0; j < HCCI_NU; ++j)

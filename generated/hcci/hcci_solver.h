@@ -100,6 +100,7 @@ typedef struct {
     int lin_valid;                                     /* A, B, Yz, Yu are those of the current iterate */
     hcci_real mu_merit;                            /* penalty on hard output rows in the merit */
     hcci_real merit_cur, merit_mu;                 /* merit of the current iterate, at penalty merit_mu */
+    hcci_real qp_model;                            /* g'd + d'Hd/2 of the last QP step d */
     hcci_qp qp;
     hcci_jac_cache jac_cache;                      /* used when opt.jacobian_cache; emptied by init */
     hcci_stats stats;
