@@ -108,6 +108,13 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
     d.set("nv", std::to_string(ir.nv));
     d.set("nx", std::to_string(ir.nx));
     d.set("parameter_count", std::to_string(ir.parameter_count));
+    // (a line of the header comment, or nothing: an empty section would leave an empty line)
+    d.set("subnormal_note", ir.flushed_subnormals == 0 ? std::string()
+                            : "\n * " + std::to_string(ir.flushed_subnormals) + " of the parameters are below the smallest normal " +
+                                  (p == Precision::Float ? "float" : "double") +
+                                  " and are stored as 0: on x86\n"
+                                  " * every multiply with a subnormal operand takes a microcode assist, and none of them changes a sum by\n"
+                                  " * more than that smallest normal number times its input.");
     d.set("max_width", std::to_string(ir.max_width));
     d.set("max_jac_cells", std::to_string(ir.max_jac_cells));
     d.set("reseed", ir.reseed_layer >= 0);

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
+#include <limits>
 
 namespace nmpcgen {
 namespace {
@@ -97,6 +99,23 @@ void choose_cached_blocks(ModelIR& ir) {
 
 }  // namespace
 
+// Sets the parameters whose magnitude is below the smallest normal number of the precision to 0 and
+// returns how many there were. The HCCI spec, trained in float32, holds 206 such weights (down to
+// 1.3e-42); in a float build each one made every multiply with it a microcode assist on x86, and the
+// forward pass took 1.8x the time of the flushed one (measured). A product with one changes no sum by
+// more than 1.2e-38 times the input, far below float's resolution of any sum it enters.
+int flush_subnormals(std::vector<double>& v, Precision p) {
+    const double smallest = p == Precision::Float ? static_cast<double>(std::numeric_limits<float>::min())
+                                                  : std::numeric_limits<double>::min();
+    int n = 0;
+    for (double& x : v)
+        if (x != 0 && std::abs(x) < smallest) {
+            x = 0;
+            ++n;
+        }
+    return n;
+}
+
 ModelIR build_model_ir(const Spec& s) {
     ModelIR ir;
     ir.name = s.name;
@@ -144,6 +163,8 @@ ModelIR build_model_ir(const Spec& s) {
             l.spec_gate_order = L.gate_order;
             ir.parameter_count += 4 * L.units * (L.input_weights.cols + L.units + 1);
         }
+        for (std::vector<double>* v : {&l.weights.data, &l.bias, &l.input_weights.data, &l.recurrent_weights.data, &l.lstm_bias})
+            ir.flushed_subnormals += flush_subnormals(*v, ir.precision);
         l.jac_cols_out = cols;
         width = l.out;
         ir.max_width = std::max(ir.max_width, width);

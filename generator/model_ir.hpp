@@ -23,8 +23,8 @@ struct LayerIR {
     // its J_in is the identity and is not stored
     bool seeded = false;
     // not seeded, and the previous layer is a dense ReLU: many of this layer's inputs are exactly zero, with
-    // an all-zero Jacobian row, and the Jacobian kernel sums only the others (double only: in float gcc 12
-    // vectorises the sum over the index list with gathers, 1.6x the instructions of the plain sum)
+    // an all-zero Jacobian row, and the Jacobian kernel sums only the others (double only: in float it saved
+    // 7 % of the instructions of the step with Jacobians but no time, interleaved timing)
     bool skip_zero_inputs = false;
     // the previous layer is a dense ReLU: the value kernel (forward pass, any precision) skips the inputs
     // that are exactly zero; its weights are read along rows of W', with no gathers
@@ -63,6 +63,10 @@ struct ModelIR {
     std::vector<double> output_offset, output_scale;  // y = offset + scale * y_n
     std::vector<LayerIR> layers;
     int parameter_count = 0;  // learnable parameters (weights + biases)
+    // parameters that are subnormal in the build's precision, stored as 0 (build_model_ir): float32
+    // training leaves weights of dead units at 1e-40 and below, and on x86 every multiply with a
+    // subnormal operand takes a microcode assist
+    int flushed_subnormals = 0;
     // Piecewise-linear blocks (docs/performance.md, "The Jacobian cache"). A run of dense ReLU/linear layers
     // that starts from the identity has a Jacobian that depends only on which ReLU units are on, so the
     // generated code can keep the Jacobians of recent on/off patterns and skip their products.

@@ -3,10 +3,14 @@
 #include <nlohmann/json.hpp>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -147,5 +151,61 @@ TEST(GenerateCommand, AutoPicksTheQpMethodFromTheSizeAndTheSoftPenalties) {
     nlohmann::json long_horizon = spec;
     long_horizon["mpc"]["horizon"] = 15;  // N NU = 45
     EXPECT_EQ(method_of(long_horizon, "n15"), "riccati");
+    fs::remove_all(d);
+}
+
+TEST(GenerateCommand, StoresParametersThatAreSubnormalInThePrecisionAsZero) {
+    // The HCCI network was trained in float32: some weights of dead units are below the smallest normal
+    // float (1.18e-38). A float build stores them as 0 (a multiply with a subnormal operand is a microcode
+    // assist on x86) and says how many in the model's header comment; a double build keeps them, being
+    // normal numbers there. The count is recomputed here from the spec's network.
+    const fs::path d = temp_dir("subnormal");
+    nlohmann::json spec = nlohmann::json::parse(read(kHcci));
+    int expected = 0;
+    double smallest_kept = 0;  // the smallest nonzero magnitude among them, to find in the double build
+    const char* tables[] = {"weights", "bias", "input_weights", "recurrent_weights"};
+    for (const auto& layer : spec["network"]["layers"])
+        for (const char* t : tables) {
+            if (!layer.contains(t)) continue;
+            // a matrix is {"shape", "data": rows}, a vector a plain list
+            const nlohmann::json& v = layer[t].is_object() ? layer[t]["data"] : layer[t];
+            std::vector<double> values;
+            for (const auto& e : v)
+                if (e.is_array())
+                    for (double x : e.get<std::vector<double>>()) values.push_back(x);
+                else
+                    values.push_back(e.get<double>());
+            for (double x : values)
+                if (x != 0 && std::abs(x) < std::numeric_limits<float>::min()) {
+                    ++expected;
+                    if (smallest_kept == 0 || std::abs(x) < smallest_kept) smallest_kept = std::abs(x);
+                }
+        }
+    ASSERT_GT(expected, 0) << "the test needs a spec with float-subnormal parameters";
+    auto generate = [&](const std::string& precision) {
+        nlohmann::json s = spec;
+        s["precision"] = precision;
+        if (precision == "float") s["mpc"]["solver"]["qp"].erase("tolerance");  // 1e-8 is below float's reach
+        const fs::path in = d / (precision + ".json"), out = d / precision;
+        std::ofstream(in) << s.dump();
+        const CommandResult r = run("generate " + in.string() + " -o " + out.string() + " -q");
+        EXPECT_EQ(r.code, 0) << r.output;
+        return read(out / "hcci_model.c");
+    };
+    const std::string f = generate("float"), dbl = generate("double");
+    EXPECT_NE(f.find(" * " + std::to_string(expected) + " of the parameters are below the smallest normal float and are stored as 0"),
+              std::string::npos);
+    // no float literal of the tables is subnormal: every "...e-NNf" has NN <= 38
+    for (size_t p = f.find("e-"); p != std::string::npos; p = f.find("e-", p + 2)) {
+        const size_t end = f.find_first_not_of("0123456789", p + 2);
+        if (end == std::string::npos || f[end] != 'f') continue;
+        const std::string literal = f.substr(f.rfind(' ', p) + 1, end - f.rfind(' ', p) - 1);
+        const double x = std::strtod(literal.c_str(), nullptr);
+        EXPECT_TRUE(x == 0 || std::abs(x) >= std::numeric_limits<float>::min()) << literal;
+    }
+    EXPECT_EQ(dbl.find("of the parameters are below the smallest normal"), std::string::npos);
+    char kept[64];
+    std::snprintf(kept, sizeof kept, "%.17g", smallest_kept);
+    EXPECT_NE(dbl.find(kept), std::string::npos) << kept;
     fs::remove_all(d);
 }
