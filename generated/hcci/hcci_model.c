@@ -79,12 +79,22 @@ static int hcci_nonzero_rows(const hcci_real *T, int n, int t, int live[])
     return nl;
 }
 
-/* Adds the on/off state of n ReLU outputs (on: a > 0, which is s > 0) to a cache key, bit by bit from *bit */
+/* Adds the on/off state of n ReLU outputs (on: a > 0, which is s > 0) to a cache key from bit *bit on:
+ * the bits of one key word are gathered in a local word and stored once (a read-modify-write of the key
+ * per unit took twice the instructions) */
 static void hcci_relu_key(const hcci_real *a, int n, unsigned long key[], int *bit)
 {
-    int j;
-    for (j = 0; j < n; ++j, ++*bit)
-        key[*bit / 32] |= (unsigned long)(a[j] > 0) << (*bit % 32);
+    int j = 0;
+    while (j < n) {
+        const int first = *bit % 32, take = n - j < 32 - first ? n - j : 32 - first;
+        unsigned long word = 0;
+        int k;
+        for (k = 0; k < take; ++k)
+            word |= (unsigned long)(a[j + k] > 0) << k;
+        key[*bit / 32] |= word << first;
+        j += take;
+        *bit += take;
+    }
 }
 
 /* The entry of a block's cache whose key (words unsigned longs) equals key, or -1 */

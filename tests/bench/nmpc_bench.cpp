@@ -8,7 +8,9 @@
 //   nmpc_bench --all N                    --info, --latency N and --scaling N/20: the full report
 //   nmpc_bench --smoke                    everything, briefly (the CTest test: no timing is judged)
 // Options: --variant NAME (latency mode, repeatable; default the N = 3 variants), --cpu K (pin to core K,
-// default: the last core), --cycles K (length of the recorded scenario, default 2000).
+// default: the last core), --cycles K (length of the recorded scenario, default 2000), --flush-subnormals
+// (after recording: subnormal results and operands as 0, FTZ/DAZ on x86-64, FPCR.FZ on aarch64; for the
+// float variants, whose activations and products underflow, docs/performance.md).
 //
 // Every solve runs on a recorded closed loop: the generated solver "hcci" (specs/hcci.json, double)
 // controls the network model itself with measurement noise, IMEP reference steps every 50 cycles and a
@@ -19,6 +21,9 @@
 // but closed by real-time iterations, so that each RTI step starts from its own plan.
 #include <benchmark/benchmark.h>
 
+#if defined(__x86_64__) || defined(__i386__)
+#include <xmmintrin.h>
+#endif
 #include <sched.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -757,6 +762,23 @@ void register_benchmarks() {
     }
 }
 
+// Subnormal numbers as zero for the rest of the process: the processor's flush-to-zero mode, which
+// float deployments on x86 commonly use; returns false where it is not known how
+bool flush_subnormals() {
+#if defined(__x86_64__) || defined(__i386__)
+    _mm_setcsr(_mm_getcsr() | 0x8040);  // FTZ (bit 15) and DAZ (bit 6)
+    return true;
+#elif defined(__aarch64__)
+    unsigned long fpcr;
+    __asm__ volatile("mrs %0, fpcr" : "=r"(fpcr));
+    fpcr |= 1UL << 24;  // FZ
+    __asm__ volatile("msr fpcr, %0" : : "r"(fpcr));
+    return true;
+#else
+    return false;
+#endif
+}
+
 void pin_to(int cpu) {
     cpu_set_t set;
     CPU_ZERO(&set);
@@ -769,7 +791,7 @@ void pin_to(int cpu) {
 int main(int argc, char** argv) {
     benchmark::Initialize(&argc, argv);
     long latency = 0, scaling = 0;
-    bool info = false, smoke = false, gbench = true;
+    bool info = false, smoke = false, gbench = true, ftz = false;
     int cpu = -1, cycles = 2000;
     std::string csv;
     std::vector<std::string> names;
@@ -788,6 +810,7 @@ int main(int argc, char** argv) {
         else if (a == "--variant") names.push_back(next());
         else if (a == "--cpu") cpu = std::stoi(next());
         else if (a == "--cycles") cycles = std::stoi(next());
+        else if (a == "--flush-subnormals") ftz = true;
         else if (a == "--help" || a == "-h") {
             std::printf("see the comment at the top of tests/bench/nmpc_bench.cpp and docs/performance.md\n");
             return 0;
@@ -813,6 +836,11 @@ int main(int argc, char** argv) {
     g_rti_scenario = &sc_rti;
     std::printf("nmpc_bench: scenarios of %d closed-loop cycles recorded with %s (%s), one closed by SQP solves, one by RTI\n",
                 sc.cycles, kPrimary, NMPCGEN_BENCH_SPEC);
+    if (ftz && !flush_subnormals()) {
+        std::fprintf(stderr, "nmpc_bench: --flush-subnormals: not known how on this processor\n");
+        return 2;
+    }
+    std::printf("nmpc_bench: subnormal numbers %s\n", ftz ? "flushed to zero (--flush-subnormals)" : "as IEEE 754 (the default)");
     if (info) info_report(sc, true);
     if (latency > 0) latency_report(sc, sc_rti, latency, names);
     if (scaling > 0) scaling_report(sc, scaling, csv);
