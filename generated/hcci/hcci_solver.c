@@ -362,9 +362,8 @@ static void hcci_build_qp(hcci_solver *s)
     int i, a, c, k, g;
     for (i = 0; i <= HCCI_N; ++i) {
         /* Jy = d(output residuals)/d(z, du): the dense rows of J; the input and rate rows of J have one or
-         * two constant entries (sqrt(w)/scale at up_j and du_j) and are added to H and g directly */
-        hcci_real Jy[HCCI_NY][HCCI_NZ + HCCI_NU], H[HCCI_NZ + HCCI_NU][HCCI_NZ + HCCI_NU];
-        hcci_real gv[HCCI_NZ + HCCI_NU];
+         * two constant entries (sqrt(w)/scale at up_j and du_j) and are added to Q, S, R and q, r directly */
+        hcci_real Jy[HCCI_NY][HCCI_NZ + HCCI_NU];
         hcci_real *r = s->res[i];
         const int n = i < HCCI_N ? HCCI_NZ + HCCI_NU : HCCI_NZ;
         for (k = 0; k < HCCI_NR; ++k)
@@ -434,36 +433,34 @@ static void hcci_build_qp(hcci_solver *s)
                 for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
                     acc[c] += w * Jy[k][c];
             }
-            gv[a] = gs;
-            for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
-                H[a][c] = acc[c];
-            H[a][a] += s->opt.regularization; /* after the sum: acc indexed by a kept acc out of registers
-                                               * (build_qp 11.48 -> 11.20 M instructions, 300-cycle loop) */
+            /* row a of H straight into Q (a < NZ: its dz columns; the du columns are S' and come from
+             * the rows below) or S and R */
+            if (a < HCCI_NZ) {
+                for (c = 0; c < HCCI_NZ; ++c)
+                    qp->Q[i][a][c] = acc[c];
+                qp->Q[i][a][a] += s->opt.regularization; /* after the sum: acc indexed by a kept acc out
+                                                          * of registers (11.48 -> 11.20 M, 300 cycles) */
+                qp->q[i][a] = gs;
+            } else {
+                for (c = 0; c < HCCI_NZ; ++c)
+                    qp->S[i][a - HCCI_NZ][c] = acc[c];
+                for (c = 0; c < HCCI_NU; ++c)
+                    qp->R[i][a - HCCI_NZ][c] = acc[HCCI_NZ + c];
+                qp->R[i][a - HCCI_NZ][a - HCCI_NZ] += s->opt.regularization;
+                qp->r[i][a - HCCI_NZ] = gs;
+            }
         }
+        /* the input and rate rows: u_k = up_k + du_k (one S entry: S is stored once, H has it twice) */
         if (i < HCCI_N)
             for (k = 0; k < HCCI_NU; ++k) {
-                const int iz = HCCI_IU + k, iu = HCCI_NZ + k; /* u_k = up_k + du_k */
+                const int iz = HCCI_IU + k;
                 const hcci_real hu = 2 * s->wr_u[k] * s->wr_u[k], hd = 2 * s->wr_du[k] * s->wr_du[k];
-                H[iz][iz] += hu;
-                H[iz][iu] += hu;
-                H[iu][iz] += hu;
-                H[iu][iu] += hu + hd;
-                gv[iz] += 2 * s->wr_u[k] * r[HCCI_NY + k];
-                gv[iu] += 2 * s->wr_u[k] * r[HCCI_NY + k] + 2 * s->wr_du[k] * r[HCCI_NY + HCCI_NU + k];
+                qp->Q[i][iz][iz] += hu;
+                qp->S[i][k][iz] += hu;
+                qp->R[i][k][k] += hu + hd;
+                qp->q[i][iz] += 2 * s->wr_u[k] * r[HCCI_NY + k];
+                qp->r[i][k] += 2 * s->wr_u[k] * r[HCCI_NY + k] + 2 * s->wr_du[k] * r[HCCI_NY + HCCI_NU + k];
             }
-        /* split into Q, S, R, q, r */
-        for (a = 0; a < HCCI_NZ; ++a) {
-            qp->q[i][a] = gv[a];
-            for (c = 0; c < HCCI_NZ; ++c)
-                qp->Q[i][a][c] = H[a][c];
-        }
-        for (a = 0; a < HCCI_NU && i < HCCI_N; ++a) {
-            qp->r[i][a] = gv[HCCI_NZ + a];
-            for (c = 0; c < HCCI_NZ; ++c)
-                qp->S[i][a][c] = H[HCCI_NZ + a][c];
-            for (c = 0; c < HCCI_NU; ++c)
-                qp->R[i][a][c] = H[HCCI_NZ + a][HCCI_NZ + c];
-        }
     }
     for (a = 0; a < HCCI_NZ; ++a)
         qp->dz0[a] = 0; /* the QP's dz_0: 0 at an SQP iterate (z_0 is the measurement); feedback() sets its own */
