@@ -74,8 +74,8 @@ int row_block(const ModelIR& ir, int rows) {
 }
 
 // Outputs the value kernels (dense forward, LSTM gates) sum at a time along a row of W' (a divisor of
-// `rows`): 8 in double, 16 in float, two and four SSE2 registers' worth of accumulators per block (measured
-// with gcc 12 -O3: 1.3-1.6x faster than the row pairs of before at 16..32 x 16..32, SSE2 and AVX2).
+// `rows`): 8 in double, 16 in float. gcc 12 -O3 keeps these sums scalar; blocks as wide as the layer,
+// which it vectorises, made the HCCI model 1.03-1.15x slower (interleaved timing, docs/performance.md).
 int value_block(const ModelIR& ir, int rows) {
     for (int b = ir.precision == Precision::Float ? 16 : 8; b > 1; b /= 2)
         if (rows % b == 0) return b;

@@ -237,9 +237,9 @@ static const hcci_real hcci_l0_bias[HCCI_L0_OUT] = {
     -0.29160189628601074, 0.11604020744562149, -0.15408089756965637, -0.3121793270111084
 };
 
-/* out = act(W in + b), OB outputs at a time: each input meets OB identical multiply-adds along a row of
- * W', which compilers vectorise, and each output's sum runs over the inputs in order.
- * Measured against one row of W at a time in pairs (gcc 12 -O3, SSE2 and AVX2): 1.3-1.6x faster. */
+/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
+ * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
+ * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order. */
 static void hcci_l0_forward(const hcci_real in[HCCI_L0_IN], hcci_real out[HCCI_L0_OUT])
 {
     enum { OB = 8 };
@@ -395,11 +395,11 @@ static const hcci_real hcci_l1_bias[HCCI_L1_OUT] = {
     0.24753580987453461, 0.3083575963973999, -0.31371739506721497, 0.2697117030620575
 };
 
-/* out = act(W in + b), OB outputs at a time: each input meets OB identical multiply-adds along a row of
- * W', which compilers vectorise, and each output's sum runs over the inputs in order.
+/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
+ * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
+ * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order.
  * Inputs that are exactly 0 are skipped (the previous layer is a ReLU: a quarter to a half of its units
- * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped.
- * Measured against one row of W at a time in pairs (gcc 12 -O3, SSE2 and AVX2): 1.3-1.6x faster. */
+ * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped. */
 static void hcci_l1_forward(const hcci_real in[HCCI_L1_IN], hcci_real out[HCCI_L1_OUT])
 {
     enum { OB = 8 };
@@ -648,11 +648,11 @@ static const hcci_real hcci_l2_bias[HCCI_L2_OUT] = {
     -0.33084529638290405, 0.10344194620847702, -0.043709732592105865, 0.10428780317306519
 };
 
-/* out = act(W in + b), OB outputs at a time: each input meets OB identical multiply-adds along a row of
- * W', which compilers vectorise, and each output's sum runs over the inputs in order.
+/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
+ * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
+ * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order.
  * Inputs that are exactly 0 are skipped (the previous layer is a ReLU: a quarter to a half of its units
- * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped.
- * Measured against one row of W at a time in pairs (gcc 12 -O3, SSE2 and AVX2): 1.3-1.6x faster. */
+ * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped. */
 static void hcci_l2_forward(const hcci_real in[HCCI_L2_IN], hcci_real out[HCCI_L2_OUT])
 {
     enum { OB = 8 };
@@ -1301,9 +1301,9 @@ static const hcci_real hcci_l4_bias[HCCI_L4_OUT] = {
     0.59578418731689453, 0.094814963638782501, -0.51717907190322876, -0.14992687106132507
 };
 
-/* out = act(W in + b), OB outputs at a time: each input meets OB identical multiply-adds along a row of
- * W', which compilers vectorise, and each output's sum runs over the inputs in order.
- * Measured against one row of W at a time in pairs (gcc 12 -O3, SSE2 and AVX2): 1.3-1.6x faster. */
+/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
+ * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
+ * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order. */
 static void hcci_l4_forward(const hcci_real in[HCCI_L4_IN], hcci_real out[HCCI_L4_OUT])
 {
     enum { OB = 8 };
@@ -1555,11 +1555,11 @@ static const hcci_real hcci_l5_bias[HCCI_L5_OUT] = {
     0.2253476083278656, 0.23975242674350739, -2.5935680393232298e-39, -6.8710423203616408e-20
 };
 
-/* out = act(W in + b), OB outputs at a time: each input meets OB identical multiply-adds along a row of
- * W', which compilers vectorise, and each output's sum runs over the inputs in order.
+/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
+ * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
+ * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order.
  * Inputs that are exactly 0 are skipped (the previous layer is a ReLU: a quarter to a half of its units
- * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped.
- * Measured against one row of W at a time in pairs (gcc 12 -O3, SSE2 and AVX2): 1.3-1.6x faster. */
+ * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped. */
 static void hcci_l5_forward(const hcci_real in[HCCI_L5_IN], hcci_real out[HCCI_L5_OUT])
 {
     enum { OB = 8 };
@@ -1689,11 +1689,11 @@ static const hcci_real hcci_l6_bias[HCCI_L6_OUT] = {
     0.1527443528175354, 0.050776407122612, 0.16851194202899933, -0.039346475154161453
 };
 
-/* out = act(W in + b), OB outputs at a time: each input meets OB identical multiply-adds along a row of
- * W', which compilers vectorise, and each output's sum runs over the inputs in order.
+/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
+ * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
+ * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order.
  * Inputs that are exactly 0 are skipped (the previous layer is a ReLU: a quarter to a half of its units
- * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped.
- * Measured against one row of W at a time in pairs (gcc 12 -O3, SSE2 and AVX2): 1.3-1.6x faster. */
+ * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped. */
 static void hcci_l6_forward(const hcci_real in[HCCI_L6_IN], hcci_real out[HCCI_L6_OUT])
 {
     enum { OB = 4 };
