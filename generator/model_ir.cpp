@@ -97,13 +97,11 @@ void choose_cached_blocks(ModelIR& ir) {
     for (auto l = first; l != ir.layers.end() && ir.trail_block; ++l) ir.trail_relu_units += relu_units(*l);
 }
 
-}  // namespace
-
 // Sets the parameters whose magnitude is below the smallest normal number of the precision to 0 and
-// returns how many there were. The HCCI spec, trained in float32, holds 206 such weights (down to
-// 1.3e-42); in a float build each one made every multiply with it a microcode assist on x86, and the
-// forward pass took 1.8x the time of the flushed one (measured). A product with one changes no sum by
-// more than 1.2e-38 times the input, far below float's resolution of any sum it enters.
+// returns how many there were. The HCCI spec, trained in float32, holds 204 such parameters for float
+// (down to 1.3e-42); in a float build each one made every multiply with it a microcode assist on x86,
+// and the forward pass took 1.8x the time of the flushed one (measured). A product with one changes no
+// sum by more than 1.18e-38 times the input, far below float's resolution of any sum it enters.
 int flush_subnormals(std::vector<double>& v, Precision p) {
     const double smallest = p == Precision::Float ? static_cast<double>(std::numeric_limits<float>::min())
                                                   : std::numeric_limits<double>::min();
@@ -115,6 +113,8 @@ int flush_subnormals(std::vector<double>& v, Precision p) {
         }
     return n;
 }
+
+}  // namespace
 
 ModelIR build_model_ir(const Spec& s) {
     ModelIR ir;
