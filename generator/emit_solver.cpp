@@ -94,6 +94,7 @@ void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet
     // on one stage's [du; dz])
     d.set("hh_dim", m.name_upper + (o.qp_condensed ? "_QP_NW" : "_QP_NM"));
     d.set("householder_update", render_template("householder_update.c.mustache", d));
+    d.set("hessian_times", render_template("qp_hessian.c.mustache", d));
     out[m.name + "_qp.h"] = render_template("qp.h.mustache", d);
     if (o.qp_condensed) d.set("condensing", render_template("qp_condensing.c.mustache", d));
     const char* qp_template = o.qp_method == "active_set" ? "qp_active_set.c.mustache"

@@ -27,6 +27,62 @@
 
 #include "hcci_qp.h"
 
+/* The product with a stage's Hessian (qp.h), rendered into each of the three QP methods: from Q, S, R,
+ * or with hessian_factor from the factor and its remainder, O(NL (NZ + NU)) instead of O((NZ + NU)^2). */
+void hcci_qp_hessian_times(const hcci_qp *qp, int i, const hcci_real dz[HCCI_NZ],
+                               const hcci_real du[HCCI_NU], hcci_real hz[HCCI_NZ], hcci_real hu[HCCI_NU])
+{
+    const int stage = i < HCCI_N; /* stage N has Q_N only: du and hu are not used */
+    int a, c, l;
+    if (qp->hessian_factor) {
+        hcci_real t[HCCI_QP_NL];
+        for (l = 0; l < HCCI_QP_NL; ++l) {
+            hcci_real s = 0;
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->Lz[i][l][c] * dz[c];
+            for (c = 0; c < HCCI_NU && stage; ++c)
+                s += qp->Lu[i][l][c] * du[c];
+            t[l] = s;
+        }
+        for (a = 0; a < HCCI_NZ; ++a) {
+            hcci_real s = qp->Qd[i][a] * dz[a];
+            for (l = 0; l < HCCI_QP_NL; ++l)
+                s += qp->Lz[i][l][a] * t[l];
+            for (c = 0; c < HCCI_NU && stage; ++c)
+                s += qp->Sd[i][c][a] * du[c];
+            hz[a] = s;
+        }
+        for (a = 0; a < HCCI_NU && stage; ++a) {
+            hcci_real s = 0;
+            for (l = 0; l < HCCI_QP_NL; ++l)
+                s += qp->Lu[i][l][a] * t[l];
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->Sd[i][a][c] * dz[c];
+            for (c = 0; c < HCCI_NU; ++c)
+                s += qp->Rd[i][a][c] * du[c];
+            hu[a] = s;
+        }
+        return;
+    }
+    for (a = 0; a < HCCI_NZ; ++a) {
+        hcci_real s = 0;
+        for (c = 0; c < HCCI_NZ; ++c)
+            s += qp->Q[i][a][c] * dz[c];
+        for (c = 0; c < HCCI_NU && stage; ++c)
+            s += qp->S[i][c][a] * du[c];
+        hz[a] = s;
+    }
+    for (a = 0; a < HCCI_NU && stage; ++a) {
+        hcci_real s = 0;
+        for (c = 0; c < HCCI_NZ; ++c)
+            s += qp->S[i][a][c] * dz[c];
+        for (c = 0; c < HCCI_NU; ++c)
+            s += qp->R[i][a][c] * du[c];
+        hu[a] = s;
+    }
+}
+
+
 /* The condensing of the OCP QP, the inequality sides and the OCP solution from the dense unknowns: the
  * part that the two dense methods (qp_condensed.c.mustache: interior point; qp_active_set.c.mustache:
  * dual active set) share, rendered into each. */
@@ -155,9 +211,97 @@ static void hcci_qp_sparse_times_gam(hcci_real m[][HCCI_NZ], int rows, hcci_real
     }
 }
 
+/* Hc += [Gam_i; E_i]' [Q S'; S R] [Gam_i; E_i] from Q, S, R (stage N: Gam_N' Q_N Gam_N) */
+static void hcci_qp_stage_cost(hcci_qp *qp, int i)
+{
+    const int n = i * HCCI_NU;
+    hcci_real W[HCCI_NZ][HCCI_QP_NW];
+    int a, c, e;
+    /* (Gam_0 = 0: stage 0 adds R only) */
+    if (i > 0) {
+        /* Hc += Gam'W with W = Q Gam: one row of Gam at a time */
+        hcci_qp_sparse_times_gam(qp->Q[i], HCCI_NZ, qp->Gam[i], W);
+        for (e = 0; e < HCCI_NZ; ++e)
+            for (a = 0; a < n; ++a) {
+                const hcci_real g = qp->Gam[i][e][a];
+                for (c = 0; c < HCCI_QP_NW; ++c)
+                    qp->Hc[a][c] += g * W[e][c];
+            }
+    }
+    if (i >= HCCI_N) /* (>=: tells the compiler's bounds analysis that i < N below) */
+        return;
+    /* the rows of du_i (U index n + a): S Gam left of the diagonal block, and R */
+    for (a = 0; a < HCCI_NU; ++a) {
+        for (e = 0; e < HCCI_NZ && i > 0; ++e) {
+            const hcci_real se = qp->S[i][a][e];
+            for (c = 0; c < HCCI_QP_NW; ++c)
+                qp->Hc[n + a][c] += se * qp->Gam[i][e][c]; /* (0 from column n on) */
+        }
+        for (c = 0; c <= a; ++c)
+            qp->Hc[n + a][n + c] += qp->R[i][a][c];
+    }
+}
+
+/* The same from the factor (hessian_factor): K = Lz Gam_i + Lu E_i has NL rows where Q Gam has NZ,
+ *   Hc += K'K + Gam' diag(Qd) Gam + (the rows of du_i) Sd Gam + Rd.
+ * For HCCI's Gauss-Newton Hessian NL = 4 output residuals against NZ = 13 states: the products with Q
+ * and S were a third of the condensing's instructions (docs/performance.md). A row of the factor that
+ * is zero (stage N without a terminal cost) and zero entries of Qd and Sd are skipped. */
+static void hcci_qp_stage_cost_factored(hcci_qp *qp, int i)
+{
+    const int n = i * HCCI_NU, ncol = i < HCCI_N ? n + HCCI_NU : n; /* nonzero columns of K */
+    hcci_real K[HCCI_QP_NL][HCCI_QP_NW];
+    int l, a, c, e;
+    if (i > 0) {
+        hcci_qp_sparse_times_gam(qp->Lz[i], HCCI_QP_NL, qp->Gam[i], K);
+    } else {
+        for (l = 0; l < HCCI_QP_NL; ++l)
+            for (c = 0; c < HCCI_QP_NW; ++c)
+                K[l][c] = 0;
+    }
+    for (l = 0; l < HCCI_QP_NL && i < HCCI_N; ++l)
+        for (c = 0; c < HCCI_NU; ++c)
+            K[l][n + c] = qp->Lu[i][l][c]; /* (Gam_i is 0 from column n on) */
+    for (l = 0; l < HCCI_QP_NL; ++l) {
+        int live = 0;
+        for (c = 0; c < HCCI_QP_NW; ++c)
+            live |= K[l][c] != 0;
+        if (!live)
+            continue;
+        for (a = 0; a < ncol; ++a) {
+            const hcci_real k = K[l][a];
+            for (c = 0; c < HCCI_QP_NW; ++c)
+                qp->Hc[a][c] += k * K[l][c];
+        }
+    }
+    for (e = 0; e < HCCI_NZ && i > 0; ++e) {
+        const hcci_real d = qp->Qd[i][e];
+        if (d == 0)
+            continue;
+        for (a = 0; a < n; ++a) {
+            const hcci_real g = d * qp->Gam[i][e][a];
+            for (c = 0; c < HCCI_QP_NW; ++c)
+                qp->Hc[a][c] += g * qp->Gam[i][e][c];
+        }
+    }
+    if (i >= HCCI_N) /* (>=: tells the compiler's bounds analysis that i < N below) */
+        return;
+    for (a = 0; a < HCCI_NU; ++a) {
+        for (e = 0; e < HCCI_NZ && i > 0; ++e) {
+            const hcci_real se = qp->Sd[i][a][e];
+            if (se == 0)
+                continue;
+            for (c = 0; c < HCCI_QP_NW; ++c)
+                qp->Hc[n + a][c] += se * qp->Gam[i][e][c]; /* (0 from column n on) */
+        }
+        for (c = 0; c <= a; ++c)
+            qp->Hc[n + a][n + c] += qp->Rd[i][a][c];
+    }
+}
+
 static void hcci_qp_condense_matrices(hcci_qp *qp)
 {
-    int i, a, c, e, j;
+    int i, a, c, j;
     for (a = 0; a < HCCI_QP_NW; ++a)
         for (c = 0; c < HCCI_QP_NW; ++c)
             qp->Hc[a][c] = 0;
@@ -166,31 +310,13 @@ static void hcci_qp_condense_matrices(hcci_qp *qp)
             qp->Gam[0][a][c] = 0;
     for (i = 0; i <= HCCI_N; ++i) {
         const int n = i * HCCI_NU;
-        hcci_real W[HCCI_NZ][HCCI_QP_NW];
-        /* (Gam_0 = 0: stage 0 adds R to Hc, D to G and B to Gam_1 only) */
-        if (i > 0) {
-            /* Hc += Gam'W with W = Q Gam: one row of Gam at a time */
-            hcci_qp_sparse_times_gam(qp->Q[i], HCCI_NZ, qp->Gam[i], W);
-            for (e = 0; e < HCCI_NZ; ++e)
-                for (a = 0; a < n; ++a) {
-                    const hcci_real g = qp->Gam[i][e][a];
-                    for (c = 0; c < HCCI_QP_NW; ++c)
-                        qp->Hc[a][c] += g * W[e][c];
-                }
-        }
+        if (qp->hessian_factor)
+            hcci_qp_stage_cost_factored(qp, i);
+        else
+            hcci_qp_stage_cost(qp, i);
         if (i == HCCI_N)
             break;
-        /* the rows of du_i (U index n + a): S Gam left of the diagonal block, and R */
-        for (a = 0; a < HCCI_NU; ++a) {
-            for (e = 0; e < HCCI_NZ && i > 0; ++e) {
-                const hcci_real se = qp->S[i][a][e];
-                for (c = 0; c < HCCI_QP_NW; ++c)
-                    qp->Hc[n + a][c] += se * qp->Gam[i][e][c]; /* (0 from column n on) */
-            }
-            for (c = 0; c <= a; ++c)
-                qp->Hc[n + a][n + c] += qp->R[i][a][c];
-        }
-        /* constraint rows of stage i: G_i = C Gam_i, then D in the columns of du_i */
+        /* constraint rows of stage i: G_i = C Gam_i, then D in the columns of du_i (Gam_0 = 0) */
         if (i > 0) {
             hcci_qp_sparse_times_gam(qp->C[i], HCCI_NG, qp->Gam[i], qp->G[i]);
         } else {
@@ -231,7 +357,8 @@ static void hcci_qp_condense_matrices(hcci_qp *qp)
 static void hcci_qp_condense_vectors(hcci_qp *qp)
 {
     int i, a, c, j;
-    hcci_real lam[HCCI_NZ], next[HCCI_NZ];
+    hcci_real lam[HCCI_NZ], next[HCCI_NZ], hz[HCCI_NZ], hu[HCCI_NU];
+    const hcci_real du0[HCCI_NU] = {0};
     int gam_zero[HCCI_N + 1], zero = 1; /* gam_i == 0 */
     for (a = 0; a < HCCI_NZ; ++a) {
         qp->gam[0][a] = qp->dz0[a];
@@ -257,34 +384,26 @@ static void hcci_qp_condense_vectors(hcci_qp *qp)
         }
         gam_zero[i + 1] = zero;
     }
-    for (a = 0; a < HCCI_NZ; ++a) {
-        hcci_real s = qp->q[HCCI_N][a];
-        if (!gam_zero[HCCI_N])
-            for (c = 0; c < HCCI_NZ; ++c)
-                s += qp->Q[HCCI_N][a][c] * qp->gam[HCCI_N][c];
-        lam[a] = s;
-    }
+    if (!gam_zero[HCCI_N])
+        hcci_qp_hessian_times(qp, HCCI_N, qp->gam[HCCI_N], du0, hz, hu);
+    for (a = 0; a < HCCI_NZ; ++a)
+        lam[a] = gam_zero[HCCI_N] ? qp->q[HCCI_N][a] : qp->q[HCCI_N][a] + hz[a];
     for (i = HCCI_N - 1; i >= 0; --i) {
+        /* (Q_i gam_i, S_i gam_i) = hz, hu of the stage Hessian times (gam_i, 0) */
+        if (!gam_zero[i])
+            hcci_qp_hessian_times(qp, i, qp->gam[i], du0, hz, hu);
         for (a = 0; a < HCCI_NU; ++a) {
-            hcci_real s = qp->r[i][a];
-            if (gam_zero[i])
-                for (c = 0; c < HCCI_NZ; ++c)
-                    s += qp->B[i][c][a] * lam[c];
-            else
-                for (c = 0; c < HCCI_NZ; ++c)
-                    s += qp->S[i][a][c] * qp->gam[i][c] + qp->B[i][c][a] * lam[c];
+            hcci_real s = gam_zero[i] ? qp->r[i][a] : qp->r[i][a] + hu[a];
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->B[i][c][a] * lam[c];
             qp->gc[i * HCCI_NU + a] = s;
         }
         if (i == 0)
             break;
         for (a = 0; a < HCCI_NZ; ++a) {
-            hcci_real s = qp->q[i][a];
-            if (gam_zero[i])
-                for (c = 0; c < HCCI_NZ; ++c)
-                    s += qp->A[i][c][a] * lam[c];
-            else
-                for (c = 0; c < HCCI_NZ; ++c)
-                    s += qp->Q[i][a][c] * qp->gam[i][c] + qp->A[i][c][a] * lam[c];
+            hcci_real s = gam_zero[i] ? qp->q[i][a] : qp->q[i][a] + hz[a];
+            for (c = 0; c < HCCI_NZ; ++c)
+                s += qp->A[i][c][a] * lam[c];
             next[a] = s;
         }
         for (a = 0; a < HCCI_NZ; ++a)
@@ -435,14 +554,12 @@ static void hcci_qp_finish(hcci_qp *qp, int sanitize)
                 s += qp->B[i][a][c] * qp->du[i][c];
             qp->dz[i + 1][a] = (sanitize && !(s - s == 0)) ? (hcci_real)0 : s;
         }
-    for (i = HCCI_N; i >= 1 && !qp->skip_dynamics_multipliers; --i)
+    for (i = HCCI_N; i >= 1 && !qp->skip_dynamics_multipliers; --i) {
+        hcci_real hz[HCCI_NZ], hu[HCCI_NU];
+        hcci_qp_hessian_times(qp, i, qp->dz[i], qp->du[i < HCCI_N ? i : 0], hz, hu); /* (du unused at N) */
         for (a = 0; a < HCCI_NZ; ++a) {
-            hcci_real s = qp->q[i][a];
-            for (c = 0; c < HCCI_NZ; ++c)
-                s += qp->Q[i][a][c] * qp->dz[i][c];
+            hcci_real s = qp->q[i][a] + hz[a];
             if (i < HCCI_N) {
-                for (c = 0; c < HCCI_NU; ++c)
-                    s += qp->S[i][c][a] * qp->du[i][c];
                 for (c = 0; c < HCCI_NZ; ++c)
                     s += qp->A[i][c][a] * qp->pi[i][c];
                 for (j = 0; j < HCCI_NG; ++j)
@@ -450,6 +567,7 @@ static void hcci_qp_finish(hcci_qp *qp, int sanitize)
             }
             qp->pi[i - 1][a] = s;
         }
+    }
 }
 
 

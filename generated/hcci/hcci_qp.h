@@ -23,6 +23,7 @@ extern "C" {
 #define HCCI_NF 2 /* outputs fed back into the network */
 #define HCCI_NZ 13 /* augmented states z = [x; yf; up] */
 #define HCCI_NG 7 /* general constraint rows per stage */
+#define HCCI_QP_NL HCCI_NY /* rows of the optional Hessian factor (hessian_factor): the output residuals */
 
 /* QP method (hcci_qp.c): mpc.solver.qp.method = auto: N NU = 9 <= 40, active_set */
 #define HCCI_QP_METHOD "active_set"
@@ -47,6 +48,16 @@ typedef struct {
     unsigned char has_lg[HCCI_N][HCCI_NG], has_ug[HCCI_N][HCCI_NG], soft[HCCI_N][HCCI_NG];
     hcci_real zl[HCCI_N][HCCI_NG], zu[HCCI_N][HCCI_NG], Zl[HCCI_N][HCCI_NG], Zu[HCCI_N][HCCI_NG];
     hcci_real dz0[HCCI_NZ];
+    /* The stage Hessians: hessian_factor = 0 (a zeroed struct): Q, S, R above. hessian_factor = 1: as a
+     * low-rank factor plus a sparse remainder instead, which is how a Gauss-Newton Hessian comes,
+     *   [Q_i S_i'; S_i R_i] = [Lz_i Lu_i]'[Lz_i Lu_i] + [diag(Qd_i) Sd_i'; Sd_i Rd_i],   Q_N = Lz_N'Lz_N + diag(Qd_N),
+     * with HCCI_QP_NL rows. The condensed methods then never read Q, S, R, and condense with NL-row
+     * products where Q has NZ rows (docs/performance.md); the Riccati method fills Q, S, R from the
+     * factor at the start of each solve (they are its workspace then). Zero rows of Lz and zero entries
+     * of Qd and Sd cost nothing. */
+    int hessian_factor;
+    hcci_real Lz[HCCI_N + 1][HCCI_QP_NL][HCCI_NZ], Lu[HCCI_N][HCCI_QP_NL][HCCI_NU];
+    hcci_real Qd[HCCI_N + 1][HCCI_NZ], Sd[HCCI_N][HCCI_NU][HCCI_NZ], Rd[HCCI_N][HCCI_NU][HCCI_NU];
     int max_iterations;
     hcci_real tolerance;
     /* 0: cold start. 1: start from the multipliers lam_lg, lam_ug and soft slacks sl, su that the struct
@@ -104,12 +115,18 @@ typedef struct {
 int hcci_qp_solve(hcci_qp *qp);
 
 /* The same in two parts, for real-time iterations: hcci_qp_prepare reads only the matrices A, B,
- * C, D, Q, S, R (the condensed method condenses them; the Riccati method has nothing to do), and
+ * C, D and the Hessian (Q, S, R or the factor; the condensed methods condense them; the Riccati method
+ * has nothing to do), and
  * hcci_qp_solve_prepared then solves with the current vectors and bounds (dz0, b, q, r, lg, ug,
  * has_lg, has_ug, soft, zl, zu, Zl, Zu, max_iterations, tolerance, warm_start), which may change in between.
  * hcci_qp_solve(qp) is hcci_qp_prepare(qp) followed by hcci_qp_solve_prepared(qp). */
 void hcci_qp_prepare(hcci_qp *qp);
 int hcci_qp_solve_prepared(hcci_qp *qp);
+
+/* [hz; hu] = [Q_i S_i'; S_i R_i] [dz; du] in the form the struct holds (hessian_factor); at i = N,
+ * hz = Q_N dz and du, hu are not used */
+void hcci_qp_hessian_times(const hcci_qp *qp, int i, const hcci_real dz[HCCI_NZ],
+                               const hcci_real du[HCCI_NU], hcci_real hz[HCCI_NZ], hcci_real hu[HCCI_NU]);
 
 #ifdef __cplusplus
 }

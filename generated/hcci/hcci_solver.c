@@ -174,6 +174,8 @@ static void hcci_residual_weights(hcci_solver *s)
     for (o = 0; o < HCCI_NY; ++o) {
         s->wr_y[o] = (hcci_real)sqrt((double)s->w_y[o]) / hcci_s_y[o];
         s->wr_t[o] = (hcci_real)sqrt((double)(s->terminal_weight * s->w_y[o])) / hcci_s_y[o];
+        s->wl_y[o] = (hcci_real)sqrt(2 * (double)s->w_y[o]) / hcci_s_y[o];
+        s->wl_t[o] = (hcci_real)sqrt(2 * (double)(s->terminal_weight * s->w_y[o])) / hcci_s_y[o];
     }
     for (j = 0; j < HCCI_NU; ++j) {
         s->wr_u[j] = (hcci_real)sqrt((double)s->w_u[j]) / hcci_s_u[j];
@@ -418,52 +420,53 @@ static void hcci_build_qp(hcci_solver *s)
             }
         }
 #endif
-        /* Gauss-Newton Hessian H = 2 J'J + rho I and gradient g = 2 J'r, a whole row of H at a time in a
-         * local sum: a fixed trip count the compiler vectorises (the lower triangle by dot products over
-         * the NY rows took 3x the instructions). H is symmetric to the bit: (2a)b = (2b)a exactly. Without
-         * a terminal cost, stage N has no output rows (Jy = 0, r = 0): H = rho I, g = 0 without the sums. */
+        /* Gauss-Newton Hessian H = 2 J'J + rho I as the QP's factor and remainder (qp.h, hessian_factor):
+         * the output rows L = sqrt(2) Jy, the remainder rho I plus the input and rate rows' entries
+         * (below). Forming H itself took 16 x 16 x 4 products per stage that the condensed methods then
+         * no longer read (docs/performance.md). Gradient g = 2 J'r. Without a terminal cost, stage N has
+         * no output rows (L = 0, r = 0): H = rho I, g = 0. */
+        for (k = 0; k < HCCI_NY; ++k) {
+            const hcci_real wl = i < HCCI_N ? s->wl_y[k] : s->wl_t[k];
+            for (c = 0; c < HCCI_NZ; ++c)
+                qp->Lz[i][k][c] = i < HCCI_N || HCCI_HAS_TERMINAL ? wl * s->Yz[i][k][c] : (hcci_real)0;
+            for (c = 0; c < HCCI_NU && i < HCCI_N; ++c)
+                qp->Lu[i][k][c] = wl * s->Yu[i][k][c];
+        }
         for (a = 0; a < n; ++a) {
-            hcci_real acc[HCCI_NZ + HCCI_NU], gs = 0;
+            hcci_real gs = 0;
             const int ny = i < HCCI_N || HCCI_HAS_TERMINAL ? HCCI_NY : 0;
-            for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
-                acc[c] = 0;
             for (k = 0; k < ny; ++k) {
                 const hcci_real w = 2 * Jy[k][a];
                 gs += w * r[k];
-                for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
-                    acc[c] += w * Jy[k][c];
             }
-            /* row a of H straight into Q (a < NZ: its dz columns; the du columns are S' and come from
-             * the rows below) or S and R */
-            if (a < HCCI_NZ) {
-                for (c = 0; c < HCCI_NZ; ++c)
-                    qp->Q[i][a][c] = acc[c];
-                qp->Q[i][a][a] += s->opt.regularization; /* after the sum: acc indexed by a kept acc out
-                                                          * of registers (11.48 -> 11.20 M, 300 cycles) */
+            if (a < HCCI_NZ)
                 qp->q[i][a] = gs;
-            } else {
-                for (c = 0; c < HCCI_NZ; ++c)
-                    qp->S[i][a - HCCI_NZ][c] = acc[c];
-                for (c = 0; c < HCCI_NU; ++c)
-                    qp->R[i][a - HCCI_NZ][c] = acc[HCCI_NZ + c];
-                qp->R[i][a - HCCI_NZ][a - HCCI_NZ] += s->opt.regularization;
+            else
                 qp->r[i][a - HCCI_NZ] = gs;
-            }
+        }
+        for (c = 0; c < HCCI_NZ; ++c)
+            qp->Qd[i][c] = s->opt.regularization;
+        for (a = 0; a < HCCI_NU && i < HCCI_N; ++a) {
+            for (c = 0; c < HCCI_NZ; ++c)
+                qp->Sd[i][a][c] = 0;
+            for (c = 0; c < HCCI_NU; ++c)
+                qp->Rd[i][a][c] = c == a ? s->opt.regularization : (hcci_real)0;
         }
         /* the input and rate rows: u_k = up_k + du_k (one S entry: S is stored once, H has it twice) */
         if (i < HCCI_N)
             for (k = 0; k < HCCI_NU; ++k) {
                 const int iz = HCCI_IU + k;
                 const hcci_real hu = 2 * s->wr_u[k] * s->wr_u[k], hd = 2 * s->wr_du[k] * s->wr_du[k];
-                qp->Q[i][iz][iz] += hu;
-                qp->S[i][k][iz] += hu;
-                qp->R[i][k][k] += hu + hd;
+                qp->Qd[i][iz] += hu;
+                qp->Sd[i][k][iz] = hu;
+                qp->Rd[i][k][k] += hu + hd;
                 qp->q[i][iz] += 2 * s->wr_u[k] * r[HCCI_NY + k];
                 qp->r[i][k] += 2 * s->wr_u[k] * r[HCCI_NY + k] + 2 * s->wr_du[k] * r[HCCI_NY + HCCI_NU + k];
             }
     }
     for (a = 0; a < HCCI_NZ; ++a)
         qp->dz0[a] = 0; /* the QP's dz_0: 0 at an SQP iterate (z_0 is the measurement); feedback() sets its own */
+    qp->hessian_factor = 1;
     qp->max_iterations = s->opt.qp_max_iterations;
     qp->tolerance = s->opt.qp_tolerance;
     qp->warm_start = 0; /* solve_qp_at_iterate decides */
@@ -476,28 +479,18 @@ static void hcci_build_qp(hcci_solver *s)
  * decrease g'd + 1/2 d'Hd (the line search's predicted reduction reads it) */
 static hcci_real hcci_step_products(const hcci_qp *qp, hcci_real *model)
 {
-    hcci_real m = 0, dec = 0;
-    int i, a, c;
+    hcci_real m = 0, dec = 0, hz[HCCI_NZ], hu[HCCI_NU];
+    int i, a;
     for (i = 0; i <= HCCI_N; ++i) {
+        hcci_qp_hessian_times(qp, i, qp->dz[i], qp->du[i < HCCI_N ? i : 0], hz, hu); /* (du unused at N) */
         for (a = 0; a < HCCI_NZ; ++a) {
-            hcci_real h = 0;
-            for (c = 0; c < HCCI_NZ; ++c)
-                h += qp->Q[i][a][c] * qp->dz[i][c];
-            if (i < HCCI_N)
-                for (c = 0; c < HCCI_NU; ++c)
-                    h += qp->S[i][c][a] * qp->du[i][c];
-            dec += (qp->q[i][a] + h / 2) * qp->dz[i][a];
-            h = h < 0 ? -h : h;
+            const hcci_real h = hz[a] < 0 ? -hz[a] : hz[a];
+            dec += (qp->q[i][a] + hz[a] / 2) * qp->dz[i][a];
             m = i > 0 && h > m ? h : m;
         }
         for (a = 0; a < HCCI_NU && i < HCCI_N; ++a) {
-            hcci_real h = 0;
-            for (c = 0; c < HCCI_NZ; ++c)
-                h += qp->S[i][a][c] * qp->dz[i][c];
-            for (c = 0; c < HCCI_NU; ++c)
-                h += qp->R[i][a][c] * qp->du[i][c];
-            dec += (qp->r[i][a] + h / 2) * qp->du[i][a];
-            h = h < 0 ? -h : h;
+            const hcci_real h = hu[a] < 0 ? -hu[a] : hu[a];
+            dec += (qp->r[i][a] + hu[a] / 2) * qp->du[i][a];
             m = h > m ? h : m;
         }
     }

@@ -95,6 +95,7 @@ typedef struct {
     hcci_real res[HCCI_N + 1][HCCI_NR];
     hcci_real row[HCCI_N][HCCI_NG];        /* normalised row values of the current iterate */
     hcci_real wr_y[HCCI_NY], wr_u[HCCI_NU], wr_du[HCCI_NU], wr_t[HCCI_NY]; /* sqrt(w)/scale per residual row */
+    hcci_real wl_y[HCCI_NY], wl_t[HCCI_NY]; /* sqrt(2 w)/scale: the output rows of the QP's Hessian factor */
     hcci_real Yz[HCCI_N + 1][HCCI_NY][HCCI_NZ]; /* dy/dz, dy/ddu of the linearisation (N: terminal) */
     hcci_real Yu[HCCI_N + 1][HCCI_NY][HCCI_NU]; /* (dz+/dz, dz+/ddu are the QP's A, B) */
     int lin_valid;                                     /* A, B, Yz, Yu are those of the current iterate */

@@ -27,7 +27,7 @@ struct Scenario {
 };
 
 struct SolveStats {
-    int status = 0, sqp_iterations = 0, qp_iterations = 0, qp_iterations_max = 0;
+    int status = 0, sqp_iterations = 0, qp_iterations = 0, qp_iterations_max = 0, line_search_steps = 0;
     double time_total = 0, time_linearize = 0, time_qp = 0, time_line_search = 0, time_feedback = 0;
 };
 

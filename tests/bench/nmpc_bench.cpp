@@ -214,7 +214,8 @@ void print_dist_header(const std::string& title, size_t n) {
 // ---------------------------------------------------------------- latency mode
 
 struct LatencyResult {
-    Dist total, lin, qp, per_qp, ls, qp_iter, sqp_iter;
+    Dist total, lin, qp, per_qp, ls, qp_iter, sqp_iter, backtracks;
+    std::vector<double> best;  // per scenario cycle: the fastest of its repeats (the work, without the machine's noise)
     std::map<int, long> status;
     unsigned long cache_lookups = 0, cache_hits = 0;  // the solver's Jacobian cache over the timed cycles
 };
@@ -223,6 +224,7 @@ LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, boo
     auto inst = v.make();
     LatencyResult r;
     r.total.v.reserve(static_cast<size_t>(n));
+    r.best.assign(static_cast<size_t>(sc.cycles), INFINITY);
     const long warm = warm_up ? std::min<long>(sc.cycles, 1000) : 0;
     std::pair<unsigned long, unsigned long> cache_before{0, 0};
     for (long it = -warm; it < n; ++it) {
@@ -243,12 +245,14 @@ LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, boo
         if (it < 0) continue;
         const nb::SolveStats s = inst->stats();
         r.total.v.push_back(std::chrono::duration<double>(t1 - t0).count());
+        r.best[static_cast<size_t>(k)] = std::min(r.best[static_cast<size_t>(k)], r.total.v.back());
         r.lin.v.push_back(s.time_linearize);
         r.qp.v.push_back(s.time_qp);
         r.per_qp.v.push_back(s.sqp_iterations > 0 ? s.time_qp / s.sqp_iterations : 0.0);
         r.ls.v.push_back(s.time_line_search);
         r.qp_iter.v.push_back(s.sqp_iterations > 0 ? static_cast<double>(s.qp_iterations) / s.sqp_iterations : 0.0);
         r.sqp_iter.v.push_back(s.sqp_iterations);
+        r.backtracks.v.push_back(s.line_search_steps);
         ++r.status[st];
     }
     return r;
@@ -375,8 +379,18 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
         print_dist_row("  QP (all iterations)", r.qp);
         print_dist_row("  QP per SQP iteration", r.per_qp);
         print_dist_row("  line search", r.ls);
+        if (n >= 2L * sc.cycles) {  // every scenario cycle repeated: the tail that is work, not interruptions
+            Dist best;
+            for (double t : r.best)
+                if (std::isfinite(t)) best.v.push_back(t);
+            print_dist_row("cycle, fastest of its " + std::to_string(n / sc.cycles) + " repeats", best);
+        }
         std::printf("  SQP iterations per solve: mean %.2f, max %.0f; IPM iterations per QP: median %.1f, mean %.2f, min %.0f, max %.1f\n",
                     r.sqp_iter.mean(), r.sqp_iter.max(), r.qp_iter.median(), r.qp_iter.mean(), r.qp_iter.min(), r.qp_iter.max());
+        std::printf("  line-search backtracks per solve: mean %.3f, max %.0f; solves with one or more: %.2f %%\n", r.backtracks.mean(),
+                    r.backtracks.max(),
+                    100.0 * static_cast<double>(std::count_if(r.backtracks.v.begin(), r.backtracks.v.end(), [](double b) { return b > 0; })) /
+                        static_cast<double>(r.backtracks.v.size()));
         std::printf("  status counts:");
         for (const auto& [st, c] : r.status) std::printf(" %d: %ld", st, c);
         std::printf("\n");

@@ -17,6 +17,11 @@ struct QpProblem {
     std::vector<std::vector<int>> has_lg, has_ug, soft;
     Eigen::VectorXd dz0;
     bool skip_dynamics_multipliers = false;  // the QP struct's flag of that name
+    // optional: the same Hessians as factor and remainder (the QP struct's hessian_factor; qp.h):
+    // [Q S'; S R] = [Lz Lu]'[Lz Lu] + [diag(Qd) Sd'; Sd Rd]. When given, the adapter passes only these
+    // and fills Q, S, R with NaN, so a method that read them would fail.
+    std::vector<Eigen::MatrixXd> Lz, Lu, Sd, Rd;  // Lz: N+1 entries
+    std::vector<Eigen::VectorXd> Qd;              // N+1 entries
 };
 
 struct QpResult {
@@ -27,7 +32,7 @@ struct QpResult {
 
 struct GeneratedQp {
     std::string name;
-    int N, nz, nu, ng;
+    int N, nz, nu, ng, nl;  // nl: rows of the Hessian factor (<NAME>_QP_NL)
     bool is_float;
     std::string method;  // <NAME>_QP_METHOD: "riccati", "condensed" or "active_set"
     std::function<QpResult(const QpProblem&, int max_iterations, double tolerance)> solve;
@@ -202,5 +207,48 @@ inline QpProblem augmented_qp(int N, int nz, int nu, int ng, bool rate_rows, std
         }
         z = p.A[i] * z + p.B[i] * u + p.b[i];
     }
+    return p;
+}
+
+// The Hessians of p replaced by a Gauss-Newton-like factor of nl rows plus a sparse remainder, given both
+// ways: Q, S, R = L'L + remainder, and the factor fields. The remainder is diag(Qd) on dz (one entry 0
+// where nz > nu, to exercise the skipped entries), Rd diagonal on du, and Sd couples du_k with the k-th of
+// the last nu states (as the solver's input rows do); its 2x2 blocks are positive definite
+// (Sd^2 <= Qd Rd / 4). The terminal factor is all zero when zero_terminal (a spec without terminal cost).
+inline QpProblem with_hessian_factor(QpProblem p, int nl, bool zero_terminal, std::mt19937& rng) {
+    std::normal_distribution<double> n01(0, 1);
+    std::uniform_real_distribution<double> u01(0, 1);
+    const int nz = p.nz, nu = p.nu;
+    p.Lz.clear(); p.Lu.clear(); p.Qd.clear(); p.Sd.clear(); p.Rd.clear();
+    for (int i = 0; i <= p.N; ++i) {
+        Eigen::MatrixXd L(nl, nz + nu);
+        for (int l = 0; l < nl; ++l)
+            for (int c = 0; c < nz + nu; ++c) L(l, c) = (i == p.N && zero_terminal) ? 0.0 : n01(rng) / std::sqrt(static_cast<double>(nl));
+        Eigen::VectorXd qd(nz);
+        for (int a = 0; a < nz; ++a) qd(a) = 0.1 + u01(rng);
+        if (nz > nu) qd(0) = 0;
+        p.Lz.push_back(L.leftCols(nz));
+        p.Qd.push_back(qd);
+        p.Q[i] = L.leftCols(nz).transpose() * L.leftCols(nz);
+        p.Q[i].diagonal() += qd;
+        if (i == p.N) break;
+        Eigen::MatrixXd sd = Eigen::MatrixXd::Zero(nu, nz), rd = Eigen::MatrixXd::Zero(nu, nu);
+        for (int k = 0; k < nu; ++k) {
+            rd(k, k) = 0.1 + u01(rng);
+            const int col = nz - nu + k;
+            if (col >= 0 && qd(col) > 0) sd(k, col) = (u01(rng) - 0.5) * std::sqrt(qd(col) * rd(k, k));
+        }
+        p.Lu.push_back(L.rightCols(nu));
+        p.Sd.push_back(sd);
+        p.Rd.push_back(rd);
+        p.S[i] = L.rightCols(nu).transpose() * L.leftCols(nz) + sd;
+        p.R[i] = L.rightCols(nu).transpose() * L.rightCols(nu) + rd;
+    }
+    return p;
+}
+
+// p without its factor fields: the same QP given by Q, S, R only
+inline QpProblem without_hessian_factor(QpProblem p) {
+    p.Lz.clear(); p.Lu.clear(); p.Qd.clear(); p.Sd.clear(); p.Rd.clear();
     return p;
 }
