@@ -210,15 +210,16 @@ TEST(GeneratedQp, AllMethodsAgreeOnTheSameProblems) {
 
 TEST(GeneratedQp, HessianGivenAsFactorGivesTheSameSolution) {
     // The same QP with its Hessians as Q, S, R or as factor plus remainder (hessian_factor; the adapter
-    // then fills Q, S, R with NaN, so any read of them would show). Q, S, R = L'L + remainder are formed
-    // here in double, so the two problems differ by rounding (1e-16 relative) and each method follows the
-    // same iterates up to it. Solved to 1e-11, the solutions agree to 1e-11 or better, except near a
-    // weakly active side, where an interior-point solution is fixed only to about the square root of the
-    // tolerance: measured at most 9e-9 (Riccati, N = 5). 1e-7 is the bound, below the 1e-6 at which
-    // different methods are compared (AllMethodsAgreeOnTheSameProblems); a Hessian term left out or read
-    // from Q, S, R shows as differences of 1e-2 and more, or NaN. The dynamics multipliers are compared
-    // too: the condensed methods compute them with the factor's product. Half the problems have an
-    // all-zero terminal factor (no terminal cost).
+    // then fills Q, S, R with NaN, so any read of them would show), solved by qp_solve and by
+    // qp_prepare + qp_solve_prepared. Every stage's Hessian matters: dz0 is nonzero (stage 0's dz enters),
+    // Sd and Rd are dense. The factor solution must satisfy the KKT conditions of the Q, S, R problem
+    // (1e-9: both are solved to 1e-11, and the two forms of H differ by rounding, summed in another
+    // order). Against the Q, S, R solve it is compared entry by entry: the largest difference measured
+    // over these problems is 1.6e-8 (Riccati and condensed, N = 20, a weakly active side), and the bound
+    // 1e-7 is that with a margin of 6, below the 1e-6 at which different methods are compared
+    // (AllMethodsAgreeOnTheSameProblems); a Hessian term left out shows as 1e-2 and more. The dynamics
+    // multipliers are compared too: the condensed methods compute them with the factor's product. Half
+    // the problems have an all-zero terminal factor (no terminal cost).
     for (const char* method : {"rqr", "rqc", "rqa"})
         for (const char* tag : {"1", "2", "3", "5", "10", "20", "30"}) {
             const GeneratedQp* g = find_qp(std::string(method) + tag);
@@ -226,19 +227,23 @@ TEST(GeneratedQp, HessianGivenAsFactorGivesTheSameSolution) {
             SCOPED_TRACE(g->name);
             std::mt19937 rng(4200 + g->N);
             for (int t = 0; t < 6; ++t) {
-                QpProblem pf = with_hessian_factor(random_qp(g->N, g->nz, g->nu, g->ng, rng), g->nl, t % 2 == 1, rng);
+                QpProblem pf = with_hessian_factor(random_qp(g->N, g->nz, g->nu, g->ng, rng, 1.0, 0.5), g->nl, t % 2 == 1, rng);
                 pf.skip_dynamics_multipliers = false;
                 const QpProblem plain = without_hessian_factor(pf);
-                const QpResult a = g->solve(plain, 1000, 1e-11), b = g->solve(pf, 1000, 1e-11);
+                const QpResult a = g->solve(plain, 1000, 1e-11), b = g->solve(pf, 1000, 1e-11),
+                               c = g->solve_prepared(pf, pf, 1000, 1e-11);
                 ASSERT_EQ(a.status, 0) << "Q, S, R; trial " << t;
                 ASSERT_EQ(b.status, 0) << "factor; trial " << t;
+                ASSERT_EQ(c.status, 0) << "factor, prepared; trial " << t;
                 EXPECT_LE(qp_kkt(plain, b).worst(), 1e-9) << "trial " << t;
-                double d = 0;
-                for (int i = 0; i < g->N; ++i)
-                    d = std::max({d, (a.du[i] - b.du[i]).cwiseAbs().maxCoeff(), (a.pi[i] - b.pi[i]).cwiseAbs().maxCoeff(),
-                                  (a.lam_lg[i] - b.lam_lg[i]).cwiseAbs().maxCoeff(), (a.lam_ug[i] - b.lam_ug[i]).cwiseAbs().maxCoeff()});
-                for (int i = 0; i <= g->N; ++i) d = std::max(d, (a.dz[i] - b.dz[i]).cwiseAbs().maxCoeff());
-                EXPECT_LE(d, 1e-7) << "trial " << t;
+                for (const QpResult* f : {&b, &c}) {
+                    double d = 0;
+                    for (int i = 0; i < g->N; ++i)
+                        d = std::max({d, (a.du[i] - f->du[i]).cwiseAbs().maxCoeff(), (a.pi[i] - f->pi[i]).cwiseAbs().maxCoeff(),
+                                      (a.lam_lg[i] - f->lam_lg[i]).cwiseAbs().maxCoeff(), (a.lam_ug[i] - f->lam_ug[i]).cwiseAbs().maxCoeff()});
+                    for (int i = 0; i <= g->N; ++i) d = std::max(d, (a.dz[i] - f->dz[i]).cwiseAbs().maxCoeff());
+                    EXPECT_LE(d, 1e-7) << (f == &b ? "solve" : "prepared") << ", trial " << t;
+                }
             }
         }
 }

@@ -51,10 +51,11 @@ typedef struct {
     /* The stage Hessians: hessian_factor = 0 (a zeroed struct): Q, S, R above. hessian_factor = 1: as a
      * low-rank factor plus a sparse remainder instead, which is how a Gauss-Newton Hessian comes,
      *   [Q_i S_i'; S_i R_i] = [Lz_i Lu_i]'[Lz_i Lu_i] + [diag(Qd_i) Sd_i'; Sd_i Rd_i],   Q_N = Lz_N'Lz_N + diag(Qd_N),
-     * with HCCI_QP_NL rows. The condensed methods then never read Q, S, R, and condense with NL-row
-     * products where Q has NZ rows (docs/performance.md); the Riccati method fills Q, S, R from the
-     * factor at the start of each solve (they are its workspace then). Zero rows of Lz and zero entries
-     * of Qd and Sd cost nothing. */
+     * with HCCI_QP_NL rows; Rd symmetric (the condensing reads its lower triangle). The condensed
+     * methods then never read Q, S, R, and condense with NL-row products where Q has NZ rows
+     * (docs/performance.md); the Riccati method fills Q, S, R from the factor at the start of each
+     * solve (they are its workspace then). The condensing skips zero rows of Lz and zero entries of Qd
+     * and Sd. */
     int hessian_factor;
     hcci_real Lz[HCCI_N + 1][HCCI_QP_NL][HCCI_NZ], Lu[HCCI_N][HCCI_QP_NL][HCCI_NU];
     hcci_real Qd[HCCI_N + 1][HCCI_NZ], Sd[HCCI_N][HCCI_NU][HCCI_NZ], Rd[HCCI_N][HCCI_NU][HCCI_NU];

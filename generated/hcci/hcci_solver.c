@@ -364,7 +364,8 @@ static void hcci_build_qp(hcci_solver *s)
     int i, a, c, k, g;
     for (i = 0; i <= HCCI_N; ++i) {
         /* Jy = d(output residuals)/d(z, du): the dense rows of J; the input and rate rows of J have one or
-         * two constant entries (sqrt(w)/scale at up_j and du_j) and are added to Q, S, R and q, r directly */
+         * two constant entries (sqrt(w)/scale at up_j and du_j) and go into the Hessian's remainder (Qd,
+         * Sd, Rd) and q, r directly */
         hcci_real Jy[HCCI_NY][HCCI_NZ + HCCI_NU];
         hcci_real *r = s->res[i];
         const int n = i < HCCI_N ? HCCI_NZ + HCCI_NU : HCCI_NZ;
@@ -452,7 +453,7 @@ static void hcci_build_qp(hcci_solver *s)
             for (c = 0; c < HCCI_NU; ++c)
                 qp->Rd[i][a][c] = c == a ? s->opt.regularization : (hcci_real)0;
         }
-        /* the input and rate rows: u_k = up_k + du_k (one S entry: S is stored once, H has it twice) */
+        /* the input and rate rows: u_k = up_k + du_k (one Sd entry: S is stored once, H has it twice) */
         if (i < HCCI_N)
             for (k = 0; k < HCCI_NU; ++k) {
                 const int iz = HCCI_IU + k;

@@ -118,7 +118,8 @@ inline KktResiduals qp_kkt(const QpProblem& p, const QpResult& s) {
 // Random instance: positive definite stage Hessians, dynamics with spectral radius around 1, rows with
 // one or two sides, some soft. Feasible by construction: the bounds are placed around the row values of
 // a random trajectory (at distance up to bound_width), so the optimum usually has several active rows.
-inline QpProblem random_qp(int N, int nz, int nu, int ng, std::mt19937& rng, double bound_width = 1.0) {
+// dz0 is 0, or random of that scale (the trajectory then starts there).
+inline QpProblem random_qp(int N, int nz, int nu, int ng, std::mt19937& rng, double bound_width = 1.0, double dz0_scale = 0) {
     std::normal_distribution<double> n01(0, 1);
     std::uniform_real_distribution<double> u01(0, 1);
     auto randm = [&](int r, int c) { Eigen::MatrixXd m(r, c); for (int i = 0; i < r; ++i) for (int j = 0; j < c; ++j) m(i, j) = n01(rng); return m; };
@@ -156,7 +157,7 @@ inline QpProblem random_qp(int N, int nz, int nu, int ng, std::mt19937& rng, dou
         p.lg.push_back(lg); p.ug.push_back(ug); p.zl.push_back(zl); p.zu.push_back(zu); p.Zl.push_back(Zl); p.Zu.push_back(Zu);
         p.has_lg.push_back(hl); p.has_ug.push_back(hu); p.soft.push_back(sf);
     }
-    p.dz0 = Eigen::VectorXd::Zero(nz);
+    p.dz0 = dz0_scale > 0 ? Eigen::VectorXd(dz0_scale * randv(nz)) : Eigen::VectorXd::Zero(nz);
     Eigen::VectorXd z = p.dz0;
     for (int i = 0; i < N; ++i) {
         const Eigen::VectorXd u = 0.5 * randv(nu);
@@ -210,11 +211,12 @@ inline QpProblem augmented_qp(int N, int nz, int nu, int ng, bool rate_rows, std
     return p;
 }
 
-// The Hessians of p replaced by a Gauss-Newton-like factor of nl rows plus a sparse remainder, given both
-// ways: Q, S, R = L'L + remainder, and the factor fields. The remainder is diag(Qd) on dz (one entry 0
-// where nz > nu, to exercise the skipped entries), Rd diagonal on du, and Sd couples du_k with the k-th of
-// the last nu states (as the solver's input rows do); its 2x2 blocks are positive definite
-// (Sd^2 <= Qd Rd / 4). The terminal factor is all zero when zero_terminal (a spec without terminal cost).
+// The Hessians of p replaced by a Gauss-Newton-like factor of nl rows plus a remainder, given both ways:
+// Q, S, R = L'L + remainder, and the factor fields. The remainder [diag(Qd) Sd'; Sd Rd] has Qd > 0 but
+// for one entry 0 where nz > nu (a skipped entry; Sd's column there is 0), a dense Sd, and a dense
+// symmetric Rd = Sd diag(Qd)^-1 Sd' + M M' + diag(>= 0.1): its Schur complement is positive definite, so
+// the remainder is positive semi-definite and H positive definite in du. The terminal factor is all
+// zero when zero_terminal (a spec without terminal cost).
 inline QpProblem with_hessian_factor(QpProblem p, int nl, bool zero_terminal, std::mt19937& rng) {
     std::normal_distribution<double> n01(0, 1);
     std::uniform_real_distribution<double> u01(0, 1);
@@ -232,12 +234,16 @@ inline QpProblem with_hessian_factor(QpProblem p, int nl, bool zero_terminal, st
         p.Q[i] = L.leftCols(nz).transpose() * L.leftCols(nz);
         p.Q[i].diagonal() += qd;
         if (i == p.N) break;
-        Eigen::MatrixXd sd = Eigen::MatrixXd::Zero(nu, nz), rd = Eigen::MatrixXd::Zero(nu, nu);
+        Eigen::MatrixXd sd = Eigen::MatrixXd::Zero(nu, nz), M(nu, nu);
         for (int k = 0; k < nu; ++k) {
-            rd(k, k) = 0.1 + u01(rng);
-            const int col = nz - nu + k;
-            if (col >= 0 && qd(col) > 0) sd(k, col) = (u01(rng) - 0.5) * std::sqrt(qd(col) * rd(k, k));
+            for (int c = 0; c < nz; ++c) sd(k, c) = qd(c) > 0 ? 0.3 * n01(rng) : 0.0;
+            for (int c = 0; c < nu; ++c) M(k, c) = n01(rng) / std::sqrt(static_cast<double>(nu));
         }
+        Eigen::VectorXd iqd(nz);
+        for (int c = 0; c < nz; ++c) iqd(c) = qd(c) > 0 ? 1 / qd(c) : 0.0;
+        Eigen::MatrixXd rd = sd * iqd.asDiagonal() * sd.transpose() + M * M.transpose();
+        for (int k = 0; k < nu; ++k) rd(k, k) += 0.1 + u01(rng);
+        rd = (rd + rd.transpose()).eval() / 2;  // symmetric to the bit
         p.Lu.push_back(L.rightCols(nu));
         p.Sd.push_back(sd);
         p.Rd.push_back(rd);
