@@ -215,6 +215,7 @@ void print_dist_header(const std::string& title, size_t n) {
 
 struct LatencyResult {
     Dist total, lin, qp, per_qp, ls, qp_iter, sqp_iter, backtracks;
+    Dist warm;  // total without the first solve after each reset (a cold start: no plan to shift, empty cache)
     std::vector<double> best;  // per scenario cycle: the fastest of its repeats (the work, without the machine's noise)
     std::map<int, long> status;
     unsigned long cache_lookups = 0, cache_hits = 0;  // the solver's Jacobian cache over the timed cycles
@@ -246,6 +247,7 @@ LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, boo
         const nb::SolveStats s = inst->stats();
         r.total.v.push_back(std::chrono::duration<double>(t1 - t0).count());
         r.best[static_cast<size_t>(k)] = std::min(r.best[static_cast<size_t>(k)], r.total.v.back());
+        if (k != 0) r.warm.v.push_back(r.total.v.back());
         r.lin.v.push_back(s.time_linearize);
         r.qp.v.push_back(s.time_qp);
         r.per_qp.v.push_back(s.sqp_iterations > 0 ? s.time_qp / s.sqp_iterations : 0.0);
@@ -380,10 +382,17 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
         print_dist_row("  QP per SQP iteration", r.per_qp);
         print_dist_row("  line search", r.ls);
         if (n >= 2L * sc.cycles) {  // every scenario cycle repeated: the tail that is work, not interruptions
-            Dist best;
-            for (double t : r.best)
-                if (std::isfinite(t)) best.v.push_back(t);
+            Dist best, best_warm;
+            for (size_t k = 0; k < r.best.size(); ++k)
+                if (std::isfinite(r.best[k])) {
+                    best.v.push_back(r.best[k]);
+                    if (k != 0) best_warm.v.push_back(r.best[k]);
+                }
             print_dist_row("cycle, fastest of its " + std::to_string(n / sc.cycles) + " repeats", best);
+            // the scenario restarts (solver_init) at its cycle 0: n / cycles cold starts among the samples,
+            // which a loop that runs on has once
+            print_dist_row("cycle, without the cold starts", r.warm);
+            print_dist_row("  fastest of its repeats", best_warm);
         }
         std::printf("  SQP iterations per solve: mean %.2f, max %.0f; IPM iterations per QP: median %.1f, mean %.2f, min %.0f, max %.1f\n",
                     r.sqp_iter.mean(), r.sqp_iter.max(), r.qp_iter.median(), r.qp_iter.mean(), r.qp_iter.min(), r.qp_iter.max());
