@@ -363,25 +363,16 @@ static void hcci_build_qp(hcci_solver *s)
     hcci_qp *qp = &s->qp;
     int i, a, c, k, g;
     for (i = 0; i <= HCCI_N; ++i) {
-        /* Jy = d(output residuals)/d(z, du): the dense rows of J; the input and rate rows of J have one or
-         * two constant entries (sqrt(w)/scale at up_j and du_j) and go into the Hessian's remainder (Qd,
-         * Sd, Rd) and q, r directly */
-        hcci_real Jy[HCCI_NY][HCCI_NZ + HCCI_NU];
+        /* J = dr/d(z, du): its output rows are wr_y Yz, wr_y Yu (wr_t Yz at stage N); the input and rate
+         * rows have one or two constant entries (sqrt(w)/scale at up_j and du_j) and go into the
+         * Hessian's remainder (Qd, Sd, Rd) and q, r directly */
         hcci_real *r = s->res[i];
         const int n = i < HCCI_N ? HCCI_NZ + HCCI_NU : HCCI_NZ;
+        const int ny = i < HCCI_N || HCCI_HAS_TERMINAL ? HCCI_NY : 0; /* output rows of J */
         for (k = 0; k < HCCI_NR; ++k)
             r[k] = 0;
-        for (k = 0; k < HCCI_NY; ++k)
-            for (c = 0; c < HCCI_NZ + HCCI_NU; ++c)
-                Jy[k][c] = 0;
         if (i < HCCI_N) {
             hcci_residual(s, i, s->z[i], s->du[i], s->y[i], r);
-            for (k = 0; k < HCCI_NY; ++k) {
-                for (c = 0; c < HCCI_NZ; ++c)
-                    Jy[k][c] = s->wr_y[k] * s->Yz[i][k][c];
-                for (c = 0; c < HCCI_NU; ++c)
-                    Jy[k][HCCI_NZ + c] = s->wr_y[k] * s->Yu[i][k][c];
-            }
             /* constraint rows */
             for (g = 0; g < HCCI_NG; ++g) {
                 const int idx = hcci_row_index[g];
@@ -414,15 +405,12 @@ static void hcci_build_qp(hcci_solver *s)
         }
 #if HCCI_HAS_TERMINAL
         else {
-            for (k = 0; k < HCCI_NY; ++k) {
+            for (k = 0; k < HCCI_NY; ++k)
                 r[k] = s->wr_t[k] * (s->y[i][k] - s->y_ref[i][k]);
-                for (c = 0; c < HCCI_NZ; ++c)
-                    Jy[k][c] = s->wr_t[k] * s->Yz[i][k][c];
-            }
         }
 #endif
         /* Gauss-Newton Hessian H = 2 J'J + rho I as the QP's factor and remainder (qp.h, hessian_factor):
-         * the output rows L = sqrt(2) Jy, the remainder rho I plus the input and rate rows' entries
+         * the output rows L = sqrt(2) J_y, the remainder rho I plus the input and rate rows' entries
          * (below). Forming H itself took 16 x 16 x 4 products per stage that the condensed methods then
          * no longer read (docs/performance.md). Gradient g = 2 J'r. Without a terminal cost, stage N has
          * no output rows (L = 0, r = 0): H = rho I, g = 0. */
@@ -435,9 +423,9 @@ static void hcci_build_qp(hcci_solver *s)
         }
         for (a = 0; a < n; ++a) {
             hcci_real gs = 0;
-            const int ny = i < HCCI_N || HCCI_HAS_TERMINAL ? HCCI_NY : 0;
             for (k = 0; k < ny; ++k) {
-                const hcci_real w = 2 * Jy[k][a];
+                const hcci_real wr = i < HCCI_N ? s->wr_y[k] : s->wr_t[k];
+                const hcci_real w = 2 * (wr * (a < HCCI_NZ ? s->Yz[i][k][a] : s->Yu[i][k][a - HCCI_NZ]));
                 gs += w * r[k];
             }
             if (a < HCCI_NZ)
