@@ -98,9 +98,10 @@ void hcci_qp_hessian_times(const hcci_qp *qp, int i, const hcci_real dz[HCCI_NZ]
 
 /* ---- 1. condensing ----
  * Gam_0 = 0;  Gam_{i+1} = A_i Gam_i + [0 .. B_i .. 0]: the states' dependence on U. The matrices
- * (condense_matrices, from A, B, C, D and the Hessian: Q, S, R or the factor, qp.h) and the vectors (condense_vectors, from dz0, b, q, r)
- * are separate, so that real-time iterations condense the matrices before the measurement and only
- * the vectors after it (hcci_qp_prepare / hcci_qp_solve_prepared).
+ * (condense_matrices, from A, B, C, D and the Hessian: Q, S, R or the factor, qp.h) and the vectors
+ * (condense_vectors, from dz0, b, q, r) are separate, so that real-time iterations condense the
+ * matrices before the measurement and only the vectors after it (hcci_qp_prepare /
+ * hcci_qp_solve_prepared).
  * Stage cost in U (E_i U = du_i):  Hc += Gam'Q Gam + E'S Gam + Gam'S'E + E'R E;  the terminal stage alike.
  * Rows: G_i = C_i Gam_i + D_i E_i. Gam_i has n_i = i NU nonzero columns, the others are kept 0: every
  * inner loop runs along a whole row of HCCI_QP_NW entries, a fixed trip count the compiler
@@ -174,9 +175,9 @@ static void hcci_qp_row_kinds(hcci_qp *qp)
  * Jacobians of the du augmentation have many exact zeros (the previous-input rows of A, the input rows
  * of C, a terminal Q without state weights), so the product runs over the nonzero entries of each row,
  * whole rows of HCCI_QP_NW entries of Gam. A row without a zero (for HCCI: Lz, the state rows of
- * A) takes the plain loop: counting the zeros
- * vectorises, listing them does not, and the list cost a third of the product (measured). (m is not
- * const: C99 does not convert a pointer to arrays to one to const arrays.) */
+ * A) takes the plain loop: counting the zeros vectorises, listing them does not, and the list cost a
+ * third of the product (measured). (m is not const: C99 does not convert a pointer to arrays to one to
+ * const arrays.) */
 static void hcci_qp_sparse_times_gam(hcci_real m[][HCCI_NZ], int rows, hcci_real gam[HCCI_NZ][HCCI_QP_NW], hcci_real out[][HCCI_QP_NW])
 {
     int a, e, k, c, n;
