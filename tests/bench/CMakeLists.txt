@@ -25,10 +25,10 @@ target_link_libraries(bench_spec_variant PRIVATE nlohmann_json::nlohmann_json)
 
 set(BENCH_ADAPTERS "")
 set(BENCH_LIBS "")
-# bench_variant(<name> <spec> [HORIZON n] [METHOD m] [PRECISION p] [QP_MAX_ITERATIONS k] [NO_JACOBIAN_CACHE]): a generated
-# solver in nmpc_bench
+# bench_variant(<name> <spec> [HORIZON n] [METHOD m] [PRECISION p] [QP_MAX_ITERATIONS k] [LINE_SEARCH_STEPS k]
+# [NO_JACOBIAN_CACHE]): a generated solver in nmpc_bench
 function(bench_variant name)
-  cmake_parse_arguments(A "NO_JACOBIAN_CACHE" "SPEC;HORIZON;METHOD;PRECISION;QP_MAX_ITERATIONS" "" ${ARGN})
+  cmake_parse_arguments(A "NO_JACOBIAN_CACHE" "SPEC;HORIZON;METHOD;PRECISION;QP_MAX_ITERATIONS;LINE_SEARCH_STEPS" "" ${ARGN})
   if(A_SPEC)
     set(spec ${A_SPEC})
   else()
@@ -48,6 +48,9 @@ function(bench_variant name)
     endif()
     if(A_NO_JACOBIAN_CACHE)
       list(APPEND args --jacobian-cache false)
+    endif()
+    if(A_LINE_SEARCH_STEPS)
+      list(APPEND args --max-line-search-steps ${A_LINE_SEARCH_STEPS})
     endif()
     add_custom_command(OUTPUT ${spec} COMMAND bench_spec_variant ${args} DEPENDS bench_spec_variant ${HCCI_SPEC} VERBATIM)
   endif()
@@ -70,6 +73,7 @@ bench_variant(hcci SPEC ${HCCI_SPEC})
 bench_variant(hcci_r3 HORIZON 3 METHOD riccati)
 bench_variant(hcci_c3 HORIZON 3 METHOD condensed)
 bench_variant(hcci_nc NO_JACOBIAN_CACHE)  # the spec as it is but opt.jacobian_cache = 0: the cache's effect in one run
+bench_variant(hcci_ls8 LINE_SEARCH_STEPS 8)  # the spec as it is but 8 line-search trials (the default) instead of its 4
 bench_variant(hcci_fnc HORIZON 3 PRECISION float NO_JACOBIAN_CACHE)
 bench_variant(hcci_f HORIZON 3 PRECISION float)
 bench_variant(hcci_rf3 HORIZON 3 METHOD riccati PRECISION float)

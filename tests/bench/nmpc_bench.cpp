@@ -217,6 +217,13 @@ struct LatencyResult {
     Dist total, lin, qp, per_qp, ls, qp_iter, sqp_iter, backtracks;
     Dist warm;  // total without the first solve after each reset (a cold start: no plan to shift, empty cache)
     std::vector<double> best;  // per scenario cycle: the fastest of its repeats (the work, without the machine's noise)
+    // per scenario cycle, from its first timed repeat (every repeat does the same work): what the work was
+    struct CycleWork {
+        int backtracks = -1, qp_iterations = 0, sqp_iterations = 0;
+        unsigned long cache_misses = 0;
+        double time_qp = 0, time_linearize = 0, time_line_search = 0;
+    };
+    std::vector<CycleWork> work;
     std::map<int, long> status;
     unsigned long cache_lookups = 0, cache_hits = 0;  // the solver's Jacobian cache over the timed cycles
 };
@@ -226,6 +233,7 @@ LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, boo
     LatencyResult r;
     r.total.v.reserve(static_cast<size_t>(n));
     r.best.assign(static_cast<size_t>(sc.cycles), INFINITY);
+    r.work.assign(static_cast<size_t>(sc.cycles), {});
     const long warm = warm_up ? std::min<long>(sc.cycles, 1000) : 0;
     std::pair<unsigned long, unsigned long> cache_before{0, 0};
     for (long it = -warm; it < n; ++it) {
@@ -238,6 +246,7 @@ LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, boo
         const int st = inst->cycle(sc, k);
         const auto t1 = Clock::now();
         const auto cache_after = inst->solver_cache_counts();
+        const unsigned long misses = (cache_after.first - cache_before.first) - (cache_after.second - cache_before.second);
         if (it >= 0) {
             r.cache_lookups += cache_after.first - cache_before.first;
             r.cache_hits += cache_after.second - cache_before.second;
@@ -245,6 +254,18 @@ LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, boo
         cache_before = cache_after;
         if (it < 0) continue;
         const nb::SolveStats s = inst->stats();
+        auto& w = r.work[static_cast<size_t>(k)];
+        if (w.backtracks < 0) {
+            w.backtracks = s.line_search_steps;
+            w.qp_iterations = s.qp_iterations;
+            w.sqp_iterations = s.sqp_iterations;
+            w.cache_misses = misses;
+        }
+        if (std::chrono::duration<double>(t1 - t0).count() <= r.best[static_cast<size_t>(k)]) {  // the phases of the fastest repeat
+            w.time_qp = s.time_qp;
+            w.time_linearize = s.time_linearize;
+            w.time_line_search = s.time_line_search;
+        }
         r.total.v.push_back(std::chrono::duration<double>(t1 - t0).count());
         r.best[static_cast<size_t>(k)] = std::min(r.best[static_cast<size_t>(k)], r.total.v.back());
         if (k != 0) r.warm.v.push_back(r.total.v.back());
@@ -258,6 +279,34 @@ LatencyResult run_full(const nb::Variant& v, const nb::Scenario& sc, long n, boo
         ++r.status[st];
     }
     return r;
+}
+
+// The work of the cycles that set the tail: the slowest scenario cycles by the fastest of their repeats,
+// with what they did (backtracks, active-set changes or IPM iterations, Jacobian cache misses) against
+// the scenario's median cycle. k mod 50 = 0 are the IMEP reference steps, k = 0 the cold start.
+void print_slowest_cycles(const LatencyResult& r, const nb::Scenario& sc, int count) {
+    std::vector<int> order;
+    for (int k = 0; k < sc.cycles; ++k)
+        if (std::isfinite(r.best[static_cast<size_t>(k)])) order.push_back(k);
+    if (order.empty()) return;
+    std::sort(order.begin(), order.end(), [&](int a, int b) { return r.best[static_cast<size_t>(a)] > r.best[static_cast<size_t>(b)]; });
+    std::vector<double> bt, qi, cm;
+    for (int k : order) {
+        const auto& w = r.work[static_cast<size_t>(k)];
+        bt.push_back(w.backtracks);
+        qi.push_back(w.qp_iterations);
+        cm.push_back(static_cast<double>(w.cache_misses));
+    }
+    auto med = [](std::vector<double> v) { std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end()); return v[v.size() / 2]; };
+    std::printf("  slowest scenario cycles (fastest of their repeats; the median cycle: %.0f backtracks, %.0f QP iterations, %.0f cache misses)\n",
+                med(bt), med(qi), med(cm));
+    std::printf("  %8s %8s %8s %10s %10s %9s %9s %9s\n", "cycle", "k mod 50", "us", "backtracks", "QP its", "misses", "QP us", "ls us");
+    for (int i = 0; i < count && i < static_cast<int>(order.size()); ++i) {
+        const int k = order[static_cast<size_t>(i)];
+        const auto& w = r.work[static_cast<size_t>(k)];
+        std::printf("  %8d %8d %8s %10d %10d %9lu %9s %9s\n", k, k % kSegment, us(r.best[static_cast<size_t>(k)]).c_str(), w.backtracks,
+                    w.qp_iterations, w.cache_misses, us(w.time_qp).c_str(), us(w.time_line_search).c_str());
+    }
 }
 
 struct RtiResult {
@@ -393,6 +442,7 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
             // which a loop that runs on has once
             print_dist_row("cycle, without the cold starts", r.warm);
             print_dist_row("  fastest of its repeats", best_warm);
+            print_slowest_cycles(r, sc, 12);
         }
         std::printf("  SQP iterations per solve: mean %.2f, max %.0f; IPM iterations per QP: median %.1f, mean %.2f, min %.0f, max %.1f\n",
                     r.sqp_iter.mean(), r.sqp_iter.max(), r.qp_iter.median(), r.qp_iter.mean(), r.qp_iter.min(), r.qp_iter.max());
