@@ -63,18 +63,19 @@ static hcci_real hcci_act_relu(hcci_real s, hcci_real *d)
 
 
 
-/* The rows of T (n rows of t entries: a layer's inputs with their Jacobian rows, or with t = 1 its input
- * values) that are not all zero, into live; returns their count. Branch-free: which ReLU units are off
- * changes from call to call. A row holding a NaN or an infinity counts as nonzero. */
+/* The rows of T (n rows of t entries: a layer's inputs, each its value and with t > 1 its Jacobian row)
+ * whose value is not 0, into live; returns their count. The inputs are the outputs of a ReLU layer, and a
+ * ReLU output is 0 only where the unit is off, its derivative 0 and so its Jacobian row 0 * (finite sums):
+ * a row is all zero exactly when its value is. Testing whole rows took 4 % of the instructions of a cycle
+ * at an IMEP reference step (many Jacobian-cache misses); the value alone, 2.3 % fewer in all. A NaN
+ * value (the ReLU passes NaN and turns -inf into NaN) is never 0, so it is never skipped. Branch-free:
+ * which units are off changes from call to call. */
 static int hcci_nonzero_rows(const hcci_real *T, int n, int t, int live[])
 {
-    int j, c, nl = 0;
+    int j, nl = 0;
     for (j = 0; j < n; ++j) {
-        int nonzero = 0;
-        for (c = 0; c < t; ++c)
-            nonzero |= T[j * t + c] != 0;
         live[nl] = j;
-        nl += nonzero;
+        nl += T[j * t] != 0;
     }
     return nl;
 }
@@ -431,10 +432,9 @@ static void hcci_l1_forward(const hcci_real in[HCCI_L1_IN], hcci_real out[HCCI_L
  * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
  * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
  * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
-/* The sums run only over the inputs in `live`, those whose row of T_in is not all zero: the previous layer
- * is a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
- * a quarter to a half of them on the HCCI loop. The test is on the whole row, so a NaN or an infinity is
- * never skipped. */
+/* The sums run only over the inputs in `live`, those whose value in T_in is not 0: the previous layer is
+ * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
+ * a quarter to a half of them on the HCCI loop. A NaN value is never skipped. */
 
 static inline void hcci_l1_forward_jac(const hcci_real T_in[HCCI_L1_IN * (HCCI_L1_COLS + 1)],
                                    hcci_real T_out[HCCI_L1_OUT * (HCCI_L1_COLS + 1)])
@@ -684,10 +684,9 @@ static void hcci_l2_forward(const hcci_real in[HCCI_L2_IN], hcci_real out[HCCI_L
  * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
  * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
  * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
-/* The sums run only over the inputs in `live`, those whose row of T_in is not all zero: the previous layer
- * is a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
- * a quarter to a half of them on the HCCI loop. The test is on the whole row, so a NaN or an infinity is
- * never skipped. */
+/* The sums run only over the inputs in `live`, those whose value in T_in is not 0: the previous layer is
+ * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
+ * a quarter to a half of them on the HCCI loop. A NaN value is never skipped. */
 
 static inline void hcci_l2_forward_jac(const hcci_real T_in[HCCI_L2_IN * (HCCI_L2_COLS + 1)],
                                    hcci_real T_out[HCCI_L2_OUT * (HCCI_L2_COLS + 1)])
@@ -1042,7 +1041,7 @@ static inline void hcci_l3_gate_rows(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_
                                    hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN + 1])
 {
     enum { H = HCCI_L3_H, TI = HCCI_L3_COLS_IN + 1, RB = 2 };
-    /* only the inputs whose row of T_in is not all zero, as in the dense layers (the previous layer is a ReLU) */
+    /* only the inputs whose value in T_in is not 0, as in the dense layers (the previous layer is a ReLU) */
     int live[HCCI_L3_IN], r, q, k, l;
     const int nl = hcci_nonzero_rows(T_in, HCCI_L3_IN, TI, live);
 
@@ -1591,10 +1590,9 @@ static void hcci_l5_forward(const hcci_real in[HCCI_L5_IN], hcci_real out[HCCI_L
  * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
  * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
  * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
-/* The sums run only over the inputs in `live`, those whose row of T_in is not all zero: the previous layer
- * is a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
- * a quarter to a half of them on the HCCI loop. The test is on the whole row, so a NaN or an infinity is
- * never skipped. */
+/* The sums run only over the inputs in `live`, those whose value in T_in is not 0: the previous layer is
+ * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
+ * a quarter to a half of them on the HCCI loop. A NaN value is never skipped. */
 
 static inline void hcci_l5_forward_jac(const hcci_real T_in[HCCI_L5_IN * (HCCI_L5_COLS + 1)],
                                    hcci_real T_out[HCCI_L5_OUT * (HCCI_L5_COLS + 1)])
@@ -1725,10 +1723,9 @@ static void hcci_l6_forward(const hcci_real in[HCCI_L6_IN], hcci_real out[HCCI_L
  * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
  * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
  * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
-/* The sums run only over the inputs in `live`, those whose row of T_in is not all zero: the previous layer
- * is a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
- * a quarter to a half of them on the HCCI loop. The test is on the whole row, so a NaN or an infinity is
- * never skipped. */
+/* The sums run only over the inputs in `live`, those whose value in T_in is not 0: the previous layer is
+ * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
+ * a quarter to a half of them on the HCCI loop. A NaN value is never skipped. */
 
 static inline void hcci_l6_forward_jac(const hcci_real T_in[HCCI_L6_IN * (HCCI_L6_COLS + 1)],
                                    hcci_real T_out[HCCI_L6_OUT * (HCCI_L6_COLS + 1)])
