@@ -22,7 +22,6 @@
 
 
 #define HCCI_EXP exp
-#define HCCI_TANH tanh
 #define HCCI_LOG1P log1p
 #define HCCI_MAX_WIDTH 32 /* widest activation vector */
 #define HCCI_MAX_JAC 192 /* largest (value | Jacobian) rows of a layer: width x (columns + 1) */
@@ -43,6 +42,15 @@ static const hcci_real hcci_output_scale[HCCI_NY] = {     1.0842777424379542, 4.
 static hcci_real hcci_sigmoid(hcci_real s)
 {
     return (hcci_real)1 / ((hcci_real)1 + HCCI_EXP(-s));
+}
+/* tanh(s) = 2 sigmoid(2 s) - 1, through exp: libm's tanh took 2.4x the time of exp here (glibc 2.36,
+ * 9.5 against 4.0 ns in throughput), and 8 of the 20 exp/tanh of an HCCI step are tanh. The absolute
+ * error is at most 1.5 ulp of 1 (measured on [-25, 25], double and float; the relative error grows near
+ * 0, where tanh(s) ~ s), the size of the rounding of the sums it enters. The value stays in [-1, 1], is
+ * +-1 at +-inf and NaN at NaN. */
+static hcci_real hcci_tanh(hcci_real s)
+{
+    return (hcci_real)2 / ((hcci_real)1 + HCCI_EXP(-2 * s)) - 1;
 }
 static hcci_real hcci_act_linear(hcci_real s, hcci_real *d)
 {
@@ -1020,11 +1028,11 @@ static void hcci_l3_forward(const hcci_real in[HCCI_L3_IN], const hcci_real x[HC
     for (j = 0; j < HCCI_L3_H; ++j) {
         const hcci_real ig = hcci_sigmoid(z[j]);
         const hcci_real fg = hcci_sigmoid(z[HCCI_L3_H + j]);
-        const hcci_real gg = HCCI_TANH(z[2 * HCCI_L3_H + j]);
+        const hcci_real gg = hcci_tanh(z[2 * HCCI_L3_H + j]);
         const hcci_real og = hcci_sigmoid(z[3 * HCCI_L3_H + j]);
         const hcci_real cn = fg * c[j] + ig * gg;
         x_next[HCCI_L3_X0 + j] = cn;
-        x_next[HCCI_L3_X0 + HCCI_L3_H + j] = og * HCCI_TANH(cn);
+        x_next[HCCI_L3_X0 + HCCI_L3_H + j] = og * hcci_tanh(cn);
     }
     for (j = 0; j < HCCI_L3_H; ++j)
         out[j] = (x_next + HCCI_L3_X0 + HCCI_L3_H)[j];
@@ -1095,10 +1103,10 @@ static inline void hcci_l3_cell_jac(hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN 
     for (j = 0; j < H; ++j) {
         const hcci_real ig = hcci_sigmoid(z[j]);
         const hcci_real fg = hcci_sigmoid(z[H + j]);
-        const hcci_real gg = HCCI_TANH(z[2 * H + j]);
+        const hcci_real gg = hcci_tanh(z[2 * H + j]);
         const hcci_real og = hcci_sigmoid(z[3 * H + j]);
         const hcci_real cn = fg * c[j] + ig * gg;
-        const hcci_real tc = HCCI_TANH(cn);
+        const hcci_real tc = hcci_tanh(cn);
         /* derivatives of the gate activations with respect to their pre-activations */
         const hcci_real di = ig * (1 - ig), df = fg * (1 - fg), dg = 1 - gg * gg, dout = og * (1 - og);
         /* dc' = kf dzf + ki dzi + kg dzg (+ f dc), dh' = ko dzo + kc dc' */
