@@ -170,6 +170,41 @@ TEST(JacobianCache, HitsAndMissesGiveExactlyTheNumbersOfStepJac) {
     }
 }
 
+TEST(JacobianCache, StepJacIfCachedGivesTheCachedJacobiansOrOnlyTheValuesAndStoresNothing) {
+    // step_jac_if_cached: on a point whose patterns are not all cached, x_next and y equal to step's (==)
+    // and nothing stored, so that asking again still misses; once step_jac_cached has stored them, the
+    // Jacobians equal to step_jac's (==) with one hit per block. Networks without a block always return
+    // the Jacobians. 20 points per network, each first asked with an empty cache.
+    for (const GeneratedModel& m : generated_models()) {
+        SCOPED_TRACE(m.name);
+        const Spec spec = load_or_die(m.spec_path);
+        PointSampler pts(spec, 8);
+        for (int t = 0; t < 20; ++t) {
+            const Eigen::VectorXd x = pts.state(m.nx), v = pts.network_input();
+            const StepJacResult plain = step_jac_of(m, false, x, v);
+            StepJacResult r;
+            m.cache_reset();
+            const bool first = m.step_jac_if_cached(x, v, r.xn, r.y, r.A, r.B, r.C, r.D);
+            if (m.cache_blocks == 0) {
+                EXPECT_TRUE(first);
+                EXPECT_TRUE(r == plain) << "point " << t;
+                continue;
+            }
+            EXPECT_FALSE(first) << "point " << t << ": an empty cache has no pattern";
+            Eigen::VectorXd xs, ys;
+            m.step(x, v, xs, ys);
+            EXPECT_TRUE(identical(r.xn, xs) && identical(r.y, ys)) << "point " << t << ": the values of step";
+            EXPECT_FALSE(m.step_jac_if_cached(x, v, r.xn, r.y, r.A, r.B, r.C, r.D)) << "point " << t << ": stored nothing";
+            EXPECT_EQ(m.cache_counts().second, 0ul);
+            step_jac_of(m, true, x, v);  // stores the patterns
+            const auto before = m.cache_counts();
+            EXPECT_TRUE(m.step_jac_if_cached(x, v, r.xn, r.y, r.A, r.B, r.C, r.D)) << "point " << t;
+            EXPECT_TRUE(r == plain) << "point " << t << ": the numbers of step_jac";
+            EXPECT_EQ(m.cache_counts().second - before.second, static_cast<unsigned long>(m.cache_blocks));
+        }
+    }
+}
+
 TEST(JacobianCache, FindsThePiecewiseLinearBlocksOfTheNetwork) {
     // Lead block: dense ReLU/linear layers from the input up to the first LSTM; trail block: every layer
     // after the re-seed point, all dense ReLU/linear (tests/CMakeLists.txt gives the structures).

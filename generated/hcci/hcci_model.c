@@ -1823,11 +1823,13 @@ void hcci_model_step_jac(const hcci_real x[HCCI_NX], const hcci_real v[HCCI_NV],
     hcci_model_step_jac_cached(NULL, x, v, x_next, y, A, B, C, D);
 }
 
-void hcci_model_step_jac_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX],
-                                    const hcci_real v[HCCI_NV], hcci_real x_next[HCCI_NX],
-                                    hcci_real y[HCCI_NY], hcci_real A[HCCI_NX][HCCI_NX],
-                                    hcci_real B[HCCI_NX][HCCI_NV], hcci_real C[HCCI_NY][HCCI_NX],
-                                    hcci_real D[HCCI_NY][HCCI_NV])
+/* step_jac_cached, and with values_on_miss (and a cache) step_jac_if_cached: at the first block whose
+ * pattern is not in the cache, the values alone by step() and 0 returned. 1: the Jacobians were written. */
+static int hcci_step_jac_through_cache(hcci_jac_cache *cache, const hcci_real x[HCCI_NX],
+                                       const hcci_real v[HCCI_NV], hcci_real x_next[HCCI_NX],
+                                       hcci_real y[HCCI_NY], hcci_real A[HCCI_NX][HCCI_NX],
+                                       hcci_real B[HCCI_NX][HCCI_NV], hcci_real C[HCCI_NY][HCCI_NX],
+                                       hcci_real D[HCCI_NY][HCCI_NV], int values_on_miss)
 {
     /* Ta, Tb: a layer's activations with their Jacobian, row i = (a_i, d a_i / d columns); the v columns
      * are those of the normalised inputs until B and D are scaled at the end */
@@ -1860,6 +1862,10 @@ void hcci_model_step_jac_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX
             hcci_relu_key(a, 32, key, &bit);
             e = hcci_cache_find(&cache->lead_key[0][0], cache->lead_used, 2, key);
             ++cache->lookups;
+            if (e < 0 && values_on_miss) {
+                hcci_model_step(x, v, x_next, y);
+                return 0;
+            }
         }
         if (e >= 0) {
             ++cache->hits;
@@ -1899,6 +1905,10 @@ void hcci_model_step_jac_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX
             hcci_l6_forward(b, a);
             e = hcci_cache_find(&cache->trail_key[0][0], cache->trail_used, 2, key);
             ++cache->lookups;
+            if (e < 0 && values_on_miss) {
+                hcci_model_step(x, v, x_next, y);
+                return 0;
+            }
         }
         if (e >= 0) {
             ++cache->hits;
@@ -1950,6 +1960,25 @@ void hcci_model_step_jac_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX
         for (i = 0; i < HCCI_NY; ++i)
             D[i][c] *= hcci_input_inv_scale[c];
     }
+    return 1;
+}
+
+void hcci_model_step_jac_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX],
+                                    const hcci_real v[HCCI_NV], hcci_real x_next[HCCI_NX],
+                                    hcci_real y[HCCI_NY], hcci_real A[HCCI_NX][HCCI_NX],
+                                    hcci_real B[HCCI_NX][HCCI_NV], hcci_real C[HCCI_NY][HCCI_NX],
+                                    hcci_real D[HCCI_NY][HCCI_NV])
+{
+    (void)hcci_step_jac_through_cache(cache, x, v, x_next, y, A, B, C, D, 0);
+}
+
+int hcci_model_step_jac_if_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX],
+                                      const hcci_real v[HCCI_NV], hcci_real x_next[HCCI_NX],
+                                      hcci_real y[HCCI_NY], hcci_real A[HCCI_NX][HCCI_NX],
+                                      hcci_real B[HCCI_NX][HCCI_NV], hcci_real C[HCCI_NY][HCCI_NX],
+                                      hcci_real D[HCCI_NY][HCCI_NV])
+{
+    return hcci_step_jac_through_cache(cache, x, v, x_next, y, A, B, C, D, 1);
 }
 
 void hcci_model_observe(hcci_model *m, const hcci_real u_applied[HCCI_NU],

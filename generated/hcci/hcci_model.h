@@ -99,6 +99,17 @@ void hcci_model_step_jac_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX
                                     hcci_real B[HCCI_NX][HCCI_NV], hcci_real C[HCCI_NY][HCCI_NX],
                                     hcci_real D[HCCI_NY][HCCI_NV]);
 
+/* step_jac_cached where the cache holds every block's pattern (returns 1: the same numbers as step_jac);
+ * where it does not, only x_next and y, the same numbers as step's, with A..D left unspecified and
+ * nothing stored (returns 0). For a speculative step whose Jacobians are needed only if it is kept: the
+ * SQP's first line-search trial, rejected after a reference step with new patterns everywhere. Each
+ * lookup counts; a step evaluated again after a 0 counts its misses twice. NULL cache: step_jac, 1. */
+int hcci_model_step_jac_if_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX],
+                                      const hcci_real v[HCCI_NV], hcci_real x_next[HCCI_NX],
+                                      hcci_real y[HCCI_NY], hcci_real A[HCCI_NX][HCCI_NX],
+                                      hcci_real B[HCCI_NX][HCCI_NV], hcci_real C[HCCI_NY][HCCI_NX],
+                                      hcci_real D[HCCI_NY][HCCI_NV]);
+
 /* Observer update, once per cycle after the measurement: advances m->x with the inputs u applied in this
  * cycle and the outputs measured in the previous one (m->y_prev), then stores y_measured as m->y_prev.
  * y_predicted (may be NULL) receives the model's prediction of this cycle's outputs, for monitoring. */

@@ -96,14 +96,15 @@ static hcci_real hcci_clamp(hcci_real x, hcci_real lo, hcci_real hi)
 /* ---- stage evaluation ----
  * z_next = F(z, du), y = outputs of the stage. With Jacobians (Fz != NULL) also
  *   Fz = dz_next/dz, Fu = dz_next/ddu, Yz = dy/dz, Yu = dy/ddu  (docs/formulation.md), through the model's
- * Jacobian cache when cache != NULL. */
-static void hcci_stage_eval(hcci_jac_cache *cache, const hcci_real z[HCCI_NZ], const hcci_real du[HCCI_NU],
-                                hcci_real z_next[HCCI_NZ], hcci_real y[HCCI_NY],
-                                hcci_real Fz[HCCI_NZ][HCCI_NZ], hcci_real Fu[HCCI_NZ][HCCI_NU],
-                                hcci_real Yz[HCCI_NY][HCCI_NZ], hcci_real Yu[HCCI_NY][HCCI_NU])
+ * Jacobian cache when cache != NULL; with if_cached only where the cache has them (model_step_jac_if_cached).
+ * Returns 0 where Jacobians were asked for and not computed (Fz..Yu untouched), else 1. */
+static int hcci_stage_eval(hcci_jac_cache *cache, const hcci_real z[HCCI_NZ], const hcci_real du[HCCI_NU],
+                               hcci_real z_next[HCCI_NZ], hcci_real y[HCCI_NY],
+                               hcci_real Fz[HCCI_NZ][HCCI_NZ], hcci_real Fu[HCCI_NZ][HCCI_NU],
+                               hcci_real Yz[HCCI_NY][HCCI_NZ], hcci_real Yu[HCCI_NY][HCCI_NU], int if_cached)
 {
     hcci_real u[HCCI_NU], y_prev[HCCI_NY], v[HCCI_NV];
-    int i, j, f, p;
+    int i, j, f, p, have_jac = 1;
     for (j = 0; j < HCCI_NU; ++j)
         u[j] = z[HCCI_IU + j] + du[j];
     for (i = 0; i < HCCI_NY; ++i)
@@ -116,54 +117,60 @@ static void hcci_stage_eval(hcci_jac_cache *cache, const hcci_real z[HCCI_NZ], c
     } else {
         hcci_real Ax[HCCI_NX][HCCI_NX], Bv[HCCI_NX][HCCI_NV];
         hcci_real Cy[HCCI_NY][HCCI_NX], Dy[HCCI_NY][HCCI_NV];
-        hcci_model_step_jac_cached(cache, z, v, z_next, y, Ax, Bv, Cy, Dy);
-        for (i = 0; i < HCCI_NZ; ++i) {
-            for (j = 0; j < HCCI_NZ; ++j)
-                Fz[i][j] = 0;
-            for (j = 0; j < HCCI_NU; ++j)
-                Fu[i][j] = 0;
-        }
-        /* rows of x+ and of y: [d/dx | d/dyf = (.)Pf | d/dup = (.)Pu], d/ddu = (.)Pu */
-        for (i = 0; i < HCCI_NX; ++i)
-            for (j = 0; j < HCCI_NX; ++j)
-                Fz[i][j] = Ax[i][j];
-        for (i = 0; i < HCCI_NY; ++i) {
-            for (j = 0; j < HCCI_NX; ++j)
-                Yz[i][j] = Cy[i][j];
-            for (j = HCCI_NX; j < HCCI_NZ; ++j)
-                Yz[i][j] = 0;
-            for (j = 0; j < HCCI_NU; ++j)
-                Yu[i][j] = 0;
-        }
-        for (p = 0; p < HCCI_NV; ++p) {
-            const int col = hcci_v_kind[p] ? HCCI_NX + hcci_v_index[p] : HCCI_IU + hcci_v_index[p];
-            for (i = 0; i < HCCI_NX; ++i) {
-                Fz[i][col] += Bv[i][p];
-                if (!hcci_v_kind[p])
-                    Fu[i][hcci_v_index[p]] += Bv[i][p];
+        if (if_cached)
+            have_jac = hcci_model_step_jac_if_cached(cache, z, v, z_next, y, Ax, Bv, Cy, Dy);
+        else
+            hcci_model_step_jac_cached(cache, z, v, z_next, y, Ax, Bv, Cy, Dy);
+        if (have_jac) {
+            for (i = 0; i < HCCI_NZ; ++i) {
+                for (j = 0; j < HCCI_NZ; ++j)
+                    Fz[i][j] = 0;
+                for (j = 0; j < HCCI_NU; ++j)
+                    Fu[i][j] = 0;
             }
+            /* rows of x+ and of y: [d/dx | d/dyf = (.)Pf | d/dup = (.)Pu], d/ddu = (.)Pu */
+            for (i = 0; i < HCCI_NX; ++i)
+                for (j = 0; j < HCCI_NX; ++j)
+                    Fz[i][j] = Ax[i][j];
             for (i = 0; i < HCCI_NY; ++i) {
-                Yz[i][col] += Dy[i][p];
-                if (!hcci_v_kind[p])
-                    Yu[i][hcci_v_index[p]] += Dy[i][p];
+                for (j = 0; j < HCCI_NX; ++j)
+                    Yz[i][j] = Cy[i][j];
+                for (j = HCCI_NX; j < HCCI_NZ; ++j)
+                    Yz[i][j] = 0;
+                for (j = 0; j < HCCI_NU; ++j)
+                    Yu[i][j] = 0;
             }
-        }
-        /* rows of yf+ = y[fb] and of up+ = u = up + du */
-        for (f = 0; f < HCCI_NF; ++f) {
-            for (j = 0; j < HCCI_NZ; ++j)
-                Fz[HCCI_NX + f][j] = Yz[hcci_fb_output[f]][j];
-            for (j = 0; j < HCCI_NU; ++j)
-                Fu[HCCI_NX + f][j] = Yu[hcci_fb_output[f]][j];
-        }
-        for (j = 0; j < HCCI_NU; ++j) {
-            Fz[HCCI_IU + j][HCCI_IU + j] = 1;
-            Fu[HCCI_IU + j][j] = 1;
+            for (p = 0; p < HCCI_NV; ++p) {
+                const int col = hcci_v_kind[p] ? HCCI_NX + hcci_v_index[p] : HCCI_IU + hcci_v_index[p];
+                for (i = 0; i < HCCI_NX; ++i) {
+                    Fz[i][col] += Bv[i][p];
+                    if (!hcci_v_kind[p])
+                        Fu[i][hcci_v_index[p]] += Bv[i][p];
+                }
+                for (i = 0; i < HCCI_NY; ++i) {
+                    Yz[i][col] += Dy[i][p];
+                    if (!hcci_v_kind[p])
+                        Yu[i][hcci_v_index[p]] += Dy[i][p];
+                }
+            }
+            /* rows of yf+ = y[fb] and of up+ = u = up + du */
+            for (f = 0; f < HCCI_NF; ++f) {
+                for (j = 0; j < HCCI_NZ; ++j)
+                    Fz[HCCI_NX + f][j] = Yz[hcci_fb_output[f]][j];
+                for (j = 0; j < HCCI_NU; ++j)
+                    Fu[HCCI_NX + f][j] = Yu[hcci_fb_output[f]][j];
+            }
+            for (j = 0; j < HCCI_NU; ++j) {
+                Fz[HCCI_IU + j][HCCI_IU + j] = 1;
+                Fu[HCCI_IU + j][j] = 1;
+            }
         }
     }
     for (f = 0; f < HCCI_NF; ++f)
         z_next[HCCI_NX + f] = y[hcci_fb_output[f]];
     for (j = 0; j < HCCI_NU; ++j)
         z_next[HCCI_IU + j] = u[j];
+    return have_jac;
 }
 
 /* sqrt(weight) / scale of every residual row (docs/formulation.md, "Cost"), from the weights of this solve:
@@ -229,27 +236,61 @@ static hcci_jac_cache *hcci_cache_of(hcci_solver *s)
 
 /* z_1..z_N, y_0..y_{N-1} (and y_N for the terminal cost) from z_0 and du; row values too. With jac, also the
  * Jacobians of every stage at this trajectory, stored as the linearisation of the next QP: A_i, B_i in the
- * QP, Yz_i, Yu_i in the solver (build_qp assembles the rest from them). */
-static void hcci_simulate(hcci_solver *s, hcci_real (*du)[HCCI_NU], hcci_real (*z)[HCCI_NZ],
-                              hcci_real (*y)[HCCI_NY], hcci_real (*row)[HCCI_NG], int jac)
+ * QP, Yz_i, Yu_i in the solver (build_qp assembles the rest from them). jac = HCCI_SIM_JAC_IF_CACHED takes
+ * them only where the Jacobian cache has them and sets missing[i] (i = 0..N) where it has not: for a trial
+ * that may be rejected (jacobians_of_missing() completes them if it is kept). Returns the stages missing. */
+enum { HCCI_SIM_VALUES = 0, HCCI_SIM_JAC = 1, HCCI_SIM_JAC_IF_CACHED = 2 };
+static int hcci_simulate(hcci_solver *s, hcci_real (*du)[HCCI_NU], hcci_real (*z)[HCCI_NZ],
+                             hcci_real (*y)[HCCI_NY], hcci_real (*row)[HCCI_NG], int jac,
+                             unsigned char missing[HCCI_N + 1])
 {
-    int i;
+    const int if_cached = jac == HCCI_SIM_JAC_IF_CACHED;
+    int i, n_missing = 0;
     for (i = 0; i < HCCI_N; ++i) {
+        int got = 1;
         if (jac)
-            hcci_stage_eval(hcci_cache_of(s), z[i], du[i], z[i + 1], y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i]);
+            got = hcci_stage_eval(hcci_cache_of(s), z[i], du[i], z[i + 1], y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i], if_cached);
         else
-            hcci_stage_eval(NULL, z[i], du[i], z[i + 1], y[i], NULL, NULL, NULL, NULL);
+            hcci_stage_eval(NULL, z[i], du[i], z[i + 1], y[i], NULL, NULL, NULL, NULL, 0);
         hcci_rows(z[i], du[i], y[i], row[i]);
+        if (if_cached)
+            missing[i] = (unsigned char)!got;
+        n_missing += !got;
     }
 #if HCCI_HAS_TERMINAL
     {
         hcci_real zero[HCCI_NU] = {0}, zt[HCCI_NZ];
+        int got = 1;
         if (jac) {
             hcci_real Fz[HCCI_NZ][HCCI_NZ], Fu[HCCI_NZ][HCCI_NU];
-            hcci_stage_eval(hcci_cache_of(s), z[HCCI_N], zero, zt, y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N]);
+            got = hcci_stage_eval(hcci_cache_of(s), z[HCCI_N], zero, zt, y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N], if_cached);
         } else {
-            hcci_stage_eval(NULL, z[HCCI_N], zero, zt, y[HCCI_N], NULL, NULL, NULL, NULL);
+            hcci_stage_eval(NULL, z[HCCI_N], zero, zt, y[HCCI_N], NULL, NULL, NULL, NULL, 0);
         }
+        if (if_cached)
+            missing[HCCI_N] = (unsigned char)!got;
+        n_missing += !got;
+    }
+#else
+    if (if_cached)
+        missing[HCCI_N] = 0;
+#endif
+    return n_missing;
+}
+
+/* The Jacobians simulate(.., SIM_JAC_IF_CACHED, missing) left out, at the iterate (s->z, s->du) it was copied
+ * to: the same numbers as a simulation with SIM_JAC (the stage values come out the same, and are not kept). */
+static void hcci_jacobians_of_missing(hcci_solver *s, const unsigned char missing[HCCI_N + 1])
+{
+    hcci_real zn[HCCI_NZ], yy[HCCI_NY];
+    int i;
+    for (i = 0; i < HCCI_N; ++i)
+        if (missing[i])
+            hcci_stage_eval(hcci_cache_of(s), s->z[i], s->du[i], zn, yy, s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i], 0);
+#if HCCI_HAS_TERMINAL
+    if (missing[HCCI_N]) {
+        hcci_real zero[HCCI_NU] = {0}, Fz[HCCI_NZ][HCCI_NZ], Fu[HCCI_NZ][HCCI_NU];
+        hcci_stage_eval(hcci_cache_of(s), s->z[HCCI_N], zero, zn, yy, Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N], 0);
     }
 #endif
 }
@@ -325,7 +366,7 @@ static hcci_real hcci_hard_violation(const hcci_solver *s)
 static void hcci_linearize_simulated(hcci_solver *s)
 {
     int i, a;
-    hcci_simulate(s, s->du, s->z, s->y, s->row, 1);
+    hcci_simulate(s, s->du, s->z, s->y, s->row, HCCI_SIM_JAC, NULL);
     for (i = 0; i < HCCI_N; ++i)
         for (a = 0; a < HCCI_NZ; ++a)
             s->qp.b[i][a] = 0;
@@ -338,7 +379,7 @@ static hcci_real hcci_linearize_at_iterate(hcci_solver *s)
     hcci_real defect = 0, znext[HCCI_NZ];
     int i, a;
     for (i = 0; i < HCCI_N; ++i) {
-        hcci_stage_eval(hcci_cache_of(s), s->z[i], s->du[i], znext, s->y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i]);
+        hcci_stage_eval(hcci_cache_of(s), s->z[i], s->du[i], znext, s->y[i], s->qp.A[i], s->qp.B[i], s->Yz[i], s->Yu[i], 0);
         hcci_rows(s->z[i], s->du[i], s->y[i], s->row[i]);
         for (a = 0; a < HCCI_NZ; ++a) {
             const hcci_real d = znext[a] - s->z[i + 1][a];
@@ -350,7 +391,7 @@ static hcci_real hcci_linearize_at_iterate(hcci_solver *s)
 #if HCCI_HAS_TERMINAL
     {
         hcci_real Fz[HCCI_NZ][HCCI_NZ], Fu[HCCI_NZ][HCCI_NU], zero[HCCI_NU] = {0};
-        hcci_stage_eval(hcci_cache_of(s), s->z[HCCI_N], zero, znext, s->y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N]);
+        hcci_stage_eval(hcci_cache_of(s), s->z[HCCI_N], zero, znext, s->y[HCCI_N], Fz, Fu, s->Yz[HCCI_N], s->Yu[HCCI_N], 0);
     }
 #endif
     return defect;
@@ -629,7 +670,7 @@ static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI
         for (i = 0; i < HCCI_NZ; ++i)
             s->z[0][i] = s->z0[i]; /* the measured z_0 (RTI linearised at a predicted one) */
         hcci_du_from_plan(s, s->z0);
-        hcci_simulate(s, s->du, s->z, s->y, s->row, 0);
+        hcci_simulate(s, s->du, s->z, s->y, s->row, HCCI_SIM_VALUES, NULL);
     }
     if (!failed && !hcci_plan_finite(s)) {
         status = HCCI_NAN_DETECTED;
@@ -640,7 +681,7 @@ static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI
         for (i = 0; i < HCCI_NZ; ++i)
             s->z[0][i] = s->z0[i];
         hcci_du_from_plan(s, s->z0);
-        hcci_simulate(s, s->du, s->z, s->y, s->row, 0);
+        hcci_simulate(s, s->du, s->z, s->y, s->row, HCCI_SIM_VALUES, NULL);
     }
     s->stats.cost = hcci_merit(s, s->du, s->z,
                                    s->y, s->row);
@@ -737,15 +778,20 @@ static int hcci_line_search(hcci_solver *s, int last, int *status)
     }
     for (ls = 0; ls < s->opt.max_line_search_steps; ++ls) {
         /* The full step is usually accepted, and the next iteration linearises where it ends: its simulation
-         * takes the Jacobians too (into the QP's A, B and Yz, Yu, which this QP no longer needs). */
+         * takes the Jacobians too (into the QP's A, B and Yz, Yu, which this QP no longer needs), those the
+         * Jacobian cache has at once and the others only if the step is kept. After a reference step the
+         * full step is often rejected, at new ReLU patterns in every stage: their Jacobians, a third of
+         * such a cycle's cache misses, are then never computed. */
         const int jac = ls == 0 && !last;
+        unsigned char missing[HCCI_N + 1];
+        int n_missing;
         hcci_real phi;
         for (i = 0; i < HCCI_N; ++i)
             for (j = 0; j < HCCI_NU; ++j)
                 du_try[i][j] = s->du[i][j] + alpha * s->qp.du[i][j];
         for (a = 0; a < HCCI_NZ; ++a)
             z_try[0][a] = s->z0[a];
-        hcci_simulate(s, du_try, z_try, y_try, row_try, jac);
+        n_missing = hcci_simulate(s, du_try, z_try, y_try, row_try, jac ? HCCI_SIM_JAC_IF_CACHED : HCCI_SIM_VALUES, missing);
         s->lin_valid = 0;
         phi = hcci_merit(s, du_try, z_try,
                              y_try, row_try);
@@ -762,6 +808,8 @@ static int hcci_line_search(hcci_solver *s, int last, int *status)
                         s->row[i][g] = row_try[i][g];
                 }
             }
+            if (n_missing > 0)
+                hcci_jacobians_of_missing(s, missing);
             s->lin_valid = jac;
             s->merit_cur = phi;
             return 1;
@@ -816,7 +864,7 @@ static void hcci_plan_next_state(const hcci_solver *s, hcci_real z1[HCCI_NZ])
     }
     for (j = 0; j < HCCI_NU; ++j)
         du0[j] = s->u[0][j] - s->z[0][HCCI_IU + j];
-    hcci_stage_eval(NULL, s->z[0], du0, z1, y0, NULL, NULL, NULL, NULL);
+    hcci_stage_eval(NULL, s->z[0], du0, z1, y0, NULL, NULL, NULL, NULL, 0);
 }
 
 /* ---- drivers ---- */
@@ -881,7 +929,7 @@ int hcci_solver_solve(hcci_solver *s)
         hcci_real zn[HCCI_NZ], yy[HCCI_NY];
         s->stats.defect = 0;
         for (i = 0; i < HCCI_N; ++i) {
-            hcci_stage_eval(NULL, s->z[i], s->du[i], zn, yy, NULL, NULL, NULL, NULL);
+            hcci_stage_eval(NULL, s->z[i], s->du[i], zn, yy, NULL, NULL, NULL, NULL, 0);
             for (a = 0; a < HCCI_NZ; ++a) {
                 const hcci_real d = zn[a] > s->z[i + 1][a] ? zn[a] - s->z[i + 1][a] : s->z[i + 1][a] - zn[a];
                 if (d > s->stats.defect)
@@ -1101,7 +1149,7 @@ void hcci_solver_get_plan(const hcci_solver *s, hcci_real u[][HCCI_NU], hcci_rea
         } else { /* after an RTI feedback: the simulation of the plan, which feedback() left out */
             for (j = 0; j < HCCI_NU; ++j)
                 du[j] = s->u[i][j] - (i == 0 ? z[0][HCCI_IU + j] : s->u[i - 1][j]);
-            hcci_stage_eval(NULL, z[i], du, z[i + 1], yy[i], NULL, NULL, NULL, NULL);
+            hcci_stage_eval(NULL, z[i], du, z[i + 1], yy[i], NULL, NULL, NULL, NULL, 0);
         }
     }
     for (i = 0; i <= HCCI_N; ++i) {

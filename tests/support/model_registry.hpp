@@ -22,6 +22,9 @@ struct GeneratedModel {
     // (lookups, hits); cache_blocks is <NAME>_JAC_CACHE_BLOCKS
     std::function<void(const Eigen::VectorXd& x, const Eigen::VectorXd& v, Eigen::VectorXd& xn, Eigen::VectorXd& y,
                        Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C, Eigen::MatrixXd& D)> step_jac_cached;
+    // step_jac_if_cached through the same cache: true with the Jacobians, false with the values alone
+    std::function<bool(const Eigen::VectorXd& x, const Eigen::VectorXd& v, Eigen::VectorXd& xn, Eigen::VectorXd& y,
+                       Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C, Eigen::MatrixXd& D)> step_jac_if_cached;
     std::function<void()> cache_reset;
     std::function<std::pair<unsigned long, unsigned long>()> cache_counts;
     int cache_blocks = 0;
