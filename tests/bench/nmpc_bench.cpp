@@ -8,7 +8,7 @@
 //   nmpc_bench --all N                    --info, --latency N and --scaling N/20: the full report
 //   nmpc_bench --smoke                    everything, briefly (the CTest test: no timing is judged)
 // Options: --variant NAME (latency mode, repeatable; default the N = 3 variants), --cpu K (pin to core K,
-// default: the last core), --cycles K (length of the recorded scenario, default 2000), --flush-subnormals
+// default: the last core), --rt-priority P (SCHED_FIFO at priority P), --mlockall, --cycles K (length of the recorded scenario, default 2000), --flush-subnormals
 // (after recording: subnormal results and operands as 0, FTZ/DAZ on x86-64, FPCR.FZ on aarch64; for the
 // float variants, whose activations and products underflow, docs/performance.md).
 //
@@ -25,11 +25,13 @@
 #include <xmmintrin.h>
 #endif
 #include <sched.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -411,6 +413,44 @@ std::vector<const nb::Variant*> primary_variants() {
     return out;
 }
 
+// The machine's own tail: a fixed amount of register-only arithmetic (a dependent multiply-add chain, no
+// memory traffic, no branches that depend on data) timed like a cycle. Its spread over its median is what
+// interrupts, the hypervisor and other tenants add to any work of that length on this machine; the solver's
+// p99.9 cannot be expected below its work's p99.9 plus this.
+double constant_work(long steps) {
+    volatile double seed = 1.0;
+    double x = seed, a = 0.999999, b = 1e-6;
+    for (long i = 0; i < steps; ++i) x = x * a + b;
+    return x;
+}
+
+void print_noise_floor(long n, double target_seconds) {
+    long steps = 1000;
+    for (int round = 0; round < 20; ++round) {  // calibrate the chain to about target_seconds (median of 201)
+        Dist d;
+        for (int i = 0; i < 201; ++i) {
+            const auto t0 = Clock::now();
+            benchmark::DoNotOptimize(constant_work(steps));
+            d.v.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
+        }
+        const double ratio = target_seconds / d.median();
+        if (ratio > 0.98 && ratio < 1.02) break;
+        steps = std::max(1L, static_cast<long>(static_cast<double>(steps) * ratio));
+    }
+    Dist d;
+    d.v.reserve(static_cast<size_t>(n));
+    for (long i = 0; i < n; ++i) {
+        const auto t0 = Clock::now();
+        benchmark::DoNotOptimize(constant_work(steps));
+        d.v.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
+    }
+    print_dist_header("the machine's noise on constant work of the cycle's median length (" + std::to_string(steps) +
+                          " dependent multiply-adds, registers only)", d.v.size());
+    print_dist_row("constant work", d);
+    std::printf("  over its median: p99 +%.2f us, p99.9 +%.2f us (what the machine adds; the work never changes)\n",
+                (d.q(0.99) - d.median()) * 1e6, (d.q(0.999) - d.median()) * 1e6);
+}
+
 void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, const std::vector<std::string>& names) {
     std::vector<const nb::Variant*> vs;
     if (names.empty()) vs = primary_variants();
@@ -443,6 +483,7 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
             print_dist_row("cycle, without the cold starts", r.warm);
             print_dist_row("  fastest of its repeats", best_warm);
             print_slowest_cycles(r, sc, 12);
+            if (v == vs.front()) print_noise_floor(n, r.total.median());
         }
         std::printf("  SQP iterations per solve: mean %.2f, max %.0f; IPM iterations per QP: median %.1f, mean %.2f, min %.0f, max %.1f\n",
                     r.sqp_iter.mean(), r.sqp_iter.max(), r.qp_iter.median(), r.qp_iter.mean(), r.qp_iter.min(), r.qp_iter.max());
@@ -852,6 +893,23 @@ bool flush_subnormals() {
 #endif
 }
 
+// --rt-priority / --mlockall: as a real-time deployment runs the controller (the runtime has the same
+// options); on a shared VM they do not remove the hypervisor's share of the tail
+void set_realtime(int priority, bool lock) {
+    if (priority > 0) {
+        sched_param p{};
+        p.sched_priority = priority;
+        if (sched_setscheduler(0, SCHED_FIFO, &p) != 0) {
+            std::fprintf(stderr, "nmpc_bench: --rt-priority %d: SCHED_FIFO not granted: %s\n", priority, std::strerror(errno));
+            std::exit(2);
+        }
+    }
+    if (lock && mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
+        std::fprintf(stderr, "nmpc_bench: --mlockall: %s\n", std::strerror(errno));
+        std::exit(2);
+    }
+}
+
 void pin_to(int cpu) {
     cpu_set_t set;
     CPU_ZERO(&set);
@@ -865,7 +923,8 @@ int main(int argc, char** argv) {
     benchmark::Initialize(&argc, argv);
     long latency = 0, scaling = 0;
     bool info = false, smoke = false, gbench = true, ftz = false;
-    int cpu = -1, cycles = 2000;
+    int cpu = -1, cycles = 2000, rt_priority = 0;
+    bool lock_memory = false;
     std::string csv;
     std::vector<std::string> names;
     for (int i = 1; i < argc; ++i) {
@@ -884,6 +943,17 @@ int main(int argc, char** argv) {
         else if (a == "--cpu") cpu = std::stoi(next());
         else if (a == "--cycles") cycles = std::stoi(next());
         else if (a == "--flush-subnormals") ftz = true;
+        else if (a == "--mlockall") lock_memory = true;
+        else if (a == "--rt-priority") {
+            const std::string t = next();
+            char* end = nullptr;
+            const long p = std::strtol(t.c_str(), &end, 10);
+            if (t.empty() || *end != '\0' || p < 1 || p > 99) {
+                std::fprintf(stderr, "nmpc_bench: --rt-priority: expected an integer 1..99, got '%s'\n", t.c_str());
+                return 2;
+            }
+            rt_priority = static_cast<int>(p);
+        }
         else if (a == "--help" || a == "-h") {
             std::printf("see the comment at the top of tests/bench/nmpc_bench.cpp and docs/performance.md\n");
             return 0;
@@ -894,6 +964,7 @@ int main(int argc, char** argv) {
     }
     if (cpu < 0) cpu = static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN)) - 1;
     pin_to(cpu);
+    set_realtime(rt_priority, lock_memory);
     if (smoke) {
         latency = 2000;
         scaling = 100;
