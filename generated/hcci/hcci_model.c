@@ -45,13 +45,14 @@ static hcci_real hcci_sigmoid(hcci_real s)
 }
 /* tanh(s) = 2 sigmoid(2 s) - 1, through exp: libm's tanh took 2.4x the time of exp here (glibc 2.36,
  * 9.5 against 4.0 ns in throughput), and 8 of the 20 exp/tanh of an HCCI step are tanh. The absolute
- * error is at most 1.5 ulp of 1 (measured on [-25, 25], double and float; the relative error grows near
- * 0, where tanh(s) ~ s), the size of the rounding of the sums it enters. The value stays in [-1, 1], is
- * +-1 at +-inf and NaN at NaN. */
+ * error is at most 1.5 ulp of 1 (measured on [-25, 25]); near 0, where tanh(s) ~ s, the relative error
+ * grows as 1e-16 / |s| (measured: 2e-13 at |s| = 1e-3, 1.3e-7 at 1e-9), far below what the sums it enters
+ * resolve. The value stays in [-1, 1], is +-1 at +-inf and NaN at NaN. */
 static hcci_real hcci_tanh(hcci_real s)
 {
     return (hcci_real)2 / ((hcci_real)1 + HCCI_EXP(-2 * s)) - 1;
 }
+
 static hcci_real hcci_act_linear(hcci_real s, hcci_real *d)
 {
     *d = 1;
