@@ -302,10 +302,10 @@ function(nmpcgen_activation_accuracy_test name dir)
   set(NAME ${name})
   set(src ${CMAKE_CURRENT_BINARY_DIR}/activation_accuracy/activation_accuracy_${name}.c)
   configure_file(${CMAKE_CURRENT_SOURCE_DIR}/support/activation_accuracy_driver.c.in ${src} @ONLY)
-  # the model's source is included, not compiled: listed so that it is generated first and tracked
-  set_source_files_properties(${dir}/${name}_model.c PROPERTIES HEADER_FILE_ONLY TRUE)
+  # the model's source is included, not compiled (other targets compile it): its header as a source
+  # makes the target generate it first, OBJECT_DEPENDS recompiles the driver when it changes
   set_source_files_properties(${src} PROPERTIES OBJECT_DEPENDS ${dir}/${name}_model.c)
-  add_executable(activation_accuracy_${name} ${src} ${dir}/${name}_model.c)
+  add_executable(activation_accuracy_${name} ${src} ${dir}/${name}_model.h)
   target_include_directories(activation_accuracy_${name} PRIVATE ${dir})
   target_link_libraries(activation_accuracy_${name} PRIVATE m)
   add_test(NAME activation_accuracy_${name} COMMAND activation_accuracy_${name})
