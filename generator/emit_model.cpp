@@ -109,12 +109,20 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
     d.set("nx", std::to_string(ir.nx));
     d.set("parameter_count", std::to_string(ir.parameter_count));
     // (a line of the header comment, or nothing: an empty section would leave an empty line)
-    d.set("subnormal_note", ir.flushed_subnormals == 0 ? std::string()
-                            : "\n * " + std::to_string(ir.flushed_subnormals) + " of the parameters are below the smallest normal " +
-                                  (p == Precision::Float ? "float" : "double") +
-                                  " and are stored as 0: on x86\n"
-                                  " * every multiply with a subnormal operand takes a microcode assist, and none of them changes a sum by\n"
-                                  " * more than that smallest normal number times its input.");
+    std::string note;
+    if (ir.flushed_negligible > 0)
+        note += "\n * " + std::to_string(ir.flushed_negligible) +
+                " of the parameters are below 2^-64 of their layer's largest parameter and are stored as 0\n"
+                " * (weights of dead units: their products are subnormal in float, and on x86 every multiply with a\n"
+                " * subnormal operand takes a microcode assist; against the layer's largest term they are far below\n"
+                " * double's resolution).";
+    if (ir.flushed_subnormals > 0)
+        note += "\n * " + std::to_string(ir.flushed_subnormals) + " of the parameters are below the smallest normal " +
+                (p == Precision::Float ? "float" : "double") +
+                " and are stored as 0: on x86\n"
+                " * every multiply with a subnormal operand takes a microcode assist, and none of them changes a sum by\n"
+                " * more than that smallest normal number times its input.";
+    d.set("subnormal_note", note);
     d.set("max_width", std::to_string(ir.max_width));
     d.set("max_jac_cells", std::to_string(ir.max_jac_cells));
     d.set("reseed", ir.reseed_layer >= 0);

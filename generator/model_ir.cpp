@@ -97,8 +97,35 @@ void choose_cached_blocks(ModelIR& ir) {
     for (auto l = first; l != ir.layers.end() && ir.trail_block; ++l) ir.trail_relu_units += relu_units(*l);
 }
 
+// Sets to 0 the parameters of a layer that are negligible against its largest one, |p| < 2^-64 max |p|
+// over the layer's weights, recurrent weights and biases together, and returns how many there were.
+// Training with weight decay leaves parameters that decayed towards 0, down to 1e-42: the HCCI spec has 324
+// below 2^-64 of their layer's largest (0.66 .. 1.4), up to 4e-22, mostly in dead units (6 in layer 2,
+// 2 in layer 5) and in the weights that read them; 204 are subnormal floats. In a float build the
+// products of the normal ones with O(1) inputs are subnormal, the dead units' outputs too, and every
+// multiply with one was a microcode assist on x86: the float step with Jacobians took 1.33x the time of
+// the flushed one, the forward pass 1.45x (measured, interleaved). A term 2^-64 below the layer's largest coefficient is 2^-11
+// below double's resolution of a sum that large, and the outputs the next layers make of such a unit are
+// as small; the double build gets the same network, its HCCI loop the same results and instruction count.
+int flush_negligible(const std::vector<std::vector<double>*>& tables) {
+    double largest = 0;
+    for (const std::vector<double>* v : tables)
+        for (double x : *v)
+            if (std::abs(x) > largest) largest = std::abs(x);
+    const double below = std::ldexp(largest, -64);
+    int n = 0;
+    for (std::vector<double>* v : tables)
+        for (double& x : *v)
+            if (x != 0 && std::abs(x) < below) {
+                x = 0;
+                ++n;
+            }
+    return n;
+}
+
 // Sets the parameters whose magnitude is below the smallest normal number of the precision to 0 and
-// returns how many there were. The HCCI spec, trained in float32, holds 204 such parameters for float
+// returns how many there were (after flush_negligible: those of layers whose largest parameter is itself
+// below 2^64 times that number). The HCCI spec, trained in float32, holds 204 such parameters for float
 // (down to 1.3e-42); in a float build each one made every multiply with it a microcode assist on x86,
 // and the forward pass took 1.8x the time of the flushed one (measured). A product with one changes no
 // sum by more than 1.18e-38 times the input, far below float's resolution of any sum it enters.
@@ -163,8 +190,10 @@ ModelIR build_model_ir(const Spec& s) {
             l.spec_gate_order = L.gate_order;
             ir.parameter_count += 4 * L.units * (L.input_weights.cols + L.units + 1);
         }
-        for (std::vector<double>* v : {&l.weights.data, &l.bias, &l.input_weights.data, &l.recurrent_weights.data, &l.lstm_bias})
-            ir.flushed_subnormals += flush_subnormals(*v, ir.precision);
+        const std::vector<std::vector<double>*> tables = {&l.weights.data, &l.bias, &l.input_weights.data,
+                                                          &l.recurrent_weights.data, &l.lstm_bias};
+        ir.flushed_negligible += flush_negligible(tables);
+        for (std::vector<double>* v : tables) ir.flushed_subnormals += flush_subnormals(*v, ir.precision);
         l.jac_cols_out = cols;
         width = l.out;
         ir.max_width = std::max(ir.max_width, width);

@@ -67,6 +67,9 @@ struct ModelIR {
     // training leaves weights of dead units at 1e-40 and below, and on x86 every multiply with a
     // subnormal operand takes a microcode assist
     int flushed_subnormals = 0;
+    // parameters below 2^-64 of their layer's largest, stored as 0 in both precisions (build_model_ir):
+    // dead units' weights, whose products are subnormal in float
+    int flushed_negligible = 0;
     // Piecewise-linear blocks (docs/performance.md, "The Jacobian cache"). A run of dense ReLU/linear layers
     // that starts from the identity has a Jacobian that depends only on which ReLU units are on, so the
     // generated code can keep the Jacobians of recent on/off patterns and skip their products.

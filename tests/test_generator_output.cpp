@@ -154,38 +154,111 @@ TEST(GenerateCommand, AutoPicksTheQpMethodFromTheSizeAndTheSoftPenalties) {
     fs::remove_all(d);
 }
 
-TEST(GenerateCommand, StoresParametersThatAreSubnormalInThePrecisionAsZero) {
-    // The HCCI network was trained in float32: some weights of dead units are below the smallest normal
-    // float (1.18e-38). A float build stores them as 0 (a multiply with a subnormal operand is a microcode
-    // assist on x86) and says how many in the model's header comment; a double build keeps them, being
-    // normal numbers there. The count is recomputed here from the spec's network.
-    const fs::path d = temp_dir("subnormal");
+namespace {
+
+// The parameter tables of a spec's layer, flattened: "weights", "bias", "input_weights", "recurrent_weights"
+// (a matrix is {"shape", "data": rows}, a vector a plain list)
+std::vector<std::vector<double>*> layer_tables(nlohmann::json& layer, std::vector<std::vector<double>>& store) {
+    const char* tables[] = {"weights", "bias", "input_weights", "recurrent_weights"};
+    std::vector<std::vector<double>*> out;
+    store.reserve(4);
+    for (const char* t : tables) {
+        if (!layer.contains(t)) continue;
+        const nlohmann::json& v = layer[t].is_object() ? layer[t]["data"] : layer[t];
+        store.emplace_back();
+        for (const auto& e : v)
+            if (e.is_array())
+                for (double x : e.get<std::vector<double>>()) store.back().push_back(x);
+            else
+                store.back().push_back(e.get<double>());
+        out.push_back(&store.back());
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST(GenerateCommand, StoresParametersNegligibleAgainstTheirLayerAsZero) {
+    // The HCCI network was trained with weight decay: dead units' parameters decayed to 1e-22 .. 1e-42, and
+    // in a float build their products with O(1) inputs are subnormal (a microcode assist on x86). Both
+    // builds store every parameter below 2^-64 of its layer's largest as 0 and say how many in the model's
+    // header comment. The count and the smallest parameter kept are recomputed here from the spec.
+    const fs::path d = temp_dir("negligible");
     nlohmann::json spec = nlohmann::json::parse(read(kHcci));
     int expected = 0;
+    double smallest_kept = 0;
+    for (auto& layer : spec["network"]["layers"]) {
+        std::vector<std::vector<double>> store;
+        const auto tables = layer_tables(layer, store);
+        double largest = 0;
+        for (const auto* v : tables)
+            for (double x : *v) largest = std::max(largest, std::abs(x));
+        for (const auto* v : tables)
+            for (double x : *v) {
+                if (x == 0) continue;
+                if (std::abs(x) < std::ldexp(largest, -64))
+                    ++expected;
+                else if (smallest_kept == 0 || std::abs(x) < smallest_kept)
+                    smallest_kept = std::abs(x);
+            }
+    }
+    EXPECT_EQ(expected, 324);  // docs/performance.md quotes this count
+    auto generate = [&](const nlohmann::json& base, const std::string& precision) {
+        nlohmann::json s = base;
+        s["precision"] = precision;
+        if (precision == "float") s["mpc"]["solver"]["qp"].erase("tolerance");  // 1e-8 is below float's reach
+        const fs::path in = d / (precision + ".json"), out = d / precision;
+        std::ofstream(in) << s.dump();
+        const CommandResult r = run("generate " + in.string() + " -o " + out.string() + " -q");
+        EXPECT_EQ(r.code, 0) << r.output;
+        return read(out / "hcci_model.c");
+    };
+    const std::string note = " * " + std::to_string(expected) +
+                             " of the parameters are below 2^-64 of their layer's largest parameter and are stored as 0";
+    const std::string f = generate(spec, "float"), dbl = generate(spec, "double");
+    EXPECT_NE(f.find(note), std::string::npos);
+    EXPECT_NE(dbl.find(note), std::string::npos);
+    // every subnormal float of the spec was among them
+    EXPECT_EQ(f.find("of the parameters are below the smallest normal"), std::string::npos);
+    char kept[64];
+    std::snprintf(kept, sizeof kept, "%.17g", smallest_kept);
+    EXPECT_NE(dbl.find(kept), std::string::npos) << kept;
+    fs::remove_all(d);
+}
+
+TEST(GenerateCommand, StoresParametersThatAreSubnormalInThePrecisionAsZero) {
+    // A layer whose largest parameter is itself tiny keeps its small ones against the 2^-64 rule, but a
+    // float build still stores those below the smallest normal float (1.18e-38) as 0, and says how many;
+    // a double build keeps them, being normal numbers there. The last (linear) layer of the HCCI spec
+    // scaled by 1e-25 (largest 1.25e-25) and the output scaling by 1e25, so that the network and its test
+    // vector are the same: the layer's parameters below 1.18e-13 become float-subnormal.
+    const fs::path d = temp_dir("subnormal");
+    nlohmann::json spec = nlohmann::json::parse(read(kHcci));
+    nlohmann::json& last = spec["network"]["layers"].back();
+    for (auto& row : last["weights"]["data"])
+        for (auto& x : row) x = x.get<double>() * 1e-25;
+    for (auto& x : last["bias"]) x = x.get<double>() * 1e-25;
+    for (auto& x : spec["network"]["output_scaling"]["scale"]) x = x.get<double>() * 1e25;
+    int expected = 0;
     double smallest_kept = 0;  // the smallest nonzero magnitude among them, to find in the double build
-    const char* tables[] = {"weights", "bias", "input_weights", "recurrent_weights"};
-    for (const auto& layer : spec["network"]["layers"])
-        for (const char* t : tables) {
-            if (!layer.contains(t)) continue;
-            // a matrix is {"shape", "data": rows}, a vector a plain list
-            const nlohmann::json& v = layer[t].is_object() ? layer[t]["data"] : layer[t];
-            std::vector<double> values;
-            for (const auto& e : v)
-                if (e.is_array())
-                    for (double x : e.get<std::vector<double>>()) values.push_back(x);
-                else
-                    values.push_back(e.get<double>());
-            for (double x : values)
-                if (x != 0 && std::abs(x) < std::numeric_limits<float>::min()) {
+    {
+        std::vector<std::vector<double>> store;
+        double largest = 0;
+        const auto tables = layer_tables(last, store);
+        for (const auto* v : tables)
+            for (double x : *v) largest = std::max(largest, std::abs(x));
+        for (const auto* v : tables)
+            for (double x : *v)
+                if (x != 0 && std::abs(x) >= std::ldexp(largest, -64) && std::abs(x) < std::numeric_limits<float>::min()) {
                     ++expected;
                     if (smallest_kept == 0 || std::abs(x) < smallest_kept) smallest_kept = std::abs(x);
                 }
-        }
-    ASSERT_GT(expected, 0) << "the test needs a spec with float-subnormal parameters";
+    }
+    ASSERT_GT(expected, 0) << "the scaled layer needs float-subnormal parameters above 2^-64 of its largest";
     auto generate = [&](const std::string& precision) {
         nlohmann::json s = spec;
         s["precision"] = precision;
-        if (precision == "float") s["mpc"]["solver"]["qp"].erase("tolerance");  // 1e-8 is below float's reach
+        if (precision == "float") s["mpc"]["solver"]["qp"].erase("tolerance");
         const fs::path in = d / (precision + ".json"), out = d / precision;
         std::ofstream(in) << s.dump();
         const CommandResult r = run("generate " + in.string() + " -o " + out.string() + " -q");
