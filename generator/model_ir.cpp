@@ -210,7 +210,9 @@ ModelIR build_model_ir(const Spec& s) {
         const LayerIR& prev = ir.layers[i - 1];
         LayerIR& l = ir.layers[i];
         const bool after_relu = prev.kind == Layer::Kind::Dense && prev.activation.kind == Activation::Kind::Relu;
-        l.skip_zero_inputs = ir.precision == Precision::Double && !l.seeded && after_relu;
+        // both precisions: float had been left out (7 % fewer instructions, no time saved) while the dead
+        // units' subnormal products hid it; with them stored as 0 its step with Jacobians takes 0.8x the time
+        l.skip_zero_inputs = !l.seeded && after_relu;
         l.skip_zero_values = after_relu;
     }
     // The ping-pong buffers hold (value | Jacobian) rows of every layer but the re-seed layer's (kept

@@ -23,8 +23,7 @@ struct LayerIR {
     // its J_in is the identity and is not stored
     bool seeded = false;
     // not seeded, and the previous layer is a dense ReLU: many of this layer's inputs are exactly zero, with
-    // an all-zero Jacobian row, and the Jacobian kernel sums only the others (double only: in float it saved
-    // 7 % of the instructions of the step with Jacobians but no time, interleaved timing)
+    // an all-zero Jacobian row, and the Jacobian kernel sums only the others
     bool skip_zero_inputs = false;
     // the previous layer is a dense ReLU: the value kernel (forward pass, any precision) skips the inputs
     // that are exactly zero; its weights are read along rows of W', with no gathers
