@@ -205,6 +205,40 @@ TEST(JacobianCache, StepJacIfCachedGivesTheCachedJacobiansOrOnlyTheValuesAndStor
     }
 }
 
+TEST(JacobianCache, StepJacIfCachedMissingOnlyTheTrailBlockGivesTheValuesOfStep) {
+    // Networks with both blocks: with the patterns of (x, v) stored, another state x2 at the same input v
+    // keeps the lead block's pattern (it sees v alone) and mostly changes the trail block's (after the
+    // LSTM). There step_jac_if_cached returns its values from the trail block's value pass instead of
+    // calling step(); they must equal step's (==). 40 points per network, at least 10 of them such misses.
+    for (const GeneratedModel& m : generated_models()) {
+        if (m.cache_blocks != 2) continue;
+        SCOPED_TRACE(m.name);
+        const Spec spec = load_or_die(m.spec_path);
+        PointSampler pts(spec, 9);
+        int trail_misses = 0;
+        for (int t = 0; t < 40; ++t) {
+            const Eigen::VectorXd x = pts.state(m.nx), v = pts.network_input(), x2 = pts.state(m.nx);
+            m.cache_reset();
+            step_jac_of(m, true, x, v);  // stores the patterns of (x, v)
+            const auto before = m.cache_counts();
+            StepJacResult r;
+            const bool got = m.step_jac_if_cached(x2, v, r.xn, r.y, r.A, r.B, r.C, r.D);
+            const auto after = m.cache_counts();
+            EXPECT_GE(after.second - before.second, 1ul) << "point " << t << ": the lead block hits";
+            if (got) {
+                EXPECT_TRUE(r == step_jac_of(m, false, x2, v)) << "point " << t;
+                continue;
+            }
+            ++trail_misses;
+            EXPECT_EQ(after.first - before.first, 2ul) << "point " << t << ": both blocks looked up";
+            Eigen::VectorXd xs, ys;
+            m.step(x2, v, xs, ys);
+            EXPECT_TRUE(identical(r.xn, xs) && identical(r.y, ys)) << "point " << t << ": the values of step";
+        }
+        EXPECT_GE(trail_misses, 10);
+    }
+}
+
 TEST(JacobianCache, FindsThePiecewiseLinearBlocksOfTheNetwork) {
     // Lead block: dense ReLU/linear layers from the input up to the first LSTM; trail block: every layer
     // after the re-seed point, all dense ReLU/linear (tests/CMakeLists.txt gives the structures).

@@ -1829,7 +1829,8 @@ void hcci_model_step_jac(const hcci_real x[HCCI_NX], const hcci_real v[HCCI_NV],
 }
 
 /* step_jac_cached, and with values_on_miss (and a cache) step_jac_if_cached: at the first block whose
- * pattern is not in the cache, the values alone by step() and 0 returned. 1: the Jacobians were written. */
+ * pattern is not in the cache, the values alone and 0 returned (at the lead block by step(); at the trail
+ * block from the values at hand, which are step()'s). 1: the Jacobians were written. */
 static int hcci_step_jac_through_cache(hcci_jac_cache *cache, const hcci_real x[HCCI_NX],
                                        const hcci_real v[HCCI_NV], hcci_real x_next[HCCI_NX],
                                        hcci_real y[HCCI_NY], hcci_real A[HCCI_NX][HCCI_NX],
@@ -1911,7 +1912,9 @@ static int hcci_step_jac_through_cache(hcci_jac_cache *cache, const hcci_real x[
             e = hcci_cache_find(&cache->trail_key[0][0], cache->trail_used, 2, key);
             ++cache->lookups;
             if (e < 0 && values_on_miss) {
-                hcci_model_step(x, v, x_next, y);
+                /* x_next is written, and the key's value pass gave the outputs: the values of step() */
+                for (i = 0; i < HCCI_NY; ++i)
+                    y[i] = hcci_output_offset[i] + hcci_output_scale[i] * a[i];
                 return 0;
             }
         }
