@@ -185,7 +185,7 @@ double max_step(const Eigen::VectorXd& v, const Eigen::VectorXd& dv) {
 //   [ P + GᵀWG  −Eᵀ ] [Δx]   [ −r_d − Gᵀ((r_c + λ∘r_i)/t) ]
 //   [ −E         0  ] [Δy] = [  r_e                       ],   W = diag(λ/t),
 // factored once per iteration by UMFPACK and solved for the predictor and the corrector.
-GenericSolution solve_generic(const GenericQp& g, double tol, int max_iter) {
+GenericSolution solve_generic(const GenericQp& g, double tol, double mu_tol, int max_iter) {
     const int n = g.n, me = g.me, m = g.m;
     GenericSolution s;
     s.x = Eigen::VectorXd::Zero(n);
@@ -212,7 +212,7 @@ GenericSolution solve_generic(const GenericQp& g, double tol, int max_iter) {
     for (int k = 0;; ++k) {
         residuals();
         s.iterations = k;
-        if (std::max({s.res_dual, s.res_primal, s.res_dynamics}) <= tol && s.mu <= tol) { s.converged = true; break; }
+        if (std::max({s.res_dual, s.res_primal, s.res_dynamics}) <= tol && s.mu <= mu_tol) { s.converged = true; break; }
         if (k == max_iter) break;
 
         const Eigen::VectorXd w = s.lam.cwiseQuotient(s.t);
@@ -353,11 +353,12 @@ void RefQp::resize(int N_, int nz_, int nu_, int ng_) {
     dz0 = Eigen::VectorXd::Zero(nz);
 }
 
-RefQpSolution solve_reference_qp(const RefQp& qp, double tol, int max_iter) {
+RefQpSolution solve_reference_qp(const RefQp& qp, double tol, int max_iter, double mu_tol) {
+    if (!(mu_tol > 0)) mu_tol = tol;
     check_sizes(qp);
     Layout L;
     const GenericQp g = to_generic(qp, L);
-    GenericSolution s = solve_generic(g, tol, std::max(0, max_iter));
+    GenericSolution s = solve_generic(g, tol, mu_tol, std::max(0, max_iter));
     RefQpSolution out;
     if (s.converged) {
         out = from_generic(qp, L, s.x, s.y, s.lam);
@@ -366,7 +367,7 @@ RefQpSolution solve_reference_qp(const RefQp& qp, double tol, int max_iter) {
         bool infeasible = false;
         GenericSolution f;
         if (g.m > 0) {
-            f = solve_generic(phase_one(g), tol, std::max(max_iter, 100));
+            f = solve_generic(phase_one(g), tol, mu_tol, std::max(max_iter, 100));
             const double violation = f.x.tail(g.m).sum();
             infeasible = f.converged && violation > std::max(1e-6, 10 * tol);
         }
@@ -1063,7 +1064,7 @@ RefResult ReferenceSolver::solve() {
         it.Z = Z;
         it.qp = build_qp(dU, Z);
         if (!qp_finite(it.qp)) { fallback(res, RefStatus::NanDetected, z0); return res; }
-        it.qp_solution = solve_reference_qp(it.qp, options.qp_tolerance, options.qp_max_iterations);
+        it.qp_solution = solve_reference_qp(it.qp, options.qp_tolerance, options.qp_max_iterations, options.qp_complementarity_tolerance);
         res.qp_iterations += it.qp_solution.iterations;
         const RefQpSolution& d = it.qp_solution;
         bool nan = false;
@@ -1167,7 +1168,7 @@ RefResult ReferenceSolver::feedback() {
     it.Z = rti_Z_;
     it.qp = rti_qp_;
     it.qp.dz0 = z0 - rti_z0_;
-    it.qp_solution = solve_reference_qp(it.qp, options.qp_tolerance, options.qp_max_iterations);
+    it.qp_solution = solve_reference_qp(it.qp, options.qp_tolerance, options.qp_max_iterations, options.qp_complementarity_tolerance);
     const RefQpSolution& d = it.qp_solution;
     res.qp_iterations = d.iterations;
     it.stationarity = qp_hessian_step_norm(it.qp, d);

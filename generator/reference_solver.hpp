@@ -96,13 +96,14 @@ struct RefQpSolution {
 };
 
 // Mehrotra predictor-corrector interior-point method on the full sparse KKT system (UMFPACK LU).
-// Termination (docs/formulation.md): max(‖r_dual‖∞, ‖r_primal‖∞, ‖r_dynamics‖∞) ≤ tol and μ = tᵀλ/m ≤ tol,
+// Termination (docs/formulation.md): max(‖r_dual‖∞, ‖r_primal‖∞, ‖r_dynamics‖∞) ≤ tol and μ = tᵀλ/m ≤ mu_tol
+// (tol where mu_tol is not > 0),
 // checked before every Newton step; otherwise at most max_iter steps. A QP that did not converge is
 // classified by a phase-1 problem (minimise the sum of constraint violations): a least total violation
 // above max(1e-6, 10·tol) gives REF_QP_INFEASIBLE (and the least-violation point is returned), else
 // REF_QP_FAILURE (the last iterate is returned). Every returned number is finite.
 // Throws std::invalid_argument when the block sizes disagree with N, nz, nu, ng.
-RefQpSolution solve_reference_qp(const RefQp& qp, double tol, int max_iter);
+RefQpSolution solve_reference_qp(const RefQp& qp, double tol, int max_iter, double mu_tol = 0);
 
 // KKT conditions of a QP solution, checked directly from the QP data (usable on any solver's output).
 // The multipliers of the slack bounds sl ≥ 0, su ≥ 0 are not part of RefQpSolution: they follow from

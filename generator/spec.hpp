@@ -102,8 +102,12 @@ struct SolverOptions {
     QpMethod qp_method = QpMethod::Auto;
     int qp_max_iterations = 30;  // active_set: 2 x (sides + soft sides) unless given (see ocp_ir.cpp)
     bool qp_max_iterations_given = false;
-    double qp_tolerance = 1e-8;  // float specs: 1e-6 unless given (see spec_validate)
+    double qp_tolerance = 1e-8;  // float specs: 1e-4 unless given (see spec_validate)
     bool qp_tolerance_given = false;
+    // the interior point's target for the complementarity gap mu; min(qp_tolerance, 1e-6) unless given
+    // (see spec_validate)
+    double qp_complementarity_tolerance = 0;
+    bool qp_complementarity_tolerance_given = false;
     bool qp_warm_start = true;   // SQP iterations after the first start the QP from the previous multipliers
     bool jacobian_cache = true;  // model Jacobians through the cache of piecewise-linear blocks (opt.jacobian_cache)
 };

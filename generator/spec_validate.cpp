@@ -125,7 +125,18 @@ void validate_mpc(Spec& s, Diagnostics& d) {
             d.error("mpc.solver.qp.tolerance", num(so.qp_tolerance) + " is below what float arithmetic reaches (use >= 1e-6 with precision float)");
         else if (!so.qp_tolerance_given)
             m.solver.qp_tolerance = 1e-4;
+        if (so.qp_complementarity_tolerance_given && so.qp_complementarity_tolerance > 0 && so.qp_complementarity_tolerance < 1e-8)
+            d.error("mpc.solver.qp.complementarity_tolerance",
+                    num(so.qp_complementarity_tolerance) + " is below what float arithmetic reaches (use >= 1e-8 with precision float)");
     }
+    // The interior point's error in a flat direction next to a bound is about mu / lambda: the
+    // residual tolerance alone (1e-4 in float) left the HCCI RTI loop at mu = 1e-5, inputs off by up to
+    // 0.3 of their range, and the loop lost the plant in 4 of 8 noise seeds (docs/performance.md,
+    // "float builds"). mu has no rounding floor like the residuals, so it gets its own, tighter target.
+    if (so.qp_complementarity_tolerance_given && !(so.qp_complementarity_tolerance > 0))
+        d.error("mpc.solver.qp.complementarity_tolerance", "must be > 0");
+    else if (!so.qp_complementarity_tolerance_given)
+        m.solver.qp_complementarity_tolerance = std::min(m.solver.qp_tolerance, 1e-6);
 }
 
 }  // namespace

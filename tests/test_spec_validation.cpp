@@ -165,6 +165,37 @@ TEST(SpecValidation, FloatSpecsDefaultToAQpToleranceOf1e4) {
     EXPECT_EQ(spec->mpc->solver.qp_tolerance, 1e-8);
 }
 
+// mu's target: min(qp.tolerance, 1e-6) unless given, so float's 1e-4 residual tolerance does not leave
+// the interior point at mu = 1e-4 (docs/spec.md)
+TEST(SpecValidation, ComplementarityToleranceDefaultsToTheToleranceButAtMost1e6) {
+    json j = valid_spec();
+    j["precision"] = "float";
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}]})");
+    Diagnostics d;
+    auto spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_EQ(spec->mpc->solver.qp_complementarity_tolerance, 1e-6);
+    j["precision"] = "double";
+    spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_EQ(spec->mpc->solver.qp_complementarity_tolerance, 1e-8);
+    j["mpc"]["solver"] = {{"qp", {{"tolerance", 1e-7}, {"complementarity_tolerance", 1e-3}}}};
+    spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_EQ(spec->mpc->solver.qp_complementarity_tolerance, 1e-3);
+}
+
+TEST(SpecValidation, ComplementarityToleranceMustBePositiveAndReachableInFloat) {
+    json j = valid_spec();
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
+                               "solver": {"qp": {"complementarity_tolerance": 0}}})");
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.qp.complementarity_tolerance: must be > 0"});
+    j["precision"] = "float";
+    j["mpc"]["solver"]["qp"]["complementarity_tolerance"] = 1e-9;
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.qp.complementarity_tolerance: 1e-09 is below what float arithmetic reaches "
+                                   "(use >= 1e-8 with precision float)"});
+}
+
 namespace {
 
 // A boolean solver option at `path` under mpc.solver: true when absent, false when given so, and the

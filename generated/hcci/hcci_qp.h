@@ -61,6 +61,11 @@ typedef struct {
     hcci_real Qd[HCCI_N + 1][HCCI_NZ], Sd[HCCI_N][HCCI_NU][HCCI_NZ], Rd[HCCI_N][HCCI_NU][HCCI_NU];
     int max_iterations;
     hcci_real tolerance;
+    /* the interior-point methods' target for the complementarity gap mu (they stop when the residuals
+     * are within tolerance and mu within this); 0 (a zeroed struct): tolerance. A solution's error in a
+     * direction of little curvature next to a bound is about mu / lambda, and mu has no rounding floor
+     * like the residuals, so it may be set below tolerance (docs/formulation.md). The active set ignores it. */
+    hcci_real complementarity_tolerance;
     /* 0: cold start. 1: start from the multipliers lam_lg, lam_ug and soft slacks sl, su that the struct
      * holds (the last solve's, or the caller's), floored at 0.1; the primal start is du = 0 either way.
      * For a sequence of nearby QPs (SQP iterations): fewer interior-point iterations (docs/performance.md).
@@ -119,7 +124,7 @@ int hcci_qp_solve(hcci_qp *qp);
  * C, D and the Hessian (Q, S, R or the factor; the condensed methods condense them; the Riccati method
  * has nothing to do), and
  * hcci_qp_solve_prepared then solves with the current vectors and bounds (dz0, b, q, r, lg, ug,
- * has_lg, has_ug, soft, zl, zu, Zl, Zu, max_iterations, tolerance, warm_start), which may change in between.
+ * has_lg, has_ug, soft, zl, zu, Zl, Zu, max_iterations, tolerance, complementarity_tolerance, warm_start), which may change in between.
  * hcci_qp_solve(qp) is hcci_qp_prepare(qp) followed by hcci_qp_solve_prepared(qp). */
 void hcci_qp_prepare(hcci_qp *qp);
 int hcci_qp_solve_prepared(hcci_qp *qp);

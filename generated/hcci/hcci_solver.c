@@ -499,6 +499,7 @@ static void hcci_build_qp(hcci_solver *s)
     qp->hessian_factor = 1;
     qp->max_iterations = s->opt.qp_max_iterations;
     qp->tolerance = s->opt.qp_tolerance;
+    qp->complementarity_tolerance = s->opt.qp_complementarity_tolerance;
     qp->warm_start = 0; /* solve_qp_at_iterate decides */
     qp->skip_dynamics_multipliers = 1; /* the SQP reads du, dz and the row multipliers only */
 }
@@ -705,6 +706,15 @@ static int hcci_qp_status_to_solver(int qp_status)
     }
 }
 
+/* A QP at its iteration limit whose residuals are within 1e3 x the tolerance and whose mu is within
+ * 1e3 x its target counts as solved: its step is still a good direction (float QPs stall there when
+ * their residuals reach the rounding level). A large mu would mean a point far inside the bounds. */
+static int hcci_qp_nearly_converged(const hcci_qp *qp)
+{
+    const hcci_real mu_tol = qp->complementarity_tolerance > 0 ? qp->complementarity_tolerance : qp->tolerance;
+    return qp->res_primal <= 1e3 * qp->tolerance && qp->res_dual <= 1e3 * qp->tolerance && qp->mu <= 1e3 * mu_tol;
+}
+
 static void hcci_reset_stats(hcci_solver *s)
 {
     hcci_stats *t = &s->stats;
@@ -740,8 +750,8 @@ static int hcci_solve_qp_at_iterate(hcci_solver *s, int it)
     s->stats.qp_iterations += s->qp.iterations;
     if (s->qp.iterations > s->stats.qp_iterations_max)
         s->stats.qp_iterations_max = s->qp.iterations;
-    if (st == HCCI_QP_MAXITER && s->qp.res_primal <= 1e3 * s->qp.tolerance && s->qp.res_dual <= 1e3 * s->qp.tolerance)
-        st = HCCI_QP_SUCCESS; /* nearly converged: the step is still a good direction */
+    if (st == HCCI_QP_MAXITER && hcci_qp_nearly_converged(&s->qp))
+        st = HCCI_QP_SUCCESS; /* the step is still a good direction */
     return hcci_qp_status_to_solver(st);
 }
 
@@ -989,7 +999,7 @@ int hcci_solver_feedback(hcci_solver *s)
     s->stats.qp_status = qs;
     s->stats.qp_iterations = s->stats.qp_iterations_max = s->qp.iterations;
     s->stats.sqp_iterations = 1;
-    if (qs == HCCI_QP_MAXITER && s->qp.res_primal <= 1e3 * s->qp.tolerance && s->qp.res_dual <= 1e3 * s->qp.tolerance)
+    if (qs == HCCI_QP_MAXITER && hcci_qp_nearly_converged(&s->qp))
         qs = HCCI_QP_SUCCESS;
     status = hcci_qp_status_to_solver(qs);
     if (status == HCCI_SUCCESS) {
@@ -1043,6 +1053,7 @@ int hcci_solver_init(hcci_solver *s)
     s->opt.regularization = 1e-08;
     s->opt.qp_max_iterations = 132;
     s->opt.qp_tolerance = 1e-08;
+    s->opt.qp_complementarity_tolerance = 1e-08;
     s->opt.qp_warm_start = 1;
     s->opt.warm_start = 1;
     s->opt.jacobian_cache = 1;

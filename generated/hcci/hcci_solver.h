@@ -44,7 +44,8 @@ typedef struct {
     int max_line_search_steps;
     hcci_real regularization;  /* added to the Gauss-Newton Hessian's diagonal */
     int qp_max_iterations;
-    hcci_real qp_tolerance;
+    hcci_real qp_tolerance;                 /* the QP's residuals (and mu, where the next is 0) */
+    hcci_real qp_complementarity_tolerance; /* the interior point's mu; 0: qp_tolerance. Active set: unused */
     int qp_warm_start;             /* 1: SQP iterations after the first warm-start their QP from the previous one's multipliers */
     int warm_start;                /* 1: start from the shifted previous plan, 0: hold the last input */
     int jacobian_cache;            /* 1: model Jacobians through jac_cache (the same numbers, fewer operations when

@@ -133,10 +133,17 @@ set_tests_properties(nmpc_bench_smoke PROPERTIES TIMEOUT 600)
 add_test(NAME loop_driver_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_driver.sh 20 0)
 set_tests_properties(loop_driver_smoke PROPERTIES ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}"
                      PASS_REGULAR_EXPRESSION "SUCCESS [0-9]+ of 20" TIMEOUT 300)
-# float + Riccati + RTI on the HCCI loop: before the heavy rows entered the Riccati factor orthogonally,
-# 11 of these 300 feedbacks failed (QP at its iteration limit with a dual residual up to 0.5) and the
-# loop left its references from cycle 275 on (docs/performance.md, "float builds")
-add_test(NAME loop_driver_float_riccati_rti
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_driver.sh --precision float --qp-method riccati 300 1)
-set_tests_properties(loop_driver_float_riccati_rti PROPERTIES ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}"
-                     PASS_REGULAR_EXPRESSION "SUCCESS 300 of 300" TIMEOUT 300)
+# The interior-point loops hold their reference (tests/bench/loop_holds.sh), 1000 cycles, 4 noise seeds:
+# settled IMEP RMSE <= 0.02 bar (the measurement noise alone leaves 0.005 bar; a loop that lost the
+# plant read 0.36-1.08 bar) and at least 995 feedbacks (RTI) / 950 solves (SQP: 973-976 measured, the rest
+# at the SQP iteration limit) with SUCCESS. With mu's target at the float tolerance of 1e-4 instead of
+# 1e-6, 3 of these 4 RTI seeds lost the plant (docs/performance.md, "float builds"); before the heavy
+# rows entered the Riccati factor orthogonally, 11 of 300 feedbacks failed.
+foreach(method riccati condensed)
+  add_test(NAME loop_holds_float_${method}_rti
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.02 995 "1 2 3 4" --precision float --qp-method ${method} 1000 1)
+  add_test(NAME loop_holds_float_${method}_sqp
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.02 950 "1 2 3 4" --precision float --qp-method ${method} 1000 0)
+  set_tests_properties(loop_holds_float_${method}_rti loop_holds_float_${method}_sqp PROPERTIES
+                       ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}" TIMEOUT 300)
+endforeach()

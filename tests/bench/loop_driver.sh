@@ -4,8 +4,9 @@
 # depend on the machine's noise. Needs a host build (BUILD, default ./build) for nmpcgen and the
 # benchmark's spec_variant tool.
 #   tests/bench/loop_driver.sh [--precision double|float] [--qp-method auto|riccati|condensed] \
-#                              [--valgrind] CYCLES [RTI [QP_TOLERANCE [QP_WARM_START]]]
-# LOOP_DRIVER_TRACE=1 prints a line every 25 cycles.
+#                              [--valgrind] [--seeds "S1 S2 ..."] CYCLES [RTI [QP_TOLERANCE [QP_WARM_START]]]
+# LOOP_DRIVER_TRACE=1 prints a line every 25 cycles. --seeds runs the loop once per noise seed (one line
+# each, starting "seed S:"); the default is one run with seed 1.
 set -eu
 root=$(cd "$(dirname "$0")/../.." && pwd)
 build=${BUILD:-$root/build}
@@ -14,11 +15,12 @@ variant=$build/tests/bench/bench_spec_variant
 for tool in "$nmpcgen" "$variant"; do
     [ -x "$tool" ] || { echo "loop_driver.sh: $tool not found: build the project first (cmake --build $build)" >&2; exit 2; }
 done
-args="" valgrind=""
+args="" valgrind="" seeds=""
 while [ $# -gt 0 ]; do
     case $1 in
         --precision|--qp-method) args="$args $1 $2"; shift 2 ;;
         --valgrind) valgrind="valgrind --tool=callgrind --callgrind-out-file=callgrind.loop_driver.out"; shift ;;
+        --seeds) seeds=$2; shift 2 ;;
         *) break ;;
     esac
 done
@@ -30,4 +32,11 @@ trap 'rm -rf "$dir"' EXIT
 "$nmpcgen" generate "$dir/spec.json" -o "$dir/gen" -q
 ${CC:-cc} -O3 -DNDEBUG -std=c99 -I"$dir/gen" "$root/tests/bench/loop_driver.c" "$dir/gen/hcci_model.c" \
     "$dir/gen/hcci_qp.c" "$dir/gen/hcci_solver.c" -lm -o "$dir/loop_driver"
-$valgrind "$dir/loop_driver" "$@"
+if [ -z "$seeds" ]; then
+    $valgrind "$dir/loop_driver" "$@"
+else
+    for seed in $seeds; do
+        printf 'seed %s: ' "$seed"
+        LOOP_DRIVER_SEED=$seed $valgrind "$dir/loop_driver" "$@"
+    done
+fi
