@@ -83,6 +83,7 @@ void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet
     d.set("qp_max_iterations", std::to_string(so.qp_max_iterations));
     d.set("qp_tolerance", c_literal(so.qp_tolerance, p));
     d.set("qp_complementarity_tolerance", c_literal(so.qp_complementarity_tolerance, p));
+    d.set("rti_input_step_limit", c_literal(so.rti_input_step_limit, p));
     d.set("qp_warm_start", so.qp_warm_start ? "1" : "0");
     d.set("jacobian_cache", so.jacobian_cache ? "1" : "0");
 

@@ -354,7 +354,7 @@ void RefQp::resize(int N_, int nz_, int nu_, int ng_) {
 }
 
 RefQpSolution solve_reference_qp(const RefQp& qp, double tol, int max_iter, double mu_tol) {
-    if (!(mu_tol > 0)) mu_tol = tol;
+    if (!(mu_tol > 0 && mu_tol < tol)) mu_tol = tol;
     check_sizes(qp);
     Layout L;
     const GenericQp g = to_generic(qp, L);
@@ -1151,6 +1151,17 @@ RefStatus ReferenceSolver::prepare() {
     Eigen::MatrixXd Y;
     simulate(rti_z0_, rti_dU_, rti_Z_, Y);
     rti_qp_ = build_qp(rti_dU_, rti_Z_);
+    // RTI's trust region (options.rti_input_step_limit): the input rows move at most that fraction of
+    // the input's range from the plan
+    const Eigen::VectorXd lo = row_lower(), hi = row_upper();
+    if (options.rti_input_step_limit > 0)
+        for (int i = 0; i < N_; ++i)
+            for (int k = 0; k < ng(); ++k)
+                if (rows_[k].kind == Row::Kind::Input) {
+                    const double t = options.rti_input_step_limit * (hi(k) - lo(k));
+                    rti_qp_.lg[i](k) = std::max(rti_qp_.lg[i](k), -t);
+                    rti_qp_.ug[i](k) = std::min(rti_qp_.ug[i](k), t);
+                }
     prepared_ = true;
     return RefStatus::Ready;
 }

@@ -96,8 +96,8 @@ struct RefQpSolution {
 };
 
 // Mehrotra predictor-corrector interior-point method on the full sparse KKT system (UMFPACK LU).
-// Termination (docs/formulation.md): max(‖r_dual‖∞, ‖r_primal‖∞, ‖r_dynamics‖∞) ≤ tol and μ = tᵀλ/m ≤ mu_tol
-// (tol where mu_tol is not > 0),
+// Termination (docs/formulation.md): max(‖r_dual‖∞, ‖r_primal‖∞, ‖r_dynamics‖∞) ≤ tol and μ = tᵀλ/m ≤
+// min(tol, mu_tol) (tol where mu_tol is not > 0),
 // checked before every Newton step; otherwise at most max_iter steps. A QP that did not converge is
 // classified by a phase-1 problem (minimise the sum of constraint violations): a least total violation
 // above max(1e-6, 10·tol) gives REF_QP_INFEASIBLE (and the least-violation point is returned), else

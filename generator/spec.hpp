@@ -104,12 +104,14 @@ struct SolverOptions {
     bool qp_max_iterations_given = false;
     double qp_tolerance = 1e-8;  // float specs: 1e-4 unless given (see spec_validate)
     bool qp_tolerance_given = false;
-    // the interior point's target for the complementarity gap mu; min(qp_tolerance, 1e-6) unless given
-    // (see spec_validate)
-    double qp_complementarity_tolerance = 0;
+    // the interior point stops when mu <= min(qp_tolerance, this) (see spec_validate)
+    double qp_complementarity_tolerance = 1e-6;
     bool qp_complementarity_tolerance_given = false;
     bool qp_warm_start = true;   // SQP iterations after the first start the QP from the previous multipliers
     bool jacobian_cache = true;  // model Jacobians through the cache of piecewise-linear blocks (opt.jacobian_cache)
+    // RTI: the feedback moves each planned input by at most this fraction of its range from the plan it
+    // was prepared at (0: no limit); its one full Gauss-Newton step has no line search (docs/formulation.md)
+    double rti_input_step_limit = 0.2;
 };
 
 struct Mpc {

@@ -114,6 +114,8 @@ void validate_mpc(Spec& s, Diagnostics& d) {
     if (!(so.tol_constraint > 0)) d.error("mpc.solver.tol_constraint", "must be > 0");
     if (so.max_line_search_steps < 1 || so.max_line_search_steps > 50) d.error("mpc.solver.max_line_search_steps", "expected 1..50, got " + std::to_string(so.max_line_search_steps));
     if (so.regularization < 0) d.error("mpc.solver.regularization", "must be >= 0");
+    if (!(so.rti_input_step_limit >= 0 && so.rti_input_step_limit <= 1))
+        d.error("mpc.solver.rti_input_step_limit", "expected 0 (no limit) .. 1 (a fraction of each input's range), got " + num(so.rti_input_step_limit));
     if (so.qp_max_iterations < 1 || so.qp_max_iterations > 1000) d.error("mpc.solver.qp.max_iterations", "expected 1..1000, got " + std::to_string(so.qp_max_iterations));
     if (!(so.qp_tolerance > 0)) d.error("mpc.solver.qp.tolerance", "must be > 0");
     if (s.precision == Precision::Float) {
@@ -132,11 +134,9 @@ void validate_mpc(Spec& s, Diagnostics& d) {
     // The interior point's error in a flat direction next to a bound is about mu / lambda: the
     // residual tolerance alone (1e-4 in float) left the HCCI RTI loop at mu = 1e-5, inputs off by up to
     // 0.3 of their range, and the loop lost the plant in 4 of 8 noise seeds (docs/performance.md,
-    // "float builds"). mu has no rounding floor like the residuals, so it gets its own, tighter target.
-    if (so.qp_complementarity_tolerance_given && !(so.qp_complementarity_tolerance > 0))
-        d.error("mpc.solver.qp.complementarity_tolerance", "must be > 0");
-    else if (!so.qp_complementarity_tolerance_given)
-        m.solver.qp_complementarity_tolerance = std::min(m.solver.qp_tolerance, 1e-6);
+    // "float builds"). mu has no rounding floor like the residuals, so its target is
+    // min(qp.tolerance, qp.complementarity_tolerance), 1e-6 unless given.
+    if (!(so.qp_complementarity_tolerance > 0)) d.error("mpc.solver.qp.complementarity_tolerance", "must be > 0");
 }
 
 }  // namespace

@@ -884,6 +884,7 @@ TEST(ReferenceSolver, RtiFeedbackIsOneFullStepOnThePreparedQp) {
 
     ReferenceSolver sqp1 = s;  // for comparison: one fixed-step SQP iteration from the same warm start
     s.options.mode = SolverOptions::Mode::Rti;
+    s.options.rti_input_step_limit = 0;  // SQP has no such limit (the next test covers it)
     EXPECT_EQ(s.prepare(), RefStatus::Ready);
     const ReferenceSolver prepared = s;
 
@@ -926,6 +927,41 @@ TEST(ReferenceSolver, RtiFeedbackIsOneFullStepOnThePreparedQp) {
     const RefResult f2 = s.solve();
     EXPECT_EQ(f2.status, RefStatus::Success);
     EXPECT_EQ(f2.sqp_iterations, 1);
+}
+
+TEST(ReferenceSolver, RtiFeedbackMovesNoInputFurtherThanItsStepLimit) {
+    // Cycle 1 converged at a fuel reference of 1.3; then the fuel reference jumps to 0.1 with a heavy
+    // weight. Without a limit RTI's full step moves the fuel by more than 0.2 of its range; with the
+    // spec's limit 0.2 every planned input stays within 0.2 of its range of the prepared plan (to 1e-9:
+    // the QP tolerance of 1e-10 in normalised units), and the fuel of the first stage reaches it.
+    ReferenceSolver s = make_solver();
+    converge_options(s);
+    s.set_input_weight(kFuel, 0.2);
+    s.set_input_reference(kFuel, 1.3);
+    const RefResult r1 = s.solve();
+    ASSERT_EQ(r1.status, RefStatus::Success);
+    const Eigen::VectorXd z_pred = r1.z.row(1).transpose();
+    s.set_input_weight(kFuel, 500.0);
+    s.set_input_reference(kFuel, 0.1);
+    s.options.mode = SolverOptions::Mode::Rti;
+    EXPECT_EQ(s.options.rti_input_step_limit, 0.2);  // the spec's default
+    Eigen::MatrixXd range(1, s.nu());
+    for (const MpcInput& in : hcci_spec().mpc->inputs) range(0, in.index) = in.upper - in.lower;
+    auto feedback_moves = [&](double limit) {
+        ReferenceSolver t = s;
+        t.options.rti_input_step_limit = limit;
+        EXPECT_EQ(t.prepare(), RefStatus::Ready);
+        t.set_initial_z(z_pred);
+        const RefResult f = t.feedback();
+        EXPECT_EQ(f.status, RefStatus::Success);
+        Eigen::MatrixXd move = (f.u - f.u_start).cwiseAbs();
+        for (Eigen::Index i = 0; i < move.rows(); ++i) move.row(i) = move.row(i).cwiseQuotient(range);
+        return move;  // N x NU, fractions of each input's range
+    };
+    const Eigen::MatrixXd free_move = feedback_moves(0.0), limited_move = feedback_moves(0.2);
+    EXPECT_GT(free_move(0, kFuel), 0.25);
+    EXPECT_LE(limited_move.maxCoeff(), 0.2 + 1e-9);
+    EXPECT_NEAR(limited_move(0, kFuel), 0.2, 1e-9);
 }
 
 TEST(ReferenceSolver, SettersValidateTheirArguments) {

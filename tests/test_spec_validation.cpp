@@ -165,9 +165,9 @@ TEST(SpecValidation, FloatSpecsDefaultToAQpToleranceOf1e4) {
     EXPECT_EQ(spec->mpc->solver.qp_tolerance, 1e-8);
 }
 
-// mu's target: min(qp.tolerance, 1e-6) unless given, so float's 1e-4 residual tolerance does not leave
-// the interior point at mu = 1e-4 (docs/spec.md)
-TEST(SpecValidation, ComplementarityToleranceDefaultsToTheToleranceButAtMost1e6) {
+// mu's target is min(qp.tolerance, qp.complementarity_tolerance), the latter 1e-6 unless given, so
+// float's 1e-4 residual tolerance does not leave the interior point at mu = 1e-4 (docs/spec.md)
+TEST(SpecValidation, ComplementarityToleranceDefaultsTo1e6) {
     json j = valid_spec();
     j["precision"] = "float";
     j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}]})");
@@ -175,14 +175,28 @@ TEST(SpecValidation, ComplementarityToleranceDefaultsToTheToleranceButAtMost1e6)
     auto spec = load_spec_text(j.dump(), d);
     ASSERT_TRUE(spec.has_value()) << d.text();
     EXPECT_EQ(spec->mpc->solver.qp_complementarity_tolerance, 1e-6);
-    j["precision"] = "double";
+    j["mpc"]["solver"] = {{"qp", {{"complementarity_tolerance", 1e-7}}}};
     spec = load_spec_text(j.dump(), d);
     ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_EQ(spec->mpc->solver.qp_complementarity_tolerance, 1e-8);
-    j["mpc"]["solver"] = {{"qp", {{"tolerance", 1e-7}, {"complementarity_tolerance", 1e-3}}}};
+    EXPECT_EQ(spec->mpc->solver.qp_complementarity_tolerance, 1e-7);
+}
+
+TEST(SpecValidation, RtiInputStepLimitIsAFractionOfTheRange) {
+    json j = valid_spec();
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
+                               "solver": {"rti_input_step_limit": 1.5}})");
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.rti_input_step_limit: expected 0 (no limit) .. 1 (a fraction of each input's range), got 1.5"});
+    j["mpc"]["solver"]["rti_input_step_limit"] = -0.1;
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.rti_input_step_limit: expected 0 (no limit) .. 1 (a fraction of each input's range), got -0.1"});
+    j["mpc"]["solver"]["rti_input_step_limit"] = 0;
+    Diagnostics d;
+    auto spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    EXPECT_EQ(spec->mpc->solver.rti_input_step_limit, 0.0);
+    j["mpc"]["solver"].erase("rti_input_step_limit");
     spec = load_spec_text(j.dump(), d);
     ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_EQ(spec->mpc->solver.qp_complementarity_tolerance, 1e-3);
+    EXPECT_EQ(spec->mpc->solver.rti_input_step_limit, 0.2);
 }
 
 TEST(SpecValidation, ComplementarityToleranceMustBePositiveAndReachableInFloat) {

@@ -87,6 +87,10 @@ int main(int argc, char** argv) {
     app.add_option("--mode", mode, "sqp: full SQP per cycle; rti: real-time iteration (prepare + feedback)")
         ->capture_default_str()
         ->check(CLI::IsMember({"sqp", "rti"}));
+    app.add_option("--rti-step-limit", cfg.rti_input_step_limit,
+                   "with --mode rti: the feedback moves each planned input by at most this fraction of its range "
+                   "(opt.rti_input_step_limit; 0: no limit; default: the spec's mpc.solver.rti_input_step_limit)")
+        ->check(CLI::Range(0.0, 1.0));
     app.add_flag("--preview", cfg.preview, "give the solver the future IMEP reference over the horizon");
     app.add_flag("--bias-correction", cfg.bias_correction,
                  "offset-free tracking: subtract the filtered prediction error from the references and the NOx limit");

@@ -272,6 +272,7 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
     hcci_solver& s = *solver;
     hcci_solver_init(&s);
     s.opt.rti = config.mode == Mode::rti ? 1 : 0;
+    if (config.rti_input_step_limit >= 0) s.opt.rti_input_step_limit = static_cast<hcci_real>(config.rti_input_step_limit);
     for (int j = 0; j < HCCI_NU; ++j)
         if (s.g_lower[j] != spec.u_lower[j] || s.g_upper[j] != spec.u_upper[j])
             throw std::runtime_error("the solver's input bounds differ from the spec's (" + spec.input_names[j] + ")");
@@ -485,6 +486,7 @@ json summarize(const Result& res, const json& training_report) {
                    {"mismatch", c.mismatch},
                    {"mismatch_description", hcci::mismatch_case_description(c.mismatch)},
                    {"mode", c.mode == Mode::sqp ? "sqp" : "rti"},
+                   {"rti_input_step_limit", c.rti_input_step_limit >= 0 ? nlohmann::json(c.rti_input_step_limit) : nlohmann::json("spec")},
                    {"preview", c.preview},
                    {"horizon", HCCI_N},
                    {"max_sqp_iterations", PaperFigures::sqp_iterations},

@@ -94,6 +94,8 @@ struct Config {
     // outputs; tracked references become r - d and the NOx limit 300 - d_NOx. Off by default: the
     // paper's controller had none. It removes the steady offsets of the injector mismatch cases.
     bool bias_correction = false;
+    // RTI's input step limit (opt.rti_input_step_limit, a fraction of each input's range); < 0: the spec's
+    double rti_input_step_limit = -1;
 };
 
 // One controlled cycle k. The solve at k starts from z0 = (x0, y_prev, u_prev): the observer's LSTM

@@ -61,10 +61,10 @@ typedef struct {
     hcci_real Qd[HCCI_N + 1][HCCI_NZ], Sd[HCCI_N][HCCI_NU][HCCI_NZ], Rd[HCCI_N][HCCI_NU][HCCI_NU];
     int max_iterations;
     hcci_real tolerance;
-    /* the interior-point methods' target for the complementarity gap mu (they stop when the residuals
-     * are within tolerance and mu within this); 0 (a zeroed struct): tolerance. A solution's error in a
-     * direction of little curvature next to a bound is about mu / lambda, and mu has no rounding floor
-     * like the residuals, so it may be set below tolerance (docs/formulation.md). The active set ignores it. */
+    /* the interior-point methods stop when the residuals are within tolerance and the complementarity
+     * gap mu within min(tolerance, complementarity_tolerance); 0 (a zeroed struct): tolerance. A
+     * solution's error in a direction of little curvature next to a bound is about mu / lambda, and mu
+     * has no rounding floor like the residuals (docs/formulation.md). The active set ignores it. */
     hcci_real complementarity_tolerance;
     /* 0: cold start. 1: start from the multipliers lam_lg, lam_ug and soft slacks sl, su that the struct
      * holds (the last solve's, or the caller's), floored at 0.1; the primal start is du = 0 either way.

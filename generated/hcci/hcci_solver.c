@@ -692,6 +692,25 @@ static int hcci_finish(hcci_solver *s, int status, const hcci_real fallback[HCCI
     return status;
 }
 
+/* RTI's trust region: the input rows' bounds of the prepared QP, relative to the plan, are cut to
+ * +- opt.rti_input_step_limit of the input's range (in the rows' normalised units). Holding the plan
+ * (du = 0) stays feasible, since the plan is within the hardware bounds. */
+static void hcci_limit_rti_input_steps(hcci_solver *s)
+{
+    int i, g;
+    if (!(s->opt.rti_input_step_limit > 0))
+        return;
+    for (i = 0; i < HCCI_N; ++i)
+        for (g = 0; g < HCCI_NG; ++g)
+            if (hcci_row_kind[g] == 0) {
+                const hcci_real t = s->opt.rti_input_step_limit * (s->g_upper[g] - s->g_lower[g]) / hcci_row_scale(g);
+                if (s->qp.lg[i][g] < -t)
+                    s->qp.lg[i][g] = -t;
+                if (s->qp.ug[i][g] > t)
+                    s->qp.ug[i][g] = t;
+            }
+}
+
 static int hcci_qp_status_to_solver(int qp_status)
 {
     switch (qp_status) {
@@ -711,7 +730,9 @@ static int hcci_qp_status_to_solver(int qp_status)
  * their residuals reach the rounding level). A large mu would mean a point far inside the bounds. */
 static int hcci_qp_nearly_converged(const hcci_qp *qp)
 {
-    const hcci_real mu_tol = qp->complementarity_tolerance > 0 ? qp->complementarity_tolerance : qp->tolerance;
+    const hcci_real mu_tol = qp->complementarity_tolerance > 0 && qp->complementarity_tolerance < qp->tolerance
+                                     ? qp->complementarity_tolerance
+                                     : qp->tolerance;
     return qp->res_primal <= 1e3 * qp->tolerance && qp->res_dual <= 1e3 * qp->tolerance && qp->mu <= 1e3 * mu_tol;
 }
 
@@ -971,6 +992,7 @@ int hcci_solver_prepare(hcci_solver *s)
         s->z[0][a] = s->z0_lin[a];
     hcci_linearize_simulated(s);
     hcci_build_qp(s);
+    hcci_limit_rti_input_steps(s);
     hcci_qp_prepare(&s->qp); /* the condensed method condenses the matrices here, before the measurement */
     s->stats.defect = 0;
     s->lin_valid = 0; /* the iterate of solve() is not this one */
@@ -1053,7 +1075,8 @@ int hcci_solver_init(hcci_solver *s)
     s->opt.regularization = 1e-08;
     s->opt.qp_max_iterations = 132;
     s->opt.qp_tolerance = 1e-08;
-    s->opt.qp_complementarity_tolerance = 1e-08;
+    s->opt.qp_complementarity_tolerance = 9.9999999999999995e-07;
+    s->opt.rti_input_step_limit = 0.20000000000000001;
     s->opt.qp_warm_start = 1;
     s->opt.warm_start = 1;
     s->opt.jacobian_cache = 1;

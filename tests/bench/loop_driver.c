@@ -2,8 +2,9 @@
  * counts (valgrind --tool=callgrind) and iteration counts that do not depend on the machine's noise,
  * and for reproducing closed-loop behaviour of a spec variant (tests/bench/loop_driver.sh).
  * Plant = the network model; measurement noise 1 % of each output's range (uniform, a fixed LCG seeded
- * with LOOP_DRIVER_SEED, default 1); IMEP reference alternating 2.5 / 4.5 bar every 50 cycles, the other
- * references the spec's defaults.
+ * with LOOP_DRIVER_SEED, default 1); IMEP reference alternating 2.5 / 4.5 bar every 50 cycles (other levels:
+ * LOOP_DRIVER_IMEP="LOW HIGH"), the other references the spec's defaults. LOOP_DRIVER_RTI_STEP_LIMIT sets
+ * opt.rti_input_step_limit (0: none).
  * Usage: loop_driver CYCLES [RTI [QP_TOLERANCE [QP_WARM_START]]]; prints one line of totals, and with
  * LOOP_DRIVER_TRACE=1 in the environment one line every 25 cycles. The totals include how well the loop
  * holds its reference: the RMS of the plant's IMEP error over the settled cycles (10 to 49 after each
@@ -20,11 +21,18 @@ int main(int argc, char **argv) {
     const int trace = getenv("LOOP_DRIVER_TRACE") != NULL;
     long qpit = 0; int k, i, st = 0, nsucc = 0, itmax = 0, n_settled = 0, fuel_at_bound = 0;
     double imep_se = 0;
+    double imep_low = 2.5, imep_high = 4.5;
     unsigned noise = getenv("LOOP_DRIVER_SEED") ? (unsigned)strtoul(getenv("LOOP_DRIVER_SEED"), NULL, 10) : 1u;
+    if (getenv("LOOP_DRIVER_IMEP") && sscanf(getenv("LOOP_DRIVER_IMEP"), "%lf %lf", &imep_low, &imep_high) != 2) {
+        fprintf(stderr, "loop_driver: LOOP_DRIVER_IMEP must be two numbers, \"LOW HIGH\" (bar)\n");
+        return 2;
+    }
     hcci_solver_init(s);
     hcci_model_init(&m); hcci_model_init(&plant);
     for (i = 0; i < HCCI_NY; ++i) y[i] = plant.y_prev[i];
     s->opt.rti = rti;
+    if (getenv("LOOP_DRIVER_RTI_STEP_LIMIT"))
+        s->opt.rti_input_step_limit = (hcci_real)atof(getenv("LOOP_DRIVER_RTI_STEP_LIMIT"));
     if (argc > 3) s->opt.qp_tolerance = atof(argv[3]);
     if (argc > 4) s->opt.qp_warm_start = atoi(argv[4]);
     for (k = 0; k < cycles; ++k) {
@@ -34,7 +42,7 @@ int main(int argc, char **argv) {
         for (i = 0; i < HCCI_NX; ++i) plant.x[i] = xn[i];
         for (i = 0; i < HCCI_NY; ++i) plant.y_prev[i] = yy[i];
         if (k % 50 >= 10) { /* the plant's IMEP against the reference (the same in this 50-cycle segment) */
-            const double imep_ref = (k / 50) % 2 ? 4.5 : 2.5;
+            const double imep_ref = (k / 50) % 2 ? imep_high : imep_low;
             imep_se += ((double)yy[0] - imep_ref) * ((double)yy[0] - imep_ref);
             ++n_settled;
         }
@@ -47,7 +55,7 @@ int main(int argc, char **argv) {
         hcci_model_observe(&m, u, y, NULL);
         hcci_solver_set_initial_state(s, m.x, m.y_prev, u);
         for (i = 0; i < HCCI_NY; ++i) ref[i] = s->y_ref[0][i];
-        ref[0] = (hcci_real)((k / 50) % 2 ? 4.5 : 2.5);
+        ref[0] = (hcci_real)((k / 50) % 2 ? imep_high : imep_low);
         hcci_solver_set_reference_all(s, ref);
         st = rti ? hcci_solver_feedback(s) : hcci_solver_solve(s);
         qpit += s->stats.qp_iterations;
