@@ -773,6 +773,7 @@ static int hcci_solve_qp_at_iterate(hcci_solver *s, int it)
         s->stats.qp_iterations_max = s->qp.iterations;
     if (st == HCCI_QP_MAXITER && hcci_qp_nearly_converged(&s->qp))
         st = HCCI_QP_SUCCESS; /* the step is still a good direction */
+    s->qp_solved = st == HCCI_QP_SUCCESS;
     return hcci_qp_status_to_solver(st);
 }
 
@@ -1015,6 +1016,7 @@ int hcci_solver_feedback(hcci_solver *s)
             fallback[i][j] = s->u[i][j];
     for (a = 0; a < HCCI_NZ; ++a)
         s->qp.dz0[a] = s->z0[a] - s->z0_lin[a];
+
     qs = hcci_qp_solve_prepared(&s->qp);
     t1 = HCCI_CLOCK_SECONDS();
     s->stats.time_qp = t1 - t0;
@@ -1024,6 +1026,7 @@ int hcci_solver_feedback(hcci_solver *s)
     if (qs == HCCI_QP_MAXITER && hcci_qp_nearly_converged(&s->qp))
         qs = HCCI_QP_SUCCESS;
     status = hcci_qp_status_to_solver(qs);
+    s->qp_solved = status == HCCI_SUCCESS;
     if (status == HCCI_SUCCESS) {
         s->stats.kkt_stationarity = hcci_step_products(&s->qp, &s->qp_model);
         s->stats.kkt_constraint = hcci_hard_violation(s) + s->stats.defect;
@@ -1087,6 +1090,7 @@ int hcci_solver_init(hcci_solver *s)
         for (j = 0; j < HCCI_NU; ++j)
             s->u[i][j] = s->du[i][j] = 0;
     s->has_plan = 0;
+    s->qp_solved = 0;
     s->plan_simulated = 1;
     s->prepared = 0;
     s->mu_merit = 10;

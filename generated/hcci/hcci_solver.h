@@ -96,6 +96,7 @@ typedef struct {
     int plan_simulated;                                /* z, y are the plan's simulation (else RTI's linear
                                                         * prediction: get_plan() simulates) */
     int prepared;                                      /* RTI: prepare() done */
+    int qp_solved;                                     /* the last QP was solved: its multipliers are a start */
 
     /* ---- linearisation and QP ---- */
     hcci_real res[HCCI_N + 1][HCCI_NR];
