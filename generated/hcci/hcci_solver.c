@@ -765,6 +765,7 @@ static int hcci_solve_qp_at_iterate(hcci_solver *s, int it)
     /* SQP iterations after the first: the previous QP's multipliers and soft slacks are a good start
      * for this one, which is linearised at the iterate that QP's step led to (docs/performance.md) */
     s->qp.warm_start = s->opt.qp_warm_start && it > 0;
+
     st = hcci_qp_solve(&s->qp);
     s->stats.time_qp += HCCI_CLOCK_SECONDS() - t1;
     s->stats.qp_status = st;
