@@ -871,16 +871,26 @@ TEST(ReferenceSolver, NonFiniteMeasurementFallsBack) {
     expect_inside_hardware_bounds(hcci_spec(), q.u);
 }
 
-TEST(ReferenceSolver, RtiFeedbackIsOneFullStepOnThePreparedQp) {
-    // Cycle 1 by SQP; cycle 2 by RTI: prepare() shifts and linearises at the predicted state (READY),
-    // feedback() embeds the measured z_0 as dz_0 and takes one full step.
-    ReferenceSolver s = make_solver();
+namespace {
+
+// Cycle 1 of the RTI tests: converged by SQP with the fuel held near 1.3 (weight 0.2); returns the
+// state its plan predicts for cycle 2.
+Eigen::VectorXd converge_first_cycle(ReferenceSolver& s) {
     converge_options(s);
     s.set_input_weight(kFuel, 0.2);
     s.set_input_reference(kFuel, 1.3);
     const RefResult r1 = s.solve();
-    ASSERT_EQ(r1.status, RefStatus::Success);
-    const Eigen::VectorXd z_pred = r1.z.row(1).transpose();
+    EXPECT_EQ(r1.status, RefStatus::Success);
+    return r1.z.row(1).transpose();
+}
+
+}  // namespace
+
+TEST(ReferenceSolver, RtiFeedbackIsOneFullStepOnThePreparedQp) {
+    // Cycle 1 by SQP; cycle 2 by RTI: prepare() shifts and linearises at the predicted state (READY),
+    // feedback() embeds the measured z_0 as dz_0 and takes one full step.
+    ReferenceSolver s = make_solver();
+    const Eigen::VectorXd z_pred = converge_first_cycle(s);
 
     ReferenceSolver sqp1 = s;  // for comparison: one fixed-step SQP iteration from the same warm start
     s.options.mode = SolverOptions::Mode::Rti;
@@ -935,12 +945,7 @@ TEST(ReferenceSolver, RtiFeedbackMovesNoInputFurtherThanItsStepLimit) {
     // spec's limit 0.2 every planned input stays within 0.2 of its range of the prepared plan (to 1e-9:
     // the QP tolerance of 1e-10 in normalised units), and the fuel of the first stage reaches it.
     ReferenceSolver s = make_solver();
-    converge_options(s);
-    s.set_input_weight(kFuel, 0.2);
-    s.set_input_reference(kFuel, 1.3);
-    const RefResult r1 = s.solve();
-    ASSERT_EQ(r1.status, RefStatus::Success);
-    const Eigen::VectorXd z_pred = r1.z.row(1).transpose();
+    const Eigen::VectorXd z_pred = converge_first_cycle(s);
     s.set_input_weight(kFuel, 500.0);
     s.set_input_reference(kFuel, 0.1);
     s.options.mode = SolverOptions::Mode::Rti;

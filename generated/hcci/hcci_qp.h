@@ -116,6 +116,13 @@ typedef struct {
     unsigned char is_active[2 * HCCI_QP_NS];
 } hcci_qp;
 
+/* the interior points' target for mu: min(tolerance, complementarity_tolerance); tolerance where the
+ * latter is 0 (a zeroed struct) */
+#define HCCI_QP_MU_TOLERANCE(qp)                                                       \
+    ((qp)->complementarity_tolerance > 0 && (qp)->complementarity_tolerance < (qp)->tolerance \
+         ? (qp)->complementarity_tolerance                                                   \
+         : (qp)->tolerance)
+
 /* Solves the QP in place; returns a HCCI_QP_* status. Reads only the data part and writes the
  * solution and workspace. Deterministic; no allocation. */
 int hcci_qp_solve(hcci_qp *qp);

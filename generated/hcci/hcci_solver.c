@@ -730,9 +730,7 @@ static int hcci_qp_status_to_solver(int qp_status)
  * their residuals reach the rounding level). A large mu would mean a point far inside the bounds. */
 static int hcci_qp_nearly_converged(const hcci_qp *qp)
 {
-    const hcci_real mu_tol = qp->complementarity_tolerance > 0 && qp->complementarity_tolerance < qp->tolerance
-                                     ? qp->complementarity_tolerance
-                                     : qp->tolerance;
+    const hcci_real mu_tol = HCCI_QP_MU_TOLERANCE(qp);
     return qp->res_primal <= 1e3 * qp->tolerance && qp->res_dual <= 1e3 * qp->tolerance && qp->mu <= 1e3 * mu_tol;
 }
 
