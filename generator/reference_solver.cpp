@@ -1153,8 +1153,8 @@ RefStatus ReferenceSolver::prepare() {
     rti_qp_ = build_qp(rti_dU_, rti_Z_);
     // RTI's trust region (options.rti_input_step_limit): the input rows move at most that fraction of
     // the input's range from the plan
-    const Eigen::VectorXd lo = row_lower(), hi = row_upper();
-    if (options.rti_input_step_limit > 0)
+    if (options.rti_input_step_limit > 0) {
+        const Eigen::VectorXd lo = row_lower(), hi = row_upper();
         for (int i = 0; i < N_; ++i)
             for (int k = 0; k < ng(); ++k)
                 if (rows_[k].kind == Row::Kind::Input) {
@@ -1162,6 +1162,7 @@ RefStatus ReferenceSolver::prepare() {
                     rti_qp_.lg[i](k) = std::max(rti_qp_.lg[i](k), -t);
                     rti_qp_.ug[i](k) = std::min(rti_qp_.ug[i](k), t);
                 }
+    }
     prepared_ = true;
     return RefStatus::Ready;
 }

@@ -106,7 +106,6 @@ struct SolverOptions {
     bool qp_tolerance_given = false;
     // the interior point stops when mu <= min(qp_tolerance, this) (see spec_validate)
     double qp_complementarity_tolerance = 1e-6;
-    bool qp_complementarity_tolerance_given = false;
     bool qp_warm_start = true;   // SQP iterations after the first start the QP from the previous multipliers
     bool jacobian_cache = true;  // model Jacobians through the cache of piecewise-linear blocks (opt.jacobian_cache)
     // RTI: the feedback moves each planned input by at most this fraction of its range from the plan it

@@ -423,10 +423,8 @@ std::optional<Mpc> mpc(const json& v, const std::string& path, Diagnostics& d) {
                     }
                     if (auto n = q.integer("max_iterations", false)) { so.qp_max_iterations = *n; so.qp_max_iterations_given = true; }
                     if (auto t = q.num("tolerance", false)) { so.qp_tolerance = *t; so.qp_tolerance_given = true; }
-                    if (auto t = q.num("complementarity_tolerance", false)) {
-                        so.qp_complementarity_tolerance = *t;
-                        so.qp_complementarity_tolerance_given = true;
-                    }
+                    so.qp_complementarity_tolerance =
+                        q.num("complementarity_tolerance", false).value_or(so.qp_complementarity_tolerance);
                     so.qp_warm_start = q.boolean("warm_start", false).value_or(so.qp_warm_start);
                 }
                 q.finish();

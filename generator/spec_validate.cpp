@@ -127,7 +127,7 @@ void validate_mpc(Spec& s, Diagnostics& d) {
             d.error("mpc.solver.qp.tolerance", num(so.qp_tolerance) + " is below what float arithmetic reaches (use >= 1e-6 with precision float)");
         else if (!so.qp_tolerance_given)
             m.solver.qp_tolerance = 1e-4;
-        if (so.qp_complementarity_tolerance_given && so.qp_complementarity_tolerance > 0 && so.qp_complementarity_tolerance < 1e-8)
+        if (so.qp_complementarity_tolerance > 0 && so.qp_complementarity_tolerance < 1e-8)
             d.error("mpc.solver.qp.complementarity_tolerance",
                     num(so.qp_complementarity_tolerance) + " is below what float arithmetic reaches (use >= 1e-8 with precision float)");
     }

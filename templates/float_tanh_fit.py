@@ -5,7 +5,7 @@ Below |s| < 0.55 the float tanh is the odd polynomial s + s u P(u), u = s^2, wit
 (1 - e) / (1 + e) with e = expf(-2 |s|). This script finds P's coefficients as the minimax fit of the
 relative error of the result on [0, 0.55] (a linear program on 2001 points, tanh in 40 digits) and prints
 them rounded to float. The fit's own error is 0.0175 ulp of float; the rounding of the Horner chain adds
-the rest: activation_accuracy_rqf3 measures 1.3 ulp at worst over both branches (bound: 4 ulp).
+the rest: activation_accuracy_rqf3 measures 1.3 ulp at worst over both branches (bound: 2 ulp).
 
 Run: /usr/bin/python3 templates/float_tanh_fit.py
 """

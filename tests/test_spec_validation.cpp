@@ -151,18 +151,28 @@ TEST(SpecValidation, FloatSpecsNeedAReachableQpTolerance) {
     EXPECT_EQ(errors_of(j), Errors{"mpc.solver.qp.tolerance: 1e-09 is below what float arithmetic reaches (use >= 1e-6 with precision float)"});
 }
 
+namespace {
+
+// The validated solver options of spec j; a test failure (and the defaults) when it is refused.
+SolverOptions solver_options_of(const json& j) {
+    Diagnostics d;
+    const auto spec = load_spec_text(j.dump(), d);
+    if (!spec) {
+        ADD_FAILURE() << d.text();
+        return {};
+    }
+    return spec->mpc->solver;
+}
+
+}  // namespace
+
 TEST(SpecValidation, FloatSpecsDefaultToAQpToleranceOf1e4) {
     json j = valid_spec();
     j["precision"] = "float";
     j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}]})");
-    Diagnostics d;
-    auto spec = load_spec_text(j.dump(), d);
-    ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_EQ(spec->mpc->solver.qp_tolerance, 1e-4);
+    EXPECT_EQ(solver_options_of(j).qp_tolerance, 1e-4);
     j["precision"] = "double";
-    spec = load_spec_text(j.dump(), d);
-    ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_EQ(spec->mpc->solver.qp_tolerance, 1e-8);
+    EXPECT_EQ(solver_options_of(j).qp_tolerance, 1e-8);
 }
 
 // mu's target is min(qp.tolerance, qp.complementarity_tolerance), the latter 1e-6 unless given, so
@@ -171,14 +181,9 @@ TEST(SpecValidation, ComplementarityToleranceDefaultsTo1e6) {
     json j = valid_spec();
     j["precision"] = "float";
     j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}]})");
-    Diagnostics d;
-    auto spec = load_spec_text(j.dump(), d);
-    ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_EQ(spec->mpc->solver.qp_complementarity_tolerance, 1e-6);
+    EXPECT_EQ(solver_options_of(j).qp_complementarity_tolerance, 1e-6);
     j["mpc"]["solver"] = {{"qp", {{"complementarity_tolerance", 1e-7}}}};
-    spec = load_spec_text(j.dump(), d);
-    ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_EQ(spec->mpc->solver.qp_complementarity_tolerance, 1e-7);
+    EXPECT_EQ(solver_options_of(j).qp_complementarity_tolerance, 1e-7);
 }
 
 TEST(SpecValidation, RtiInputStepLimitIsAFractionOfTheRange) {
@@ -189,14 +194,9 @@ TEST(SpecValidation, RtiInputStepLimitIsAFractionOfTheRange) {
     j["mpc"]["solver"]["rti_input_step_limit"] = -0.1;
     EXPECT_EQ(errors_of(j), Errors{"mpc.solver.rti_input_step_limit: expected 0 (no limit) .. 1 (a fraction of each input's range), got -0.1"});
     j["mpc"]["solver"]["rti_input_step_limit"] = 0;
-    Diagnostics d;
-    auto spec = load_spec_text(j.dump(), d);
-    ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_EQ(spec->mpc->solver.rti_input_step_limit, 0.0);
+    EXPECT_EQ(solver_options_of(j).rti_input_step_limit, 0.0);
     j["mpc"]["solver"].erase("rti_input_step_limit");
-    spec = load_spec_text(j.dump(), d);
-    ASSERT_TRUE(spec.has_value()) << d.text();
-    EXPECT_EQ(spec->mpc->solver.rti_input_step_limit, 0.2);
+    EXPECT_EQ(solver_options_of(j).rti_input_step_limit, 0.2);
 }
 
 TEST(SpecValidation, ComplementarityToleranceMustBePositiveAndReachableInFloat) {

@@ -46,12 +46,14 @@ typedef struct {
     int qp_max_iterations;
     hcci_real qp_tolerance;                 /* the QP's residuals */
     hcci_real qp_complementarity_tolerance; /* the interior point's mu stops at min(qp_tolerance, this) */
-    int qp_warm_start;             /* 1: SQP iterations after the first warm-start their QP from the previous one's multipliers */
+    int qp_warm_start;             /* 1: a QP starts from the previous QP's multipliers: SQP iterations after the first,
+                                    * and with an interior point also a solve's first QP and RTI's feedback QP
+                                    * when the previous QP was solved (docs/formulation.md, "Warm start and shift") */
     int warm_start;                /* 1: start from the shifted previous plan, 0: hold the last input */
     /* RTI: the feedback moves each planned input u_i by at most this fraction of the input's range
      * (upper - lower) from the plan prepare() linearised at; 0: no limit. RTI's one full Gauss-Newton step
      * has no line search, and on a strongly nonlinear network a large step leaves the region where the
-     * linearisation holds (docs/formulation.md, "Real-time iterations") */
+     * linearisation holds (docs/formulation.md, "Warm start and shift") */
     hcci_real rti_input_step_limit;
     int jacobian_cache;            /* 1: model Jacobians through jac_cache (the same numbers, fewer operations when
                                     * a block's ReLU pattern repeats: hcci_model.h), 0: step_jac every time */
