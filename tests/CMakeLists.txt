@@ -270,7 +270,20 @@ nmpcgen_test_ocp(rqpl3 ${RQPL3_SPEC})
 list(APPEND QP_METHOD_SPECS ${RQPL3_SPEC})
 add_test(NAME verify_rqpl3 COMMAND nmpcgen verify ${RQPL3_SPEC} --scenarios 8)
 set_tests_properties(verify_rqpl3 PROPERTIES PASS_REGULAR_EXPRESSION "verify: PASS" TIMEOUT 300)
+# The HCCI spec with each interior-point method (hcci_qr, hcci_qc): QPs recorded from the HCCI loop
+# (tests/data) need its dimensions.
+foreach(method IN ITEMS riccati condensed)
+  string(SUBSTRING ${method} 0 1 m)
+  set(name hcci_q${m})
+  set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
+  add_custom_command(OUTPUT ${spec}
+    COMMAND bench_spec_variant --in ${PROJECT_SOURCE_DIR}/specs/hcci.json --out ${spec} --name ${name} --qp-method ${method}
+    DEPENDS bench_spec_variant ${PROJECT_SOURCE_DIR}/specs/hcci.json VERBATIM)
+  nmpcgen_test_ocp(${name} ${spec})
+endforeach()
 target_sources(qp_tests PRIVATE ${NMPCGEN_TEST_QP_SOURCES})
+target_link_libraries(qp_tests PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(qp_tests PRIVATE NMPCGEN_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 foreach(name IN ITEMS rqr3 rqc3 rqa3 rqr10 rqc10 rqa10 rqr30 rqc30 rqrf3 rqcf3 rqaf3)
   add_test(NAME verify_${name} COMMAND nmpcgen verify ${NMPCGEN_TEST_GEN}/specs/${name}.json --scenarios 8)
   set_tests_properties(verify_${name} PROPERTIES PASS_REGULAR_EXPRESSION "verify: PASS" TIMEOUT 300)

@@ -2,8 +2,12 @@
 // qp.c; full condensing with a dense IPM, qp_condensed.c; full condensing with a dual active set,
 // qp_active_set.c): KKT conditions checked directly, the
 // unconstrained case against a dense solve, degenerate (weakly active) bounds, an infeasible problem, and
-// the two methods against each other on the same problems.
+// the two methods against each other on the same problems; QPs recorded from the HCCI loop (tests/data).
 #include <gtest/gtest.h>
+
+#include <fstream>
+
+#include <nlohmann/json.hpp>
 
 #include "qp_problem.hpp"
 
@@ -513,5 +517,135 @@ TEST(GeneratedQp, SkippingTheDynamicsMultipliersChangesNothingElse) {
                 EXPECT_EQ(skip.pi[i], Eigen::VectorXd::Zero(g.nz));
         }
         for (int i = 0; i <= g.N; ++i) EXPECT_EQ(skip.dz[i], full.dz[i]);
+    }
+}
+
+namespace {
+
+// A QP recorded from a solver as its QP struct held it (tests/data/*.json: dimensions, tolerances and the
+// struct's fields in C order, the Hessian as factor and remainder, the warm start it received). Q, S, R
+// are formed from the factor for the KKT check; the adapter passes the factor only.
+QpProblem recorded_qp(const std::string& file, double* tolerance, int* max_iterations) {
+    std::ifstream in(std::string(NMPCGEN_TEST_DATA) + "/" + file);
+    if (!in) throw std::runtime_error("cannot read tests/data/" + file);
+    const nlohmann::json j = nlohmann::json::parse(in);
+    QpProblem p;
+    p.N = j.at("N");
+    p.nz = j.at("NZ");
+    p.nu = j.at("NU");
+    p.ng = j.at("NG");
+    const int nl = j.at("NL");
+    *tolerance = j.at("tolerance");
+    *max_iterations = j.at("max_iterations");
+    p.complementarity_tolerance = j.at("complementarity_tolerance");
+    const auto field = [&](const char* name, size_t n) {
+        const std::vector<double> v = j.at(name).get<std::vector<double>>();
+        if (v.size() != n) throw std::runtime_error(std::string("tests/data/") + file + ": " + name + " has the wrong size");
+        return v;
+    };
+    const auto matrices = [&](const char* name, int count, int rows, int cols) {
+        const std::vector<double> v = field(name, static_cast<size_t>(count * rows * cols));
+        std::vector<Eigen::MatrixXd> m;
+        for (int i = 0; i < count; ++i) {
+            Eigen::MatrixXd a(rows, cols);
+            for (int r = 0; r < rows; ++r)
+                for (int c = 0; c < cols; ++c) a(r, c) = v[static_cast<size_t>((i * rows + r) * cols + c)];
+            m.push_back(a);
+        }
+        return m;
+    };
+    const auto vectors = [&](const char* name, int count, int n) {
+        std::vector<Eigen::VectorXd> out;
+        for (const Eigen::MatrixXd& m : matrices(name, count, 1, n)) out.push_back(m.row(0).transpose());
+        return out;
+    };
+    const auto flags = [&](const char* name) {
+        const std::vector<double> v = field(name, static_cast<size_t>(p.N * p.ng));
+        std::vector<std::vector<int>> f(static_cast<size_t>(p.N));
+        for (int i = 0; i < p.N; ++i)
+            for (int g = 0; g < p.ng; ++g) f[static_cast<size_t>(i)].push_back(static_cast<int>(v[static_cast<size_t>(i * p.ng + g)]));
+        return f;
+    };
+    p.A = matrices("A", p.N, p.nz, p.nz);
+    p.B = matrices("B", p.N, p.nz, p.nu);
+    p.C = matrices("C", p.N, p.ng, p.nz);
+    p.D = matrices("D", p.N, p.ng, p.nu);
+    p.b = vectors("b", p.N, p.nz);
+    p.q = vectors("q", p.N + 1, p.nz);
+    p.r = vectors("r", p.N, p.nu);
+    p.lg = vectors("lg", p.N, p.ng);
+    p.ug = vectors("ug", p.N, p.ng);
+    p.zl = vectors("zl", p.N, p.ng);
+    p.zu = vectors("zu", p.N, p.ng);
+    p.Zl = vectors("Zl", p.N, p.ng);
+    p.Zu = vectors("Zu", p.N, p.ng);
+    p.has_lg = flags("has_lg");
+    p.has_ug = flags("has_ug");
+    p.soft = flags("soft");
+    p.dz0 = vectors("dz0", 1, p.nz)[0];
+    p.Lz = matrices("Lz", p.N + 1, nl, p.nz);
+    p.Lu = matrices("Lu", p.N, nl, p.nu);
+    p.Qd = vectors("Qd", p.N + 1, p.nz);
+    p.Sd = matrices("Sd", p.N, p.nu, p.nz);
+    p.Rd = matrices("Rd", p.N, p.nu, p.nu);
+    for (int i = 0; i <= p.N; ++i) {
+        Eigen::MatrixXd q = p.Lz[i].transpose() * p.Lz[i];
+        q.diagonal() += p.Qd[i];
+        p.Q.push_back(q);
+        if (i == p.N) break;
+        p.S.push_back(p.Lu[i].transpose() * p.Lz[i] + p.Sd[i]);
+        p.R.push_back(p.Lu[i].transpose() * p.Lu[i] + p.Rd[i]);
+    }
+    p.warm_lam_lg = vectors("lam_lg", p.N, p.ng);
+    p.warm_lam_ug = vectors("lam_ug", p.N, p.ng);
+    p.warm_sl = vectors("sl", p.N, p.ng);
+    p.warm_su = vectors("su", p.N, p.ng);
+    return p;
+}
+
+}  // namespace
+
+TEST(GeneratedQp, BlockedPredictorDoesNotMakeTheInteriorPointCycle) {
+    // The third QP of the HCCI benchmark's cycle 850 (an IMEP step), warm-started as the SQP did. Its
+    // predictor is blocked after 4 % of its step every other iteration, and Mehrotra's corrector built
+    // from it raised mu from 1.2e-3 to 3.4e-3: without the safeguard (qp.c, qp_condensed.c) both interior
+    // points cycled so until the 30-iteration limit (QP_MAXITER, the solver's QP_FAILURE, with du 0.8
+    // from the solution). With it both converge in 14 iterations (measured; bound 18 for other compilers'
+    // rounding) to a KKT residual of 8e-8 (bound 1e-6, as for weakly active rows elsewhere here). At the
+    // recorded mu target of 1e-8 their du is 8.9e-5 from the active set's exact vertex (generated/hcci):
+    // a direction of little curvature next to a bound with a multiplier near 1e-4, the mu / lambda error
+    // of docs/formulation.md (bound 2e-4). Solved on to a 1e-13 tolerance they agree with it to 1.8e-11
+    // (17 iterations; bounds 1e-9 and 25).
+    double tolerance = 0;
+    int max_iterations = 0;
+    const QpProblem p = recorded_qp("hcci_qp_mehrotra_cycle.json", &tolerance, &max_iterations);
+    ASSERT_EQ(max_iterations, 30);
+    ASSERT_EQ(tolerance, 1e-8);
+    const GeneratedQp* active_set = find_qp("hcci");
+    ASSERT_NE(active_set, nullptr);
+    const QpResult vertex = active_set->solve(p, 200, tolerance);
+    ASSERT_EQ(vertex.status, 0);
+    ASSERT_LE(qp_kkt(p, vertex).worst(), 1e-12);
+    const auto du_error = [&](const QpResult& s) {
+        double d = 0;
+        for (int i = 0; i < p.N; ++i) d = std::max(d, (s.du[i] - vertex.du[i]).cwiseAbs().maxCoeff());
+        return d;
+    };
+    QpProblem tight = p;
+    tight.complementarity_tolerance = 0;
+    for (const char* name : {"hcci_qr", "hcci_qc"}) {
+        const GeneratedQp* g = find_qp(name);
+        ASSERT_NE(g, nullptr) << name;
+        SCOPED_TRACE(name);
+        const QpResult s = g->solve(p, max_iterations, tolerance), t = g->solve(tight, 100, 1e-13);
+        EXPECT_EQ(s.status, 0);
+        EXPECT_LE(s.iterations, 18);
+        EXPECT_LE(qp_kkt(p, s).worst(), 1e-6);
+        EXPECT_LE(du_error(s), 2e-4);
+        EXPECT_EQ(t.status, 0);
+        EXPECT_LE(t.iterations, 25);
+        EXPECT_LE(du_error(t), 1e-9);
+        std::printf("%s: %d iterations, KKT %.2e, |du - active set| %.2e; to 1e-13: %d iterations, %.2e\n", name, s.iterations,
+                    qp_kkt(p, s).worst(), du_error(s), t.iterations, du_error(t));
     }
 }

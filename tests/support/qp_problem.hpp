@@ -22,6 +22,10 @@ struct QpProblem {
     // and fills Q, S, R with NaN, so a method that read them would fail.
     std::vector<Eigen::MatrixXd> Lz, Lu, Sd, Rd;  // Lz: N+1 entries
     std::vector<Eigen::VectorXd> Qd;              // N+1 entries
+    // optional: a warm start as a solver leaves it in the struct (lam_lg, lam_ug, sl, su of the last solve);
+    // when given, the adapter sets them and warm_start = 1
+    std::vector<Eigen::VectorXd> warm_lam_lg, warm_lam_ug, warm_sl, warm_su;
+    double complementarity_tolerance = 0;  // the QP struct's field (0: the residual tolerance)
 };
 
 struct QpResult {
