@@ -270,16 +270,22 @@ nmpcgen_test_ocp(rqpl3 ${RQPL3_SPEC})
 list(APPEND QP_METHOD_SPECS ${RQPL3_SPEC})
 add_test(NAME verify_rqpl3 COMMAND nmpcgen verify ${RQPL3_SPEC} --scenarios 8)
 set_tests_properties(verify_rqpl3 PROPERTIES PASS_REGULAR_EXPRESSION "verify: PASS" TIMEOUT 300)
-# The HCCI spec with each interior-point method (hcci_qr, hcci_qc): QPs recorded from the HCCI loop
-# (tests/data) need its dimensions.
+# The HCCI spec with each interior-point method, double and float (hcci_qr, hcci_qc, hcci_qrf,
+# hcci_qcf): QPs recorded from the HCCI loop (tests/data) need its dimensions.
 foreach(method IN ITEMS riccati condensed)
-  string(SUBSTRING ${method} 0 1 m)
-  set(name hcci_q${m})
-  set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
-  add_custom_command(OUTPUT ${spec}
-    COMMAND bench_spec_variant --in ${PROJECT_SOURCE_DIR}/specs/hcci.json --out ${spec} --name ${name} --qp-method ${method}
-    DEPENDS bench_spec_variant ${PROJECT_SOURCE_DIR}/specs/hcci.json VERBATIM)
-  nmpcgen_test_ocp(${name} ${spec})
+  foreach(prec IN ITEMS double float)
+    string(SUBSTRING ${method} 0 1 m)
+    set(name hcci_q${m})
+    if(prec STREQUAL "float")
+      set(name ${name}f)
+    endif()
+    set(spec ${NMPCGEN_TEST_GEN}/specs/${name}.json)
+    add_custom_command(OUTPUT ${spec}
+      COMMAND bench_spec_variant --in ${PROJECT_SOURCE_DIR}/specs/hcci.json --out ${spec} --name ${name} --qp-method ${method}
+              --precision ${prec}
+      DEPENDS bench_spec_variant ${PROJECT_SOURCE_DIR}/specs/hcci.json VERBATIM)
+    nmpcgen_test_ocp(${name} ${spec})
+  endforeach()
 endforeach()
 target_sources(qp_tests PRIVATE ${NMPCGEN_TEST_QP_SOURCES})
 target_link_libraries(qp_tests PRIVATE nlohmann_json::nlohmann_json)

@@ -523,7 +523,8 @@ TEST(GeneratedQp, SkippingTheDynamicsMultipliersChangesNothingElse) {
 namespace {
 
 // A QP recorded from a solver as its QP struct held it (tests/data/*.json: dimensions, tolerances and the
-// struct's fields in C order, the Hessian as factor and remainder, the warm start it received). Q, S, R
+// struct's fields in C order, the Hessian as factor and remainder, and with warm_start = 1 the warm
+// start it received). Q, S, R
 // are formed from the factor for the KKT check; the adapter passes the factor only.
 QpProblem recorded_qp(const std::string& file, double* tolerance, int* max_iterations) {
     std::ifstream in(std::string(NMPCGEN_TEST_DATA) + "/" + file);
@@ -596,10 +597,12 @@ QpProblem recorded_qp(const std::string& file, double* tolerance, int* max_itera
         p.S.push_back(p.Lu[i].transpose() * p.Lz[i] + p.Sd[i]);
         p.R.push_back(p.Lu[i].transpose() * p.Lu[i] + p.Rd[i]);
     }
-    p.warm_lam_lg = vectors("lam_lg", p.N, p.ng);
-    p.warm_lam_ug = vectors("lam_ug", p.N, p.ng);
-    p.warm_sl = vectors("sl", p.N, p.ng);
-    p.warm_su = vectors("su", p.N, p.ng);
+    if (j.at("warm_start").get<int>() == 1) {
+        p.warm_lam_lg = vectors("lam_lg", p.N, p.ng);
+        p.warm_lam_ug = vectors("lam_ug", p.N, p.ng);
+        p.warm_sl = vectors("sl", p.N, p.ng);
+        p.warm_su = vectors("su", p.N, p.ng);
+    }
     return p;
 }
 
@@ -647,5 +650,43 @@ TEST(GeneratedQp, BlockedPredictorDoesNotMakeTheInteriorPointCycle) {
         EXPECT_LE(du_error(t), 1e-9);
         std::printf("%s: %d iterations, KKT %.2e, |du - active set| %.2e; to 1e-13: %d iterations, %.2e\n", name, s.iterations,
                     qp_kkt(p, s).worst(), du_error(s), t.iterations, du_error(t));
+    }
+}
+
+TEST(GeneratedQp, FloatInteriorPointStopsWhereItsPrecisionStalls) {
+    // A QP of the float HCCI benchmark, solved cold (tests/data/hcci_float_qp_stall.json). From
+    // iteration 13 mu is at its target and the primal residuals are met, but the barrier weights lam/t
+    // are beyond what float's Newton steps resolve and the dual residual stays between 1e-3 and 1e-2
+    // (tolerance 1e-4). Without QP_STALLED (qp.h) the float Riccati method ran to the 30-iteration
+    // limit so (QP_MAXITER, KKT residual 6.5e-3) and the condensed one met the tolerance by chance at
+    // iteration 20. Now both stop once {{NAME}}_QP_POLISH_ITERATIONS (3) such iterations have not
+    // halved the least dual residual: QP_STALLED at 18 and 17 (measured; bound 20). What they return is
+    // as good as the limit's: against the double Riccati method's solution of the same QP (float's
+    // values, exactly; to 1e-10) du is 3.4e-4 off in both, as at 30 iterations (bound 1e-3), and the KKT
+    // residual, evaluated in double, is 4.0e-3 and 5.1e-4 (bound 1e-2, the SQP accepting a stalled QP
+    // within 1e3 x the tolerance: 0.1).
+    double tolerance = 0;
+    int max_iterations = 0;
+    const QpProblem p = recorded_qp("hcci_float_qp_stall.json", &tolerance, &max_iterations);
+    ASSERT_EQ(max_iterations, 30);
+    const GeneratedQp* exact = find_qp("hcci_qr");
+    ASSERT_NE(exact, nullptr);
+    QpProblem tight = p;
+    tight.complementarity_tolerance = 0;
+    const QpResult ref = exact->solve(tight, 100, 1e-10);
+    ASSERT_EQ(ref.status, 0);
+    for (const char* name : {"hcci_qrf", "hcci_qcf"}) {
+        const GeneratedQp* g = find_qp(name);
+        ASSERT_NE(g, nullptr) << name;
+        ASSERT_TRUE(g->is_float);
+        SCOPED_TRACE(name);
+        const QpResult s = g->solve(p, max_iterations, tolerance);
+        double d = 0;
+        for (int i = 0; i < p.N; ++i) d = std::max(d, (s.du[i] - ref.du[i]).cwiseAbs().maxCoeff());
+        std::printf("%s: status %d after %d iterations, KKT %.2e, |du - double| %.2e\n", name, s.status, s.iterations, qp_kkt(p, s).worst(), d);
+        EXPECT_EQ(s.status, 5);  // QP_STALLED
+        EXPECT_LE(s.iterations, 20);
+        EXPECT_LE(qp_kkt(p, s).worst(), 1e-2);
+        EXPECT_LE(d, 1e-3);
     }
 }

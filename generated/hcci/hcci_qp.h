@@ -37,6 +37,7 @@ extern "C" {
 #define HCCI_QP_NAN 2
 #define HCCI_QP_INFEASIBLE 3
 #define HCCI_QP_FACTORIZATION 4
+#define HCCI_QP_STALLED 5 /* interior points: mu at its target, primal met, dual residual no longer falling */
 
 typedef struct {
     /* ---- data, filled by the caller ---- */
@@ -129,6 +130,14 @@ typedef struct {
  * reference (at half, 3e-5 in the N = 30 random specs) */
 
 #define HCCI_QP_MU_AIM ((hcci_real)1 / 10)
+
+/* The interior points stop with HCCI_QP_STALLED when, with mu at its target and the primal residuals
+ * met, this many iterations have not halved the least dual residual so far (and it is above its
+ * tolerance). Where the precision resolves it, Newton's steps meet it within a few iterations; float
+ * HCCI QPs at mu's target, whose barrier weights lam/t reach 1e9-1e11, instead kept their dual residual
+ * between 1e-4 and 1e-2 (tolerance 1e-4) until the 30-iteration limit. The SQP accepts a stalled QP as
+ * it does one at the limit: if its residuals are within 1e3 x the tolerances. */
+#define HCCI_QP_POLISH_ITERATIONS 3
 
 /* Solves the QP in place; returns a HCCI_QP_* status. Reads only the data part and writes the
  * solution and workspace. Deterministic; no allocation. */

@@ -725,7 +725,7 @@ static int hcci_qp_status_to_solver(int qp_status)
     }
 }
 
-/* A QP at its iteration limit whose residuals are within 1e3 x the tolerance and whose mu is within
+/* A QP at its iteration limit or stalled (qp.h) whose residuals are within 1e3 x the tolerance and whose mu is within
  * 1e3 x its target counts as solved: its step is still a good direction (float QPs stall there when
  * their residuals reach the rounding level). A large mu would mean a point far inside the bounds. */
 static int hcci_qp_nearly_converged(const hcci_qp *qp)
@@ -770,7 +770,7 @@ static int hcci_solve_qp_at_iterate(hcci_solver *s, int it)
     s->stats.qp_iterations += s->qp.iterations;
     if (s->qp.iterations > s->stats.qp_iterations_max)
         s->stats.qp_iterations_max = s->qp.iterations;
-    if (st == HCCI_QP_MAXITER && hcci_qp_nearly_converged(&s->qp))
+    if ((st == HCCI_QP_MAXITER || st == HCCI_QP_STALLED) && hcci_qp_nearly_converged(&s->qp))
         st = HCCI_QP_SUCCESS; /* the step is still a good direction */
     s->qp_solved = st == HCCI_QP_SUCCESS;
     return hcci_qp_status_to_solver(st);
@@ -1022,7 +1022,7 @@ int hcci_solver_feedback(hcci_solver *s)
     s->stats.qp_status = qs;
     s->stats.qp_iterations = s->stats.qp_iterations_max = s->qp.iterations;
     s->stats.sqp_iterations = 1;
-    if (qs == HCCI_QP_MAXITER && hcci_qp_nearly_converged(&s->qp))
+    if ((qs == HCCI_QP_MAXITER || qs == HCCI_QP_STALLED) && hcci_qp_nearly_converged(&s->qp))
         qs = HCCI_QP_SUCCESS;
     status = hcci_qp_status_to_solver(qs);
     s->qp_solved = status == HCCI_SUCCESS;
