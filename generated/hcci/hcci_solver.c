@@ -725,9 +725,10 @@ static int hcci_qp_status_to_solver(int qp_status)
     }
 }
 
-/* A QP at its iteration limit or stalled (qp.h) whose residuals are within 1e3 x the tolerance and whose mu is within
- * 1e3 x its target counts as solved: its step is still a good direction (float QPs stall there when
- * their residuals reach the rounding level). A large mu would mean a point far inside the bounds. */
+/* A QP at its iteration limit or stalled (qp.h) whose residuals are within 1e3 x the tolerance and
+ * whose mu is within 1e3 x its target counts as solved: its step is still a good direction (float QPs
+ * stall there when their residuals reach the rounding level). A large mu would mean a point far inside
+ * the bounds. */
 static int hcci_qp_nearly_converged(const hcci_qp *qp)
 {
     const hcci_real mu_tol = HCCI_QP_MU_TOLERANCE(qp);
