@@ -346,7 +346,8 @@ int run_verify(const VerifyOptions& opt) {
             const auto a = drv.ask(qp_command(q));
             if (std::getenv("NMPCGEN_VERIFY_DUMP_QP")) std::ofstream(std::getenv("NMPCGEN_VERIFY_DUMP_QP")) << qp_command(q) << "\n";
             size_t pos = 2;
-            if (s.status == REF_QP_SUCCESS && a.size() > 1 && a[0] == 0) {
+            // 0: solved; 5: an interior point's QP_STALLED (its precision's floor), compared as a solution
+            if (s.status == REF_QP_SUCCESS && a.size() > 1 && (a[0] == 0 || a[0] == 5)) {
                 for (int i = 0; i <= N; ++i) dev["QP solutions"].add(take(a, pos, ref.nz()), s.dz[i]);
                 for (int i = 0; i < N; ++i) dev["QP solutions"].add(take(a, pos, NU), s.du[i]);
             } else if (s.status == REF_QP_SUCCESS) {

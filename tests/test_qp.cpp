@@ -526,22 +526,29 @@ namespace {
 // struct's fields in C order, the Hessian as factor and remainder, and with warm_start = 1 the warm
 // start it received). Q, S, R
 // are formed from the factor for the KKT check; the adapter passes the factor only.
-QpProblem recorded_qp(const std::string& file, double* tolerance, int* max_iterations) {
-    std::ifstream in(std::string(NMPCGEN_TEST_DATA) + "/" + file);
-    if (!in) throw std::runtime_error("cannot read tests/data/" + file);
-    const nlohmann::json j = nlohmann::json::parse(in);
+struct RecordedQp {
     QpProblem p;
+    int nl = 0;  // rows of the Hessian factor (<NAME>_QP_NL)
+    double tolerance = 0;
+    int max_iterations = 0;
+};
+
+RecordedQp parse_recorded_qp(const nlohmann::json& j, const std::string& file) {
+    RecordedQp rec;
+    QpProblem& p = rec.p;
     p.N = j.at("N");
     p.nz = j.at("NZ");
     p.nu = j.at("NU");
     p.ng = j.at("NG");
-    const int nl = j.at("NL");
-    *tolerance = j.at("tolerance");
-    *max_iterations = j.at("max_iterations");
+    const int nl = rec.nl = j.at("NL");
+    rec.tolerance = j.at("tolerance");
+    rec.max_iterations = j.at("max_iterations");
     p.complementarity_tolerance = j.at("complementarity_tolerance");
     const auto field = [&](const char* name, size_t n) {
         const std::vector<double> v = j.at(name).get<std::vector<double>>();
-        if (v.size() != n) throw std::runtime_error(std::string("tests/data/") + file + ": " + name + " has the wrong size");
+        if (v.size() != n)
+            throw std::runtime_error("tests/data/" + file + ": " + name + " has " + std::to_string(v.size()) + " values, expected " +
+                                     std::to_string(n));
         return v;
     };
     const auto matrices = [&](const char* name, int count, int rows, int cols) {
@@ -564,7 +571,11 @@ QpProblem recorded_qp(const std::string& file, double* tolerance, int* max_itera
         const std::vector<double> v = field(name, static_cast<size_t>(p.N * p.ng));
         std::vector<std::vector<int>> f(static_cast<size_t>(p.N));
         for (int i = 0; i < p.N; ++i)
-            for (int g = 0; g < p.ng; ++g) f[static_cast<size_t>(i)].push_back(static_cast<int>(v[static_cast<size_t>(i * p.ng + g)]));
+            for (int g = 0; g < p.ng; ++g) {
+                const double x = v[static_cast<size_t>(i * p.ng + g)];
+                if (x != 0 && x != 1) throw std::runtime_error("tests/data/" + file + ": " + name + " holds " + std::to_string(x) + ", expected 0 or 1");
+                f[static_cast<size_t>(i)].push_back(static_cast<int>(x));
+            }
         return f;
     };
     p.A = matrices("A", p.N, p.nz, p.nz);
@@ -597,13 +608,33 @@ QpProblem recorded_qp(const std::string& file, double* tolerance, int* max_itera
         p.S.push_back(p.Lu[i].transpose() * p.Lz[i] + p.Sd[i]);
         p.R.push_back(p.Lu[i].transpose() * p.Lu[i] + p.Rd[i]);
     }
-    if (j.at("warm_start").get<int>() == 1) {
+    const nlohmann::json& warm = j.at("warm_start");
+    if (warm.is_boolean() ? warm.get<bool>() : warm.get<int>() == 1) {
         p.warm_lam_lg = vectors("lam_lg", p.N, p.ng);
         p.warm_lam_ug = vectors("lam_ug", p.N, p.ng);
         p.warm_sl = vectors("sl", p.N, p.ng);
         p.warm_su = vectors("su", p.N, p.ng);
     }
-    return p;
+    return rec;
+}
+
+RecordedQp recorded_qp(const std::string& file) {
+    std::ifstream in(std::string(NMPCGEN_TEST_DATA) + "/" + file);
+    if (!in) throw std::runtime_error("cannot read tests/data/" + file);
+    try {
+        return parse_recorded_qp(nlohmann::json::parse(in), file);
+    } catch (const nlohmann::json::exception& e) {
+        throw std::runtime_error("tests/data/" + file + ": " + e.what());
+    }
+}
+
+// the generated QP g solves QPs of the recorded one's dimensions (fill() indexes by g's sizes)
+void expect_dimensions(const GeneratedQp& g, const RecordedQp& rec) {
+    ASSERT_EQ(g.N, rec.p.N) << g.name;
+    ASSERT_EQ(g.nz, rec.p.nz) << g.name;
+    ASSERT_EQ(g.nu, rec.p.nu) << g.name;
+    ASSERT_EQ(g.ng, rec.p.ng) << g.name;
+    ASSERT_EQ(g.nl, rec.nl) << g.name;
 }
 
 }  // namespace
@@ -619,13 +650,16 @@ TEST(GeneratedQp, BlockedPredictorDoesNotMakeTheInteriorPointCycle) {
     // a direction of little curvature next to a bound with a multiplier near 1e-4, the mu / lambda error
     // of docs/formulation.md (bound 2e-4). Solved on to a 1e-13 tolerance they agree with it to 1.8e-11
     // (17 iterations; bounds 1e-9 and 25).
-    double tolerance = 0;
-    int max_iterations = 0;
-    const QpProblem p = recorded_qp("hcci_qp_mehrotra_cycle.json", &tolerance, &max_iterations);
+    const RecordedQp rec = recorded_qp("hcci_qp_mehrotra_cycle.json");
+    const QpProblem& p = rec.p;
+    const double tolerance = rec.tolerance;
+    const int max_iterations = rec.max_iterations;
     ASSERT_EQ(max_iterations, 30);
     ASSERT_EQ(tolerance, 1e-8);
     const GeneratedQp* active_set = find_qp("hcci");
     ASSERT_NE(active_set, nullptr);
+    expect_dimensions(*active_set, rec);
+    if (HasFatalFailure()) return;
     const QpResult vertex = active_set->solve(p, 200, tolerance);
     ASSERT_EQ(vertex.status, 0);
     ASSERT_LE(qp_kkt(p, vertex).worst(), 1e-12);
@@ -640,6 +674,8 @@ TEST(GeneratedQp, BlockedPredictorDoesNotMakeTheInteriorPointCycle) {
         const GeneratedQp* g = find_qp(name);
         ASSERT_NE(g, nullptr) << name;
         SCOPED_TRACE(name);
+        expect_dimensions(*g, rec);
+        if (HasFatalFailure()) return;
         const QpResult s = g->solve(p, max_iterations, tolerance), t = g->solve(tight, 100, 1e-13);
         EXPECT_EQ(s.status, 0);
         EXPECT_LE(s.iterations, 18);
@@ -659,18 +695,22 @@ TEST(GeneratedQp, FloatInteriorPointStopsWhereItsPrecisionStalls) {
     // are beyond what float's Newton steps resolve and the dual residual stays between 1e-3 and 1e-2
     // (tolerance 1e-4). Without QP_STALLED (qp.h) the float Riccati method ran to the 30-iteration
     // limit so (QP_MAXITER, KKT residual 6.5e-3) and the condensed one met the tolerance by chance at
-    // iteration 20. Now both stop once {{NAME}}_QP_POLISH_ITERATIONS (3) such iterations have not
-    // halved the least dual residual: QP_STALLED at 18 and 17 (measured; bound 20). What they return is
+    // iteration 20. Now both stop once <NAME>_QP_POLISH_ITERATIONS (3) such iterations have not
+    // brought the dual residual below half its value when the count last restarted: QP_STALLED at 18
+    // and 17 (measured; bound 20). What they return is
     // as good as the limit's: against the double Riccati method's solution of the same QP (float's
     // values, exactly; to 1e-10) du is 3.4e-4 off in both, as at 30 iterations (bound 1e-3), and the KKT
-    // residual, evaluated in double, is 4.0e-3 and 5.1e-4 (bound 1e-2, the SQP accepting a stalled QP
+    // residual, evaluated in double, is 5.3e-4 and 8.2e-4 (bound 1e-2, the SQP accepting a stalled QP
     // within 1e3 x the tolerance: 0.1).
-    double tolerance = 0;
-    int max_iterations = 0;
-    const QpProblem p = recorded_qp("hcci_float_qp_stall.json", &tolerance, &max_iterations);
+    const RecordedQp rec = recorded_qp("hcci_float_qp_stall.json");
+    const QpProblem& p = rec.p;
+    const double tolerance = rec.tolerance;
+    const int max_iterations = rec.max_iterations;
     ASSERT_EQ(max_iterations, 30);
     const GeneratedQp* exact = find_qp("hcci_qr");
     ASSERT_NE(exact, nullptr);
+    expect_dimensions(*exact, rec);
+    if (HasFatalFailure()) return;
     QpProblem tight = p;
     tight.complementarity_tolerance = 0;
     const QpResult ref = exact->solve(tight, 100, 1e-10);
@@ -680,6 +720,8 @@ TEST(GeneratedQp, FloatInteriorPointStopsWhereItsPrecisionStalls) {
         ASSERT_NE(g, nullptr) << name;
         ASSERT_TRUE(g->is_float);
         SCOPED_TRACE(name);
+        expect_dimensions(*g, rec);
+        if (HasFatalFailure()) return;
         const QpResult s = g->solve(p, max_iterations, tolerance);
         double d = 0;
         for (int i = 0; i < p.N; ++i) d = std::max(d, (s.du[i] - ref.du[i]).cwiseAbs().maxCoeff());

@@ -131,12 +131,16 @@ typedef struct {
 
 #define HCCI_QP_MU_AIM ((hcci_real)1 / 10)
 
+/* A QP that ends at its iteration limit or stalled counts as solved in the SQP when its residuals are
+ * within this factor of the tolerance and mu within it of mu's target (solver.c, qp_nearly_converged) */
+#define HCCI_QP_NEARLY_CONVERGED 1000
+
 /* The interior points stop with HCCI_QP_STALLED when, with mu at its target and the primal residuals
- * met, this many iterations have not halved the least dual residual so far (and it is above its
- * tolerance). Where the precision resolves it, Newton's steps meet it within a few iterations; float
- * HCCI QPs at mu's target, whose barrier weights lam/t reach 1e9-1e11, instead kept their dual residual
- * between 1e-4 and 1e-2 (tolerance 1e-4) until the 30-iteration limit. The SQP accepts a stalled QP as
- * it does one at the limit: if its residuals are within 1e3 x the tolerances. */
+ * met, this many iterations have not brought the dual residual below half its value when the count last
+ * restarted, while it is above its tolerance but within HCCI_QP_NEARLY_CONVERGED of it. Where the
+ * precision resolves it, Newton's steps meet it within a few iterations; in float, at mu's target, the
+ * barrier weights lam/t reach 1e9-1e11 and 0.13 % of the float HCCI benchmark's QPs kept their dual
+ * residual between 1e-4 and 1e-2 (tolerance 1e-4) until the 30-iteration limit. */
 #define HCCI_QP_POLISH_ITERATIONS 3
 
 /* Solves the QP in place; returns a HCCI_QP_* status. Reads only the data part and writes the

@@ -725,14 +725,15 @@ static int hcci_qp_status_to_solver(int qp_status)
     }
 }
 
-/* A QP at its iteration limit or stalled (qp.h) whose residuals are within 1e3 x the tolerance and
- * whose mu is within 1e3 x its target counts as solved: its step is still a good direction (float QPs
- * stall there when their residuals reach the rounding level). A large mu would mean a point far inside
- * the bounds. */
+/* A QP at its iteration limit or stalled (qp.h) whose residuals are within HCCI_QP_NEARLY_CONVERGED
+ * (1e3) x the tolerance and whose mu is within that of its target counts as solved: its step is still
+ * a good direction (float QPs stall there when their residuals reach the rounding level). A large mu
+ * would mean a point far inside the bounds. */
 static int hcci_qp_nearly_converged(const hcci_qp *qp)
 {
     const hcci_real mu_tol = HCCI_QP_MU_TOLERANCE(qp);
-    return qp->res_primal <= 1e3 * qp->tolerance && qp->res_dual <= 1e3 * qp->tolerance && qp->mu <= 1e3 * mu_tol;
+    const hcci_real f = HCCI_QP_NEARLY_CONVERGED;
+    return qp->res_primal <= f * qp->tolerance && qp->res_dual <= f * qp->tolerance && qp->mu <= f * mu_tol;
 }
 
 static void hcci_reset_stats(hcci_solver *s)

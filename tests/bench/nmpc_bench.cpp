@@ -356,7 +356,7 @@ std::unique_ptr<nb::Instance> qp_instance(const nb::Variant& v, const nb::Scenar
 
 struct QpResultDist {
     Dist time, iter;
-    long failures = 0;
+    long failures = 0, stalled = 0;
 };
 
 // in_cache: each recorded QP is first copied into one working struct (untimed), as the solver's QP is
@@ -374,7 +374,8 @@ QpResultDist run_qp(nb::Instance& inst, long n, bool in_cache) {
         if (it < 0) continue;
         r.time.v.push_back(std::chrono::duration<double>(t1 - t0).count());
         r.iter.v.push_back(inst.last_qp_iterations());
-        r.failures += st != 0;
+        r.failures += st != 0 && st != 5;  // 5: an interior point's QP_STALLED, which the SQP accepts
+        r.stalled += st == 5;
     }
     return r;
 }
@@ -507,8 +508,8 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
             print_dist_header("one QP, cold start (recorded QPs of the scenario, " + std::to_string(inst->qp_snapshots()) + " distinct)", q.time.v.size());
             print_dist_row("QP solve (struct in cache)", q.time);
             print_dist_row("QP solve (struct not cached)", qc.time);
-            std::printf("  IPM iterations: median %.0f, mean %.2f, min %.0f, max %.0f; failures %ld\n", q.iter.median(), q.iter.mean(),
-                        q.iter.min(), q.iter.max(), q.failures);
+            std::printf("  IPM iterations: median %.0f, mean %.2f, min %.0f, max %.0f; failures %ld, stalled %ld\n", q.iter.median(),
+                        q.iter.mean(), q.iter.min(), q.iter.max(), q.failures, q.stalled);
         }
         {
             const RtiResult r2 = run_rti(*v, sc_rti, n);
