@@ -700,7 +700,7 @@ TEST(GeneratedQp, FloatInteriorPointStopsWhereItsPrecisionStalls) {
     // and 17 (measured; bound 20). What they return is
     // as good as the limit's: against the double Riccati method's solution of the same QP (float's
     // values, exactly; to 1e-10) du is 3.4e-4 off in both, as at 30 iterations (bound 1e-3), and the KKT
-    // residual, evaluated in double, is 5.3e-4 and 8.2e-4 (bound 1e-2, the SQP accepting a stalled QP
+    // residual, evaluated in double, is 6.8e-4 and 8.2e-4 (bound 1e-2, the SQP accepting a stalled QP
     // within 1e3 x the tolerance: 0.1).
     const RecordedQp rec = recorded_qp("hcci_float_qp_stall.json");
     const QpProblem& p = rec.p;
@@ -730,5 +730,42 @@ TEST(GeneratedQp, FloatInteriorPointStopsWhereItsPrecisionStalls) {
         EXPECT_LE(s.iterations, 20);
         EXPECT_LE(qp_kkt(p, s).worst(), 1e-2);
         EXPECT_LE(d, 1e-3);
+    }
+}
+
+TEST(GeneratedQp, FloatInteriorPointReturnsItsBestIterateWhenTheDualResidualGrows) {
+    // A warm-started QP of the float HCCI benchmark (tests/data/hcci_float_qp_diverge.json). Once mu is
+    // at its target, float's Newton steps make the dual residual grow out of the band the SQP accepts
+    // (1e3 x the tolerance 1e-4, 0.1): the Riccati method stalls at iteration 25 with a KKT residual of
+    // 0.24 (evaluated in double), the condensed one at 29 with 5.9e-3. Each returns the best iterate it
+    // passed in that band instead (qp_keep_best): KKT residual 2.9e-2 and 1.7e-3 (measured; bound 0.1,
+    // the band; without the best iterate the Riccati method's 0.24 was a QP_FAILURE in the SQP). The
+    // primal solution is the double Riccati method's (to 1e-10) within 6.4e-7 either way (bound 1e-5):
+    // float's trouble here is in the multipliers. Statuses QP_STALLED, iterations at most 30.
+    const RecordedQp rec = recorded_qp("hcci_float_qp_diverge.json");
+    const QpProblem& p = rec.p;
+    ASSERT_EQ(rec.max_iterations, 30);
+    const GeneratedQp* exact = find_qp("hcci_qr");
+    ASSERT_NE(exact, nullptr);
+    expect_dimensions(*exact, rec);
+    if (HasFatalFailure()) return;
+    QpProblem tight = p;
+    tight.complementarity_tolerance = 0;
+    const QpResult ref = exact->solve(tight, 100, 1e-10);
+    ASSERT_EQ(ref.status, 0);
+    for (const char* name : {"hcci_qrf", "hcci_qcf"}) {
+        const GeneratedQp* g = find_qp(name);
+        ASSERT_NE(g, nullptr) << name;
+        SCOPED_TRACE(name);
+        expect_dimensions(*g, rec);
+        if (HasFatalFailure()) return;
+        const QpResult s = g->solve(p, rec.max_iterations, rec.tolerance);
+        double d = 0;
+        for (int i = 0; i < p.N; ++i) d = std::max(d, (s.du[i] - ref.du[i]).cwiseAbs().maxCoeff());
+        std::printf("%s: status %d after %d iterations, KKT %.2e, |du - double| %.2e\n", name, s.status, s.iterations, qp_kkt(p, s).worst(), d);
+        EXPECT_EQ(s.status, 5);  // QP_STALLED
+        EXPECT_LE(s.iterations, 30);
+        EXPECT_LE(qp_kkt(p, s).worst(), 0.1);
+        EXPECT_LE(d, 1e-5);
     }
 }

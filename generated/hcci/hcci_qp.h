@@ -137,7 +137,8 @@ typedef struct {
 
 /* The interior points stop with HCCI_QP_STALLED when, with mu at its target and the primal residuals
  * met, this many iterations have not brought the dual residual below half its value when the count last
- * restarted, while it is above its tolerance but within HCCI_QP_NEARLY_CONVERGED of it. Where the
+ * restarted, while it is above its tolerance, and it or an earlier iterate is within
+ * HCCI_QP_NEARLY_CONVERGED of the tolerances (the better of the two is returned). Where the
  * precision resolves it, Newton's steps meet it within a few iterations; in float, at mu's target, the
  * barrier weights lam/t reach 1e9-1e11 and 0.13 % of the float HCCI benchmark's QPs kept their dual
  * residual between 1e-4 and 1e-2 (tolerance 1e-4) until the 30-iteration limit. */

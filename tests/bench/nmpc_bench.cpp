@@ -313,6 +313,7 @@ void print_slowest_cycles(const LatencyResult& r, const nb::Scenario& sc, int co
 
 struct RtiResult {
     Dist prepare, feedback, step, qp_iter;
+    std::map<int, long> status;  // of the feedbacks
 };
 
 RtiResult run_rti(const nb::Variant& v, const nb::Scenario& sc, long n) {
@@ -330,9 +331,10 @@ RtiResult run_rti(const nb::Variant& v, const nb::Scenario& sc, long n) {
         const auto t0 = Clock::now();
         inst->rti_prepare(sc, k);
         const auto t1 = Clock::now();
-        inst->rti_feedback(sc, k);
+        const int st = inst->rti_feedback(sc, k);
         const auto t2 = Clock::now();
         if (it < 0) continue;
+        ++r.status[st];
         r.prepare.v.push_back(std::chrono::duration<double>(t1 - t0).count());
         r.feedback.v.push_back(std::chrono::duration<double>(t2 - t1).count());
         r.step.v.push_back(std::chrono::duration<double>(t2 - t0).count());
@@ -517,8 +519,10 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
             print_dist_row("preparation (shift, linearise)", r2.prepare);
             print_dist_row("feedback (observer + QP + plan)", r2.feedback);
             print_dist_row("whole RTI step", r2.step);
-            std::printf("  IPM iterations per feedback QP: median %.0f, mean %.2f, max %.0f\n", r2.qp_iter.median(), r2.qp_iter.mean(),
-                        r2.qp_iter.max());
+            std::printf("  IPM iterations per feedback QP: median %.0f, mean %.2f, max %.0f; feedback status counts:", r2.qp_iter.median(),
+                        r2.qp_iter.mean(), r2.qp_iter.max());
+            for (const auto& [st, c] : r2.status) std::printf(" %d: %ld", st, c);
+            std::printf("\n");
         }
         {
             const long m = std::max<long>(1000, n / 10);
