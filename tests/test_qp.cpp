@@ -628,13 +628,37 @@ RecordedQp recorded_qp(const std::string& file) {
     }
 }
 
-// the generated QP g solves QPs of the recorded one's dimensions (fill() indexes by g's sizes)
-void expect_dimensions(const GeneratedQp& g, const RecordedQp& rec) {
-    ASSERT_EQ(g.N, rec.p.N) << g.name;
-    ASSERT_EQ(g.nz, rec.p.nz) << g.name;
-    ASSERT_EQ(g.nu, rec.p.nu) << g.name;
-    ASSERT_EQ(g.ng, rec.p.ng) << g.name;
-    ASSERT_EQ(g.nl, rec.nl) << g.name;
+// The generated QP of that name, if it is compiled in and solves QPs of the recorded one's dimensions
+// (fill() indexes by its sizes); otherwise a test failure and nullptr.
+const GeneratedQp* qp_for(const char* name, const RecordedQp& rec) {
+    const GeneratedQp* g = find_qp(name);
+    if (g == nullptr) {
+        ADD_FAILURE() << name << " is not compiled into qp_tests";
+        return nullptr;
+    }
+    if (g->N != rec.p.N || g->nz != rec.p.nz || g->nu != rec.p.nu || g->ng != rec.p.ng || g->nl != rec.nl) {
+        ADD_FAILURE() << name << " has N, NZ, NU, NG, NL = " << g->N << ", " << g->nz << ", " << g->nu << ", " << g->ng << ", " << g->nl
+                      << "; the recorded QP " << rec.p.N << ", " << rec.p.nz << ", " << rec.p.nu << ", " << rec.p.ng << ", " << rec.nl;
+        return nullptr;
+    }
+    return g;
+}
+
+double du_difference(const QpResult& a, const QpResult& b) {
+    double d = 0;
+    for (size_t i = 0; i < a.du.size(); ++i) d = std::max(d, (a.du[i] - b.du[i]).cwiseAbs().maxCoeff());
+    return d;
+}
+
+// The recorded QP solved by the double Riccati method (hcci_qr) to 1e-10, mu's target at that tolerance:
+// the solution the float methods are measured against (float's values are exact in double)
+void solve_in_double(const RecordedQp& rec, QpResult* out) {
+    const GeneratedQp* exact = qp_for("hcci_qr", rec);
+    ASSERT_NE(exact, nullptr);
+    QpProblem tight = rec.p;
+    tight.complementarity_tolerance = 0;
+    *out = exact->solve(tight, 100, 1e-10);
+    ASSERT_EQ(out->status, 0);
 }
 
 }  // namespace
@@ -656,26 +680,18 @@ TEST(GeneratedQp, BlockedPredictorDoesNotMakeTheInteriorPointCycle) {
     const int max_iterations = rec.max_iterations;
     ASSERT_EQ(max_iterations, 30);
     ASSERT_EQ(tolerance, 1e-8);
-    const GeneratedQp* active_set = find_qp("hcci");
+    const GeneratedQp* active_set = qp_for("hcci", rec);
     ASSERT_NE(active_set, nullptr);
-    expect_dimensions(*active_set, rec);
-    if (HasFatalFailure()) return;
     const QpResult vertex = active_set->solve(p, 200, tolerance);
     ASSERT_EQ(vertex.status, 0);
     ASSERT_LE(qp_kkt(p, vertex).worst(), 1e-12);
-    const auto du_error = [&](const QpResult& s) {
-        double d = 0;
-        for (int i = 0; i < p.N; ++i) d = std::max(d, (s.du[i] - vertex.du[i]).cwiseAbs().maxCoeff());
-        return d;
-    };
+    const auto du_error = [&](const QpResult& s) { return du_difference(s, vertex); };
     QpProblem tight = p;
     tight.complementarity_tolerance = 0;
     for (const char* name : {"hcci_qr", "hcci_qc"}) {
-        const GeneratedQp* g = find_qp(name);
-        ASSERT_NE(g, nullptr) << name;
         SCOPED_TRACE(name);
-        expect_dimensions(*g, rec);
-        if (HasFatalFailure()) return;
+        const GeneratedQp* g = qp_for(name, rec);
+        ASSERT_NE(g, nullptr);
         const QpResult s = g->solve(p, max_iterations, tolerance), t = g->solve(tight, 100, 1e-13);
         EXPECT_EQ(s.status, 0);
         EXPECT_LE(s.iterations, 18);
@@ -707,24 +723,16 @@ TEST(GeneratedQp, FloatInteriorPointStopsWhereItsPrecisionStalls) {
     const double tolerance = rec.tolerance;
     const int max_iterations = rec.max_iterations;
     ASSERT_EQ(max_iterations, 30);
-    const GeneratedQp* exact = find_qp("hcci_qr");
-    ASSERT_NE(exact, nullptr);
-    expect_dimensions(*exact, rec);
+    QpResult ref;
+    solve_in_double(rec, &ref);
     if (HasFatalFailure()) return;
-    QpProblem tight = p;
-    tight.complementarity_tolerance = 0;
-    const QpResult ref = exact->solve(tight, 100, 1e-10);
-    ASSERT_EQ(ref.status, 0);
     for (const char* name : {"hcci_qrf", "hcci_qcf"}) {
-        const GeneratedQp* g = find_qp(name);
-        ASSERT_NE(g, nullptr) << name;
-        ASSERT_TRUE(g->is_float);
         SCOPED_TRACE(name);
-        expect_dimensions(*g, rec);
-        if (HasFatalFailure()) return;
+        const GeneratedQp* g = qp_for(name, rec);
+        ASSERT_NE(g, nullptr);
+        ASSERT_TRUE(g->is_float);
         const QpResult s = g->solve(p, max_iterations, tolerance);
-        double d = 0;
-        for (int i = 0; i < p.N; ++i) d = std::max(d, (s.du[i] - ref.du[i]).cwiseAbs().maxCoeff());
+        const double d = du_difference(s, ref);
         std::printf("%s: status %d after %d iterations, KKT %.2e, |du - double| %.2e\n", name, s.status, s.iterations, qp_kkt(p, s).worst(), d);
         EXPECT_EQ(s.status, 5);  // QP_STALLED
         EXPECT_LE(s.iterations, 20);
@@ -745,23 +753,16 @@ TEST(GeneratedQp, FloatInteriorPointReturnsItsBestIterateWhenTheDualResidualGrow
     const RecordedQp rec = recorded_qp("hcci_float_qp_diverge.json");
     const QpProblem& p = rec.p;
     ASSERT_EQ(rec.max_iterations, 30);
-    const GeneratedQp* exact = find_qp("hcci_qr");
-    ASSERT_NE(exact, nullptr);
-    expect_dimensions(*exact, rec);
+    QpResult ref;
+    solve_in_double(rec, &ref);
     if (HasFatalFailure()) return;
-    QpProblem tight = p;
-    tight.complementarity_tolerance = 0;
-    const QpResult ref = exact->solve(tight, 100, 1e-10);
-    ASSERT_EQ(ref.status, 0);
     for (const char* name : {"hcci_qrf", "hcci_qcf"}) {
-        const GeneratedQp* g = find_qp(name);
-        ASSERT_NE(g, nullptr) << name;
         SCOPED_TRACE(name);
-        expect_dimensions(*g, rec);
-        if (HasFatalFailure()) return;
+        const GeneratedQp* g = qp_for(name, rec);
+        ASSERT_NE(g, nullptr);
+        ASSERT_TRUE(g->is_float);
         const QpResult s = g->solve(p, rec.max_iterations, rec.tolerance);
-        double d = 0;
-        for (int i = 0; i < p.N; ++i) d = std::max(d, (s.du[i] - ref.du[i]).cwiseAbs().maxCoeff());
+        const double d = du_difference(s, ref);
         std::printf("%s: status %d after %d iterations, KKT %.2e, |du - double| %.2e\n", name, s.status, s.iterations, qp_kkt(p, s).worst(), d);
         EXPECT_EQ(s.status, 5);  // QP_STALLED
         EXPECT_LE(s.iterations, 30);
