@@ -661,6 +661,33 @@ void solve_in_double(const RecordedQp& rec, QpResult* out) {
     ASSERT_EQ(out->status, 0);
 }
 
+// Bounds on what the float interior points (hcci_qrf, hcci_qcf) return for a recorded QP they cannot
+// solve to its tolerance: QP_STALLED within max_iterations, the KKT residual (in double) and du's
+// distance to solve_in_double's solution
+struct StallBounds {
+    int max_iterations;
+    double kkt, du;
+};
+
+void expect_float_methods_stall(const RecordedQp& rec, const StallBounds& b) {
+    QpResult ref;
+    solve_in_double(rec, &ref);
+    if (::testing::Test::HasFatalFailure()) return;
+    for (const char* name : {"hcci_qrf", "hcci_qcf"}) {
+        SCOPED_TRACE(name);
+        const GeneratedQp* g = qp_for(name, rec);
+        ASSERT_NE(g, nullptr);
+        ASSERT_TRUE(g->is_float);
+        const QpResult s = g->solve(rec.p, rec.max_iterations, rec.tolerance);
+        const double kkt = qp_kkt(rec.p, s).worst(), d = du_difference(s, ref);
+        std::printf("%s: status %d after %d iterations, KKT %.2e, |du - double| %.2e\n", name, s.status, s.iterations, kkt, d);
+        EXPECT_EQ(s.status, 5);  // QP_STALLED
+        EXPECT_LE(s.iterations, b.max_iterations);
+        EXPECT_LE(kkt, b.kkt);
+        EXPECT_LE(d, b.du);
+    }
+}
+
 }  // namespace
 
 TEST(GeneratedQp, BlockedPredictorDoesNotMakeTheInteriorPointCycle) {
@@ -719,26 +746,8 @@ TEST(GeneratedQp, FloatInteriorPointStopsWhereItsPrecisionStalls) {
     // residual, evaluated in double, is 6.8e-4 and 8.2e-4 (bound 1e-2, the SQP accepting a stalled QP
     // within 1e3 x the tolerance: 0.1).
     const RecordedQp rec = recorded_qp("hcci_float_qp_stall.json");
-    const QpProblem& p = rec.p;
-    const double tolerance = rec.tolerance;
-    const int max_iterations = rec.max_iterations;
-    ASSERT_EQ(max_iterations, 30);
-    QpResult ref;
-    solve_in_double(rec, &ref);
-    if (HasFatalFailure()) return;
-    for (const char* name : {"hcci_qrf", "hcci_qcf"}) {
-        SCOPED_TRACE(name);
-        const GeneratedQp* g = qp_for(name, rec);
-        ASSERT_NE(g, nullptr);
-        ASSERT_TRUE(g->is_float);
-        const QpResult s = g->solve(p, max_iterations, tolerance);
-        const double d = du_difference(s, ref);
-        std::printf("%s: status %d after %d iterations, KKT %.2e, |du - double| %.2e\n", name, s.status, s.iterations, qp_kkt(p, s).worst(), d);
-        EXPECT_EQ(s.status, 5);  // QP_STALLED
-        EXPECT_LE(s.iterations, 20);
-        EXPECT_LE(qp_kkt(p, s).worst(), 1e-2);
-        EXPECT_LE(d, 1e-3);
-    }
+    ASSERT_EQ(rec.max_iterations, 30);
+    expect_float_methods_stall(rec, {20, 1e-2, 1e-3});
 }
 
 TEST(GeneratedQp, FloatInteriorPointReturnsItsBestIterateWhenTheDualResidualGrows) {
@@ -751,22 +760,6 @@ TEST(GeneratedQp, FloatInteriorPointReturnsItsBestIterateWhenTheDualResidualGrow
     // primal solution is the double Riccati method's (to 1e-10) within 6.4e-7 either way (bound 1e-5):
     // float's trouble here is in the multipliers. Statuses QP_STALLED, iterations at most 30.
     const RecordedQp rec = recorded_qp("hcci_float_qp_diverge.json");
-    const QpProblem& p = rec.p;
     ASSERT_EQ(rec.max_iterations, 30);
-    QpResult ref;
-    solve_in_double(rec, &ref);
-    if (HasFatalFailure()) return;
-    for (const char* name : {"hcci_qrf", "hcci_qcf"}) {
-        SCOPED_TRACE(name);
-        const GeneratedQp* g = qp_for(name, rec);
-        ASSERT_NE(g, nullptr);
-        ASSERT_TRUE(g->is_float);
-        const QpResult s = g->solve(p, rec.max_iterations, rec.tolerance);
-        const double d = du_difference(s, ref);
-        std::printf("%s: status %d after %d iterations, KKT %.2e, |du - double| %.2e\n", name, s.status, s.iterations, qp_kkt(p, s).worst(), d);
-        EXPECT_EQ(s.status, 5);  // QP_STALLED
-        EXPECT_LE(s.iterations, 30);
-        EXPECT_LE(qp_kkt(p, s).worst(), 0.1);
-        EXPECT_LE(d, 1e-5);
-    }
+    expect_float_methods_stall(rec, {30, 0.1, 1e-5});
 }

@@ -736,6 +736,15 @@ static int hcci_qp_nearly_converged(const hcci_qp *qp)
     return qp->res_primal <= f * qp->tolerance && qp->res_dual <= f * qp->tolerance && qp->mu <= f * mu_tol;
 }
 
+/* the QP's status as the SQP takes it: SUCCESS also for one at its limit or stalled that is nearly
+ * converged (its step is still a good direction) */
+static int hcci_qp_accepted_status(const hcci_qp *qp, int qp_status)
+{
+    if ((qp_status == HCCI_QP_MAXITER || qp_status == HCCI_QP_STALLED) && hcci_qp_nearly_converged(qp))
+        return HCCI_QP_SUCCESS;
+    return qp_status;
+}
+
 static void hcci_reset_stats(hcci_solver *s)
 {
     hcci_stats *t = &s->stats;
@@ -772,8 +781,7 @@ static int hcci_solve_qp_at_iterate(hcci_solver *s, int it)
     s->stats.qp_iterations += s->qp.iterations;
     if (s->qp.iterations > s->stats.qp_iterations_max)
         s->stats.qp_iterations_max = s->qp.iterations;
-    if ((st == HCCI_QP_MAXITER || st == HCCI_QP_STALLED) && hcci_qp_nearly_converged(&s->qp))
-        st = HCCI_QP_SUCCESS; /* the step is still a good direction */
+    st = hcci_qp_accepted_status(&s->qp, st);
     s->qp_solved = st == HCCI_QP_SUCCESS;
     return hcci_qp_status_to_solver(st);
 }
@@ -1024,8 +1032,7 @@ int hcci_solver_feedback(hcci_solver *s)
     s->stats.qp_status = qs;
     s->stats.qp_iterations = s->stats.qp_iterations_max = s->qp.iterations;
     s->stats.sqp_iterations = 1;
-    if ((qs == HCCI_QP_MAXITER || qs == HCCI_QP_STALLED) && hcci_qp_nearly_converged(&s->qp))
-        qs = HCCI_QP_SUCCESS;
+    qs = hcci_qp_accepted_status(&s->qp, qs);
     status = hcci_qp_status_to_solver(qs);
     s->qp_solved = status == HCCI_SUCCESS;
     if (status == HCCI_SUCCESS) {
