@@ -1,12 +1,15 @@
 # The generator: parse -> validate -> model IR -> emit, plus the Eigen reference model.
 file(GLOB NMPCGEN_TEMPLATES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/templates/*.mustache)
+file(GLOB NMPCGEN_ALGORITHM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/solver/*.c ${PROJECT_SOURCE_DIR}/solver/*.h)
 set(EMBEDDED ${CMAKE_CURRENT_BINARY_DIR}/templates_embedded.cpp)
 string(REPLACE ";" "|" NMPCGEN_TEMPLATE_ARG "${NMPCGEN_TEMPLATES}")  # ";" would split the command
+string(REPLACE ";" "|" NMPCGEN_SOURCE_ARG "${NMPCGEN_ALGORITHM_SOURCES}")
 add_custom_command(
   OUTPUT ${EMBEDDED}
-  COMMAND ${CMAKE_COMMAND} -DOUT=${EMBEDDED} "-DFILES=${NMPCGEN_TEMPLATE_ARG}" -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_templates.cmake
-  DEPENDS ${NMPCGEN_TEMPLATES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_templates.cmake
-  COMMENT "Embedding templates/*.mustache into the generator"
+  COMMAND ${CMAKE_COMMAND} -DOUT=${EMBEDDED} "-DFILES=${NMPCGEN_TEMPLATE_ARG}" "-DSOURCES=${NMPCGEN_SOURCE_ARG}"
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_templates.cmake
+  DEPENDS ${NMPCGEN_TEMPLATES} ${NMPCGEN_ALGORITHM_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_templates.cmake
+  COMMENT "Embedding templates/*.mustache and solver/* into the generator"
   VERBATIM)
 
 add_library(nmpcgen_core STATIC

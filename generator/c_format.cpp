@@ -2,16 +2,37 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 
 namespace nmpcgen {
 
-std::string c_literal(double x, Precision p) {
+namespace {
+
+// The shortest "%.<n>g" text that reads back as exactly x: in double 17 digits always suffice, in
+// float 9 (x is already a float value then).
+std::string shortest_round_trip(double x, bool as_float) {
     char buf[64];
-    if (p == Precision::Float) std::snprintf(buf, sizeof buf, "%.9g", static_cast<double>(static_cast<float>(x)));
-    else std::snprintf(buf, sizeof buf, "%.17g", x);
-    std::string s = buf;
+    for (int digits = 1; digits <= 17; ++digits) {
+        std::snprintf(buf, sizeof buf, "%.*g", digits, x);
+        const bool same = as_float ? std::strtof(buf, nullptr) == static_cast<float>(x) : std::strtod(buf, nullptr) == x;
+        if (same) break;
+    }
+    return buf;
+}
+
+}  // namespace
+
+std::string c_literal(double x, Precision p) {
+    const bool as_float = p == Precision::Float;
+    std::string s = shortest_round_trip(as_float ? static_cast<double>(static_cast<float>(x)) : x, as_float);
     if (s.find_first_of(".eE") == std::string::npos) s += ".0";  // "1f" is not a C literal, "1.0f" is
-    if (p == Precision::Float) s += "f";
+    if (as_float) s += "f";
+    return s;
+}
+
+std::string c_csv(const std::vector<double>& v, Precision p) {
+    std::string s;
+    for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + c_literal(v[i], p);
     return s;
 }
 

@@ -1,11 +1,10 @@
-# Writes a C++ source holding every template as a string, so the generator needs no files at run time.
-# Usage: cmake -DOUT=<file.cpp> -DFILES="<a|b|...>" -P embed_templates.cmake
-set(body "#include \"templates.hpp\"\n#include <map>\n#include <stdexcept>\nnamespace nmpcgen {\nconst std::string& template_text(const std::string& file) {\n    static const std::map<std::string, std::string> texts = {\n")
-string(REPLACE "|" ";" FILES "${FILES}")
-foreach(f IN LISTS FILES)
-  file(READ "${f}" content)
-  get_filename_component(name "${f}" NAME)
-  # split into chunks: some compilers limit the length of one string literal
+# Writes a C++ source holding every template and every algorithm source as a string, so the generator
+# needs no files at run time.
+# Usage: cmake -DOUT=<file.cpp> -DFILES="<a|b|...>" -DSOURCES="<a|b|...>" -P embed_templates.cmake
+
+# the literal pieces of one file's text (some compilers limit the length of one string literal)
+function(text_literal file out_var)
+  file(READ "${file}" content)
   string(LENGTH "${content}" len)
   set(pieces "")
   set(pos 0)
@@ -14,8 +13,26 @@ foreach(f IN LISTS FILES)
     string(APPEND pieces "R\"nmpcgen_tpl(${chunk})nmpcgen_tpl\" ")
     math(EXPR pos "${pos} + 8000")
   endwhile()
-  string(APPEND body "        {\"${name}\", std::string(${pieces})},\n")
-endforeach()
-string(APPEND body "    };\n    auto it = texts.find(file);\n    if (it == texts.end()) throw std::out_of_range(\"no template named \" + file);\n    return it->second;\n}\n}  // namespace nmpcgen\n")
+  set(${out_var} "std::string(${pieces})" PARENT_SCOPE)
+endfunction()
+
+function(map_body list out_var)
+  set(body "")
+  string(REPLACE "|" ";" list "${list}")
+  foreach(f IN LISTS list)
+    get_filename_component(name "${f}" NAME)
+    text_literal("${f}" literal)
+    string(APPEND body "        {\"${name}\", ${literal}},\n")
+  endforeach()
+  set(${out_var} "${body}" PARENT_SCOPE)
+endfunction()
+
+map_body("${FILES}" templates)
+map_body("${SOURCES}" sources)
+set(body "#include \"templates.hpp\"\n#include <stdexcept>\nnamespace nmpcgen {\n")
+string(APPEND body "const std::string& template_text(const std::string& file) {\n    static const std::map<std::string, std::string> texts = {\n${templates}    };\n")
+string(APPEND body "    auto it = texts.find(file);\n    if (it == texts.end()) throw std::out_of_range(\"no template named \" + file);\n    return it->second;\n}\n")
+string(APPEND body "const std::map<std::string, std::string>& algorithm_sources() {\n    static const std::map<std::string, std::string> texts = {\n${sources}    };\n    return texts;\n}\n")
+string(APPEND body "}  // namespace nmpcgen\n")
 file(WRITE "${OUT}.tmp" "${body}")
 file(COPY_FILE "${OUT}.tmp" "${OUT}" ONLY_IF_DIFFERENT)

@@ -1,6 +1,7 @@
 #include "emit_solver.hpp"
 
 #include "c_format.hpp"
+#include "templates.hpp"
 
 namespace nmpcgen {
 
@@ -11,68 +12,106 @@ namespace {
 std::string int_list(const std::vector<int>& v) {
     std::string s;
     for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + std::to_string(v[i]);
-    return s.empty() ? "0" : s;  // C forbids empty initialisers; a size-0 table never occurs (NF >= 0 guarded)
+    return s;
 }
 
-}  // namespace
+const char* row_kind_macro(OcpRow::Kind k) {
+    switch (k) {
+        case OcpRow::Kind::Input: return "NMPC_ROW_INPUT";
+        case OcpRow::Kind::Rate: return "NMPC_ROW_RATE";
+        case OcpRow::Kind::Output: return "NMPC_ROW_OUTPUT";
+    }
+    return "NMPC_ROW_INPUT";
+}
 
-void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet& out) {
-    const Precision p = m.precision;
-    data d = common_data(m, info);
-    d.set("horizon", std::to_string(o.horizon));
+const char* qp_method_macro(const std::string& method) {
+    if (method == "active_set") return "NMPC_QP_ACTIVE_SET";
+    if (method == "condensed") return "NMPC_QP_CONDENSED";
+    return "NMPC_QP_RICCATI";
+}
+
+data dims_of(const OcpIR& o) {
+    data d;
+    d.set("n", std::to_string(o.horizon));
     d.set("nf", std::to_string(o.nf));
     d.set("nz", std::to_string(o.nz));
     d.set("ng", std::to_string(o.ng));
     d.set("has_terminal", o.terminal_weight > 0 ? "1" : "0");
-    d.set("v_kind", int_list(o.v_kind));
-    d.set("v_index", int_list(o.v_index));
-    std::string fb;
-    for (int f : o.fb_output) fb += std::to_string(f) + ", ";
-    d.set("fb_output", fb);  // the template appends the spare -1
-    d.set("s_y", c_list(o.s_y, p));
-    d.set("s_u", c_list(o.s_u, p));
+    return d;
+}
 
-    std::vector<int> kind, index, has_lower, has_upper, soft;
-    std::vector<double> lower, upper_b, zl, zu, Zl, Zu;
+data qp_of(const OcpIR& o) {
+    data d;
+    d.set("method_name", o.qp_method);
+    d.set("method_macro", qp_method_macro(o.qp_method));
+    d.set("reason", o.qp_method_reason);
+    return d;
+}
+
+data rows_of(const OcpIR& o) {
     data rows{data::type::list};
     for (size_t g = 0; g < o.rows.size(); ++g) {
-        const OcpRow& r = o.rows[g];
-        kind.push_back(static_cast<int>(r.kind));
+        data e;
+        e.set("row_name", o.rows[g].name);
+        e.set("index", std::to_string(g));
+        e.set("description", o.rows[g].description);
+        rows.push_back(e);
+    }
+    return rows;
+}
+
+// The constant tables nmpc_sqp.c reads (its header comment lists them).
+data tables_of(const OcpIR& o, Precision p) {
+    data d;
+    d.set("v_kind", int_list(o.v_kind));
+    d.set("v_index", int_list(o.v_index));
+    std::vector<int> fb = o.fb_output;
+    fb.push_back(-1);  // the spare entry
+    d.set("fb_output", int_list(fb));
+    d.set("s_y", c_csv(o.s_y, p));
+    d.set("s_u", c_csv(o.s_u, p));
+    std::vector<int> index, has_lower, has_upper, soft;
+    std::string kinds;
+    std::vector<double> lower, upper, zl, zu, Zl, Zu;
+    for (const OcpRow& r : o.rows) {
+        kinds += (kinds.empty() ? "" : ", ") + std::string(row_kind_macro(r.kind));
         index.push_back(r.index);
         has_lower.push_back(r.has_lower);
         has_upper.push_back(r.has_upper);
         soft.push_back(r.soft);
         lower.push_back(r.lower);
-        upper_b.push_back(r.upper);
-        zl.push_back(r.zl); zu.push_back(r.zu); Zl.push_back(r.Zl); Zu.push_back(r.Zu);
-        data e;
-        e.set("ROW_NAME", r.name);
-        e.set("index", std::to_string(g));
-        e.set("description", r.description);
-        rows.push_back(e);
+        upper.push_back(r.upper);
+        zl.push_back(r.zl);
+        zu.push_back(r.zu);
+        Zl.push_back(r.Zl);
+        Zu.push_back(r.Zu);
     }
-    d.set("rows", rows);
-    d.set("row_kind", int_list(kind));
+    d.set("row_kind", kinds);
     d.set("row_index", int_list(index));
     d.set("row_has_lower", int_list(has_lower));
     d.set("row_has_upper", int_list(has_upper));
     d.set("row_soft", int_list(soft));
-    d.set("default_g_lower", c_list(lower, p));
-    d.set("default_g_upper", c_list(upper_b, p));
-    d.set("default_zl", c_list(zl, p));
-    d.set("default_zu", c_list(zu, p));
-    d.set("default_Zl", c_list(Zl, p));
-    d.set("default_Zu", c_list(Zu, p));
+    d.set("g_lower", c_csv(lower, p));
+    d.set("g_upper", c_csv(upper, p));
+    d.set("zl", c_csv(zl, p));
+    d.set("zu", c_csv(zu, p));
+    d.set("Zl", c_csv(Zl, p));
+    d.set("Zu", c_csv(Zu, p));
     std::string yref;
     for (size_t i = 0; i < o.y_ref.size(); ++i)
-        yref += "    {\n    " + c_list(o.y_ref[i], p) + "\n    }" + (i + 1 < o.y_ref.size() ? ",\n" : "");
-    d.set("default_y_ref", yref);
-    d.set("default_u_ref", c_list(o.u_ref, p));
-    d.set("default_w_y", c_list(o.w_y, p));
-    d.set("default_w_u", c_list(o.w_u, p));
-    d.set("default_w_du", c_list(o.w_du, p));
-    d.set("terminal_weight", c_literal(o.terminal_weight, p));
+        yref += std::string(i ? ",\n" : "") + "    { " + c_csv(o.y_ref[i], p) + " }";
+    d.set("y_ref", yref);
+    d.set("u_ref", c_csv(o.u_ref, p));
+    d.set("w_y", c_csv(o.w_y, p));
+    d.set("w_u", c_csv(o.w_u, p));
+    d.set("w_du", c_csv(o.w_du, p));
+    return d;
+}
+
+data options_of(const OcpIR& o, Precision p) {
     const SolverOptions& so = o.options;
+    data d;
+    d.set("terminal_weight", c_literal(o.terminal_weight, p));
     d.set("rti", so.mode == SolverOptions::Mode::Rti ? "1" : "0");
     d.set("max_sqp_iterations", std::to_string(so.max_sqp_iterations));
     d.set("tol_stationarity", c_literal(so.tol_stationarity, p));
@@ -86,25 +125,32 @@ void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet
     d.set("rti_input_step_limit", c_literal(so.rti_input_step_limit, p));
     d.set("qp_warm_start", so.qp_warm_start ? "1" : "0");
     d.set("jacobian_cache", so.jacobian_cache ? "1" : "0");
+    return d;
+}
 
-    // one of the two QP solvers, so that <name>_qp_solve exists once (docs/performance.md)
-    d.set("qp_condensed", o.qp_condensed ? data::type::bool_true : data::type::bool_false);
-    d.set("qp_method", o.qp_method);
-    d.set("qp_active_set", o.qp_method == "active_set" ? data::type::bool_true : data::type::bool_false);
-    d.set("qp_method_reason", o.qp_method_reason);
-    // the heavy-row update of a Cholesky factor, shared by both QP methods (on the condensed unknowns or
-    // on one stage's [du; dz])
-    d.set("hh_dim", m.name_upper + (o.qp_condensed ? "_QP_NW" : "_QP_NM"));
-    d.set("householder_update", render_template("householder_update.c.mustache", d));
-    d.set("hessian_times", render_template("qp_hessian.c.mustache", d));
+}  // namespace
+
+void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet& out) {
+    const Precision p = m.precision;
+    data d = common_data(m, info);
+    d.set("dims", dims_of(o));
+    d.set("qp", qp_of(o));
+    d.set("rows", rows_of(o));
+    d.set("tables", tables_of(o, p));
+    d.set("options", options_of(o, p));
+    out[m.name + "_config.h"] = render_template("config.h.mustache", d);
     out[m.name + "_qp.h"] = render_template("qp.h.mustache", d);
-    if (o.qp_condensed) d.set("condensing", render_template("qp_condensing.c.mustache", d));
-    const char* qp_template = o.qp_method == "active_set" ? "qp_active_set.c.mustache"
-                              : o.qp_condensed           ? "qp_condensed.c.mustache"
-                                                         : "qp.c.mustache";
-    out[m.name + "_qp.c"] = render_template(qp_template, d);
+    out[m.name + "_qp.c"] = render_template("qp.c.mustache", d);
     out[m.name + "_solver.h"] = render_template("solver.h.mustache", d);
     out[m.name + "_solver.c"] = render_template("solver.c.mustache", d);
+    out[m.name + "_example.c"] = render_template("example.c.mustache", d);
+    out["README.md"] = render_template("README.md.mustache", d);
+    for (const auto& [file, text] : algorithm_sources()) out[file] = text;
+}
+
+std::vector<std::string> compiled_sources(const std::string& name, bool has_solver) {
+    if (!has_solver) return {name + "_model.c"};
+    return {name + "_model.c", name + "_qp.c", name + "_solver.c"};
 }
 
 }  // namespace nmpcgen

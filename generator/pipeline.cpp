@@ -61,10 +61,14 @@ FileSet generate_files(const Spec& spec) {
     emit_model(ir, info, files);
     if (spec.mpc) emit_solver(ir, build_ocp_ir(spec, ir), info, files);
     kainjow::mustache::data d = common_data(ir, info);
-    std::string sources;
-    for (const auto& [name, text] : files)
-        if (name.size() > 2 && name.compare(name.size() - 2, 2, ".c") == 0) sources += " " + name;
+    kainjow::mustache::data sources{kainjow::mustache::data::type::list};
+    for (const std::string& file : compiled_sources(ir.name, spec.mpc.has_value())) {
+        kainjow::mustache::data e;
+        e.set("file", file);
+        sources.push_back(e);
+    }
     d.set("sources", sources);
+    d.set("example", spec.mpc.has_value());
     files["CMakeLists.txt"] = render_template("CMakeLists.txt.mustache", d);
     return files;
 }

@@ -1,11 +1,16 @@
-// The C templates of templates/, compiled into the generator binary so it runs from anywhere.
+// The C templates of templates/ and the algorithm sources of solver/, compiled into the generator
+// binary so it runs from anywhere.
 #pragma once
 
+#include <map>
 #include <string>
 
 namespace nmpcgen {
 
 // Contents of templates/<file>; throws std::out_of_range for an unknown name.
 const std::string& template_text(const std::string& file);
+
+// Every file of solver/ by its name: copied verbatim into each generated folder with a solver.
+const std::map<std::string, std::string>& algorithm_sources();
 
 }  // namespace nmpcgen

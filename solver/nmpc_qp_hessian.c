@@ -1,0 +1,55 @@
+/* nmpc_qp_hessian.c - the product with a stage's Hessian (nmpc_qp.h), in the form the QP holds: from Q, S,
+ * R, or with hessian_factor from the factor and its remainder, O(NL (NZ + NU)) instead of O((NZ + NU)^2).
+ * Part of nmpc_qp.c. */
+void nmpc_qp_hessian_times(const nmpc_qp *qp, int i, const nmpc_real dz[NMPC_NZ],
+                               const nmpc_real du[NMPC_NU], nmpc_real hz[NMPC_NZ], nmpc_real hu[NMPC_NU])
+{
+    const int stage = i < NMPC_N; /* stage N has Q_N only: du and hu are not used */
+    int a, c, l;
+    if (qp->hessian_factor) {
+        nmpc_real t[NMPC_QP_NL];
+        for (l = 0; l < NMPC_QP_NL; ++l) {
+            nmpc_real s = 0;
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->Lz[i][l][c] * dz[c];
+            for (c = 0; c < NMPC_NU && stage; ++c)
+                s += qp->Lu[i][l][c] * du[c];
+            t[l] = s;
+        }
+        for (a = 0; a < NMPC_NZ; ++a) {
+            nmpc_real s = qp->Qd[i][a] * dz[a];
+            for (l = 0; l < NMPC_QP_NL; ++l)
+                s += qp->Lz[i][l][a] * t[l];
+            for (c = 0; c < NMPC_NU && stage; ++c)
+                s += qp->Sd[i][c][a] * du[c];
+            hz[a] = s;
+        }
+        for (a = 0; a < NMPC_NU && stage; ++a) {
+            nmpc_real s = 0;
+            for (l = 0; l < NMPC_QP_NL; ++l)
+                s += qp->Lu[i][l][a] * t[l];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->Sd[i][a][c] * dz[c];
+            for (c = 0; c < NMPC_NU; ++c)
+                s += qp->Rd[i][a][c] * du[c];
+            hu[a] = s;
+        }
+        return;
+    }
+    for (a = 0; a < NMPC_NZ; ++a) {
+        nmpc_real s = 0;
+        for (c = 0; c < NMPC_NZ; ++c)
+            s += qp->Q[i][a][c] * dz[c];
+        for (c = 0; c < NMPC_NU && stage; ++c)
+            s += qp->S[i][c][a] * du[c];
+        hz[a] = s;
+    }
+    for (a = 0; a < NMPC_NU && stage; ++a) {
+        nmpc_real s = 0;
+        for (c = 0; c < NMPC_NZ; ++c)
+            s += qp->S[i][a][c] * dz[c];
+        for (c = 0; c < NMPC_NU; ++c)
+            s += qp->R[i][a][c] * du[c];
+        hu[a] = s;
+    }
+}

@@ -1,0 +1,748 @@
+/* nmpc_qp_riccati.c - the Riccati-based interior point for the OCP QP of nmpc_qp.h (NMPC_QP_METHOD ==
+ * NMPC_QP_RICCATI). Part of nmpc_qp.c.
+ *
+ * Every inequality side gets a slack t >= 0 and a multiplier lam >= 0 (t lam -> 0); a soft row's slack s
+ * has its own multiplier lam_s (s lam_s -> 0). Per Newton step:
+ *   1. eliminate t, lam and s row by row: the row adds d * a a' to the stage Hessian (d = lam/t, reduced
+ *      for soft rows) and h * a to the gradient;
+ *   2. solve the remaining equality-constrained LQ problem by a backward Riccati recursion and a forward
+ *      pass (cost linear in N);
+ *   3. recover t, lam, s, lam_s.
+ * The Riccati factorisation depends only on the barrier weights, so predictor and corrector share it.
+ * The iteration itself (stopping, centring, safeguards) is nmpc_ipm_core.c. Derivation:
+ * docs/formulation.md.
+ */
+
+/* With hessian_factor (nmpc_qp.h): Q, S, R from the factor and its remainder, which the recursion and
+ * the residuals below read */
+static void expand_hessian(nmpc_qp *qp)
+{
+    int i, a, c, l;
+    for (i = 0; i <= NMPC_N; ++i) {
+        for (a = 0; a < NMPC_NZ; ++a)
+            for (c = 0; c < NMPC_NZ; ++c) {
+                nmpc_real s = a == c ? qp->Qd[i][a] : (nmpc_real)0;
+                for (l = 0; l < NMPC_QP_NL; ++l)
+                    s += qp->Lz[i][l][a] * qp->Lz[i][l][c];
+                qp->Q[i][a][c] = s;
+            }
+        if (i == NMPC_N)
+            break;
+        for (a = 0; a < NMPC_NU; ++a) {
+            for (c = 0; c < NMPC_NZ; ++c) {
+                nmpc_real s = qp->Sd[i][a][c];
+                for (l = 0; l < NMPC_QP_NL; ++l)
+                    s += qp->Lu[i][l][a] * qp->Lz[i][l][c];
+                qp->S[i][a][c] = s;
+            }
+            for (c = 0; c < NMPC_NU; ++c) {
+                nmpc_real s = qp->Rd[i][a][c];
+                for (l = 0; l < NMPC_QP_NL; ++l)
+                    s += qp->Lu[i][l][a] * qp->Lu[i][l][c];
+                qp->R[i][a][c] = s;
+            }
+        }
+    }
+}
+
+/* ---- small dense kernels on fixed sizes ---- */
+
+/* x = (L L')^{-1} x */
+static void chol_solve(const nmpc_real L[NMPC_NU][NMPC_NU], nmpc_real x[NMPC_NU])
+{
+    int i, k;
+    for (i = 0; i < NMPC_NU; ++i) {
+        for (k = 0; k < i; ++k)
+            x[i] -= L[i][k] * x[k];
+        x[i] /= L[i][i];
+    }
+    for (i = NMPC_NU - 1; i >= 0; --i) {
+        for (k = i + 1; k < NMPC_NU; ++k)
+            x[i] -= L[k][i] * x[k];
+        x[i] /= L[i][i];
+    }
+}
+
+/* ---- step 2: the LQ problem ----
+ * Square-root Riccati factorisation, for i = N-1..0 with P_N = Q_N:
+ *   M_i = [Rbar Sbar; Sbar' Qbar] + [B A]' P_{i+1} [B A]  (NU+NZ square; bars: plus the rows' barrier terms)
+ *   M_i = L L',  L = [Lrr 0; Lxr Lxx]   =>   Rt = Lrr Lrr',  St = Lrr Lxr',  K = -Rt^{-1} St,  P_i = Lxx Lxx'.
+ * P_i comes out as a product, so it stays positive semi-definite even when barrier weights reach 1e12
+ * (the explicit form Q + A'PA - St'Rt^{-1}St loses that to cancellation). P_0 is never needed. */
+#define NMPC_HH_DIM NMPC_QP_NM
+#include "nmpc_householder.c"
+#undef NMPC_HH_DIM
+
+static int factor(nmpc_qp *qp)
+{
+    int i, j, a, c, e, nh;
+    nmpc_real BA[NMPC_NZ][NMPC_QP_NM], PBA[NMPC_NZ][NMPC_QP_NM], M[NMPC_QP_NM][NMPC_QP_NM];
+    nmpc_real X[NMPC_NG][NMPC_QP_NM]; /* the heavy rows of one stage */
+    for (a = 0; a < NMPC_NZ; ++a)
+        for (c = 0; c < NMPC_NZ; ++c)
+            qp->riccati.P[NMPC_N][a][c] = qp->Q[NMPC_N][a][c]; /* terminal stage: no rows */
+    for (i = NMPC_N - 1; i >= 0; --i) {
+        for (a = 0; a < NMPC_NZ; ++a) {
+            for (c = 0; c < NMPC_NU; ++c)
+                BA[a][c] = qp->B[i][a][c];
+            for (c = 0; c < NMPC_NZ; ++c)
+                BA[a][NMPC_NU + c] = qp->A[i][a][c];
+        }
+        for (a = 0; a < NMPC_NZ; ++a)
+            for (c = 0; c < NMPC_QP_NM; ++c) {
+                nmpc_real sum = 0;
+                for (e = 0; e < NMPC_NZ; ++e)
+                    sum += qp->riccati.P[i + 1][a][e] * BA[e][c];
+                PBA[a][c] = sum;
+            }
+        /* M = H + [B A]'P[B A] (lower triangle), ordered [u; z] */
+        for (a = 0; a < NMPC_QP_NM; ++a)
+            for (c = 0; c <= a; ++c) {
+                nmpc_real sum;
+                if (a < NMPC_NU)
+                    sum = qp->R[i][a][c];
+                else if (c < NMPC_NU)
+                    sum = qp->S[i][c][a - NMPC_NU];
+                else
+                    sum = qp->Q[i][a - NMPC_NU][c - NMPC_NU];
+                for (e = 0; e < NMPC_NZ; ++e)
+                    sum += BA[e][a] * PBA[e][c];
+                M[a][c] = sum;
+            }
+        /* barrier terms of the rows: (d_lg + d_ug) [D C]'[D C]. Rows with d <= NMPC_QP_DSPLIT are added
+         * here; heavier ones (active rows near the solution, d up to 1e12) would swamp M in rounding
+         * (in float all of M's other digits), so they are kept as rows sqrt(d) [D C] of X and enter
+         * the factor below by an orthogonal update, as in the condensed method (qp_condensed.c) */
+        nh = 0;
+        for (j = 0; j < NMPC_NG; ++j) {
+            const nmpc_real d = qp->riccati.d_lg[i][j] + qp->riccati.d_ug[i][j];
+            nmpc_real row[NMPC_QP_NM];
+            if (d == 0)
+                continue;
+            for (c = 0; c < NMPC_NU; ++c)
+                row[c] = qp->D[i][j][c];
+            for (c = 0; c < NMPC_NZ; ++c)
+                row[NMPC_NU + c] = qp->C[i][j][c];
+            if (d > NMPC_QP_DSPLIT) {
+                const nmpc_real sd = NMPC_SQRT(d);
+                if (!(d - d == 0))
+                    return 0;
+                for (c = 0; c < NMPC_QP_NM; ++c)
+                    X[nh][c] = sd * row[c];
+                ++nh;
+                continue;
+            }
+            for (a = 0; a < NMPC_QP_NM; ++a)
+                for (c = 0; c <= a; ++c)
+                    M[a][c] += d * row[a] * row[c];
+        }
+        /* Cholesky in place (lower triangle). With barrier weights of 1e12 and more, rounding can leave a
+         * pivot of a (mathematically positive definite) matrix at or below zero: pivots are floored at
+         * NMPC_QP_PIVOT_FLOOR relative to their diagonal entry, a regularisation far below the IPM tolerance. Only a
+         * non-finite pivot is a failure. */
+        for (c = 0; c < (NMPC_QP_NM); ++c) {
+            nmpc_real piv = M[c][c];
+            const nmpc_real floor = NMPC_QP_PIVOT_FLOOR * (1 + (M[c][c] < 0 ? -M[c][c] : M[c][c]));
+            if (i == 0 && c >= NMPC_NU)
+                break; /* P_0 is not needed */
+            for (e = 0; e < c; ++e)
+                piv -= M[c][e] * M[c][e];
+            if (!(piv - piv == 0))
+                return 0;
+            if (!(piv > floor))
+                piv = floor;
+            M[c][c] = NMPC_SQRT(piv);
+            for (a = c + 1; a < NMPC_QP_NM; ++a) {
+                nmpc_real sum = M[a][c];
+                for (e = 0; e < c; ++e)
+                    sum -= M[a][e] * M[c][e];
+                M[a][c] = sum / M[c][c];
+            }
+        }
+        /* the heavy rows: L L' + X'X (at stage 0 only the input columns are needed) */
+        householder_update(M, X, nh, i == 0 ? NMPC_NU : NMPC_QP_NM);
+        for (a = 0; a < NMPC_NU; ++a)
+            for (c = 0; c < NMPC_NU; ++c)
+                qp->riccati.Lr[i][a][c] = c <= a ? M[a][c] : (nmpc_real)0;
+        /* St = Lrr Lxr',  K = -Lrr^{-T} Lxr' */
+        for (c = 0; c < NMPC_NZ; ++c) {
+            nmpc_real col[NMPC_NU];
+            for (a = 0; a < NMPC_NU; ++a) {
+                nmpc_real sum = 0;
+                for (e = 0; e <= a; ++e)
+                    sum += M[a][e] * M[NMPC_NU + c][e];
+                qp->riccati.St[i][a][c] = sum;
+            }
+            for (a = NMPC_NU - 1; a >= 0; --a) {
+                nmpc_real sum = -M[NMPC_NU + c][a];
+                for (e = a + 1; e < NMPC_NU; ++e)
+                    sum -= M[e][a] * col[e];
+                col[a] = sum / M[a][a];
+            }
+            for (a = 0; a < NMPC_NU; ++a)
+                qp->riccati.K[i][a][c] = col[a];
+        }
+        if (i == 0)
+            break;
+        /* P_i = Lxx Lxx' */
+        for (a = 0; a < NMPC_NZ; ++a)
+            for (c = 0; c <= a; ++c) {
+                nmpc_real sum = 0;
+                for (e = NMPC_NU; e <= NMPC_NU + c; ++e)
+                    sum += M[NMPC_NU + a][e] * M[NMPC_NU + c][e];
+                qp->riccati.P[i][a][c] = sum;
+                qp->riccati.P[i][c][a] = sum;
+            }
+    }
+    return 1;
+}
+
+/* Solve with the current factorisation for gradients (gz, gu) and dynamics offsets r_dyn:
+ * backward  p_N = gz_N;  k = -Rt^{-1} (gu + B'(P r_dyn + p)),  p_i = gz + A'(P r_dyn + p) + St'k
+ * forward   ddz_0 = 0, ddu = K ddz + k, ddz_{i+1} = A ddz + B ddu + r_dyn,  pi_i = P_{i+1} ddz_{i+1} + p_{i+1}. */
+static void lq_solve(nmpc_qp *qp)
+{
+    int i, a, c;
+    for (a = 0; a < NMPC_NZ; ++a)
+        qp->riccati.p[NMPC_N][a] = qp->riccati.gz[NMPC_N][a];
+    for (i = NMPC_N - 1; i >= 0; --i) {
+        nmpc_real w[NMPC_NZ];
+        for (a = 0; a < NMPC_NZ; ++a) {
+            nmpc_real s = qp->riccati.p[i + 1][a];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->riccati.P[i + 1][a][c] * qp->riccati.r_dyn[i][c];
+            w[a] = s;
+        }
+        for (a = 0; a < NMPC_NU; ++a) {
+            nmpc_real s = qp->riccati.gu[i][a];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->B[i][c][a] * w[c];
+            qp->riccati.k[i][a] = -s;
+        }
+        chol_solve((const nmpc_real (*)[NMPC_NU])qp->riccati.Lr[i], qp->riccati.k[i]);
+        if (i == 0)
+            break;
+        for (a = 0; a < NMPC_NZ; ++a) {
+            nmpc_real s = qp->riccati.gz[i][a];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->A[i][c][a] * w[c];
+            for (c = 0; c < NMPC_NU; ++c)
+                s += qp->riccati.St[i][c][a] * qp->riccati.k[i][c];
+            qp->riccati.p[i][a] = s;
+        }
+    }
+    for (a = 0; a < NMPC_NZ; ++a)
+        qp->riccati.ddz[0][a] = 0;
+    for (i = 0; i < NMPC_N; ++i) {
+        for (a = 0; a < NMPC_NU; ++a) {
+            nmpc_real s = qp->riccati.k[i][a];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->riccati.K[i][a][c] * qp->riccati.ddz[i][c];
+            qp->riccati.ddu[i][a] = s;
+        }
+        for (a = 0; a < NMPC_NZ; ++a) {
+            nmpc_real s = qp->riccati.r_dyn[i][a];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->A[i][a][c] * qp->riccati.ddz[i][c];
+            for (c = 0; c < NMPC_NU; ++c)
+                s += qp->B[i][a][c] * qp->riccati.ddu[i][c];
+            qp->riccati.ddz[i + 1][a] = s;
+        }
+    }
+    for (i = 0; i < NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a) {
+            nmpc_real s = qp->riccati.p[i + 1][a];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->riccati.P[i + 1][a][c] * qp->riccati.ddz[i + 1][c];
+            qp->riccati.pi_new[i][a] = s;
+        }
+}
+
+/* ---- residuals of the KKT conditions at the current iterate ---- */
+
+/* row value a'w of stage i, row j */
+static nmpc_real row(nmpc_qp *qp, int i, int j, const nmpc_real z[NMPC_NZ], const nmpc_real u[NMPC_NU])
+{
+    int c;
+    nmpc_real s = 0;
+    for (c = 0; c < NMPC_NZ; ++c)
+        s += qp->C[i][j][c] * z[c];
+    for (c = 0; c < NMPC_NU; ++c)
+        s += qp->D[i][j][c] * u[c];
+    return s;
+}
+
+/* max(m, |x|) without a branch (the signs of residuals are random: a branch mispredicts) */
+static nmpc_real max_abs(nmpc_real m, nmpc_real x)
+{
+    x = NMPC_FABS(x);
+    return x > m ? x : m;
+}
+
+/* Fills rd_*, r_dyn, rp_*, rs_*; returns mu. Multipliers of the rows enter the dual residual as
+ * -[C D]'(lam_lg - lam_ug). */
+static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
+{
+    int i, j, a, c, m = 0;
+    nmpc_real comp = 0, rd = 0, rp = 0, rdyn = 0;
+    for (i = 0; i <= NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a) {
+            nmpc_real s = qp->q[i][a];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->Q[i][a][c] * qp->dz[i][c];
+            if (i < NMPC_N) {
+                for (c = 0; c < NMPC_NU; ++c)
+                    s += qp->S[i][c][a] * qp->du[i][c];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    s += qp->A[i][c][a] * qp->pi[i][c];
+                for (j = 0; j < NMPC_NG; ++j)
+                    s -= qp->C[i][j][a] * (qp->lam_lg[i][j] - qp->lam_ug[i][j]);
+            }
+            if (i > 0)
+                s -= qp->pi[i - 1][a];
+            qp->riccati.rd_z[i][a] = s;
+            if (i > 0) /* dz_0 is fixed: no stationarity condition */
+                rd = max_abs(rd, s);
+        }
+    for (i = 0; i < NMPC_N; ++i) {
+        for (a = 0; a < NMPC_NU; ++a) {
+            nmpc_real s = qp->r[i][a];
+            for (c = 0; c < NMPC_NU; ++c)
+                s += qp->R[i][a][c] * qp->du[i][c];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->S[i][a][c] * qp->dz[i][c] + qp->B[i][c][a] * qp->pi[i][c];
+            for (j = 0; j < NMPC_NG; ++j)
+                s -= qp->D[i][j][a] * (qp->lam_lg[i][j] - qp->lam_ug[i][j]);
+            qp->riccati.rd_u[i][a] = s;
+            rd = max_abs(rd, s);
+        }
+        for (a = 0; a < NMPC_NZ; ++a) {
+            nmpc_real s = qp->b[i][a] - qp->dz[i + 1][a];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s += qp->A[i][a][c] * qp->dz[i][c];
+            for (c = 0; c < NMPC_NU; ++c)
+                s += qp->B[i][a][c] * qp->du[i][c];
+            qp->riccati.r_dyn[i][a] = s;
+            rdyn = max_abs(rdyn, s);
+        }
+        for (j = 0; j < NMPC_NG; ++j) {
+            const nmpc_real v = row(qp, i, j, qp->dz[i], qp->du[i]);
+            qp->riccati.rp_lg[i][j] = qp->riccati.rp_ug[i][j] = qp->riccati.rs_l[i][j] = qp->riccati.rs_u[i][j] = 0;
+            if (qp->has_lg[i][j]) {
+                qp->riccati.rp_lg[i][j] = v - qp->lg[i][j] + qp->sl[i][j] - qp->riccati.t_lg[i][j];
+                rp = max_abs(rp, qp->riccati.rp_lg[i][j]);
+                comp += qp->riccati.t_lg[i][j] * qp->lam_lg[i][j];
+                ++m;
+                if (qp->soft[i][j]) {
+                    qp->riccati.rs_l[i][j] = qp->Zl[i][j] * qp->sl[i][j] + qp->zl[i][j] - qp->lam_lg[i][j] - qp->riccati.lam_sl[i][j];
+                    rd = max_abs(rd, qp->riccati.rs_l[i][j]);
+                    comp += qp->sl[i][j] * qp->riccati.lam_sl[i][j];
+                    ++m;
+                }
+            }
+            if (qp->has_ug[i][j]) {
+                qp->riccati.rp_ug[i][j] = qp->ug[i][j] - v + qp->su[i][j] - qp->riccati.t_ug[i][j];
+                rp = max_abs(rp, qp->riccati.rp_ug[i][j]);
+                comp += qp->riccati.t_ug[i][j] * qp->lam_ug[i][j];
+                ++m;
+                if (qp->soft[i][j]) {
+                    qp->riccati.rs_u[i][j] = qp->Zu[i][j] * qp->su[i][j] + qp->zu[i][j] - qp->lam_ug[i][j] - qp->riccati.lam_su[i][j];
+                    rd = max_abs(rd, qp->riccati.rs_u[i][j]);
+                    comp += qp->su[i][j] * qp->riccati.lam_su[i][j];
+                    ++m;
+                }
+            }
+        }
+    }
+    qp->res_dual = rd;
+    qp->res_primal = rp;
+    qp->res_dynamics = rdyn;
+    *n_ineq = m;
+    qp->mu = m > 0 ? comp / m : 0;
+    return qp->mu;
+}
+
+/* ---- steps 1 and 3: elimination of the inequality variables ----
+ * Lower side of row j (upper: the same with a -> -a, lg -> ug, sl -> su):
+ *   dt = a'dw + ds + rp,  dlam = -(rc + lam dt) / t,  ds from the slack's stationarity:
+ *   ds = -(d a'dw + e) / den,  den = Z + d + lam_s/s,  e = rs + rc/t + d rp + rc_s/s,  d = lam/t.
+ * The row then contributes d_eff a a' (d_eff = d (Z + lam_s/s) / den; d for hard rows) to the Hessian
+ * and a h (h = rc/t + d rp - d e/den; rc/t + d rp for hard rows) to the gradient. */
+/* t, s and lam are the same for predictor and corrector: their reciprocals and the barrier weights
+ * d are taken once per iteration; eliminate() then multiplies */
+static void barrier_weights(nmpc_qp *qp)
+{
+    int i, j;
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NG; ++j) {
+            qp->riccati.d_lg[i][j] = qp->riccati.d_ug[i][j] = 0;
+            if (qp->has_lg[i][j]) {
+                const nmpc_real it = 1 / qp->riccati.t_lg[i][j], d = qp->lam_lg[i][j] * it;
+                qp->riccati.it_lg[i][j] = it;
+                qp->riccati.d_lg[i][j] = d;
+                if (qp->soft[i][j]) {
+                    const nmpc_real is = 1 / qp->sl[i][j], ds = qp->riccati.lam_sl[i][j] * is;
+                    const nmpc_real iden = 1 / (qp->Zl[i][j] + d + ds);
+                    qp->riccati.is_l[i][j] = is;
+                    qp->riccati.iden_l[i][j] = iden;
+                    qp->riccati.d_lg[i][j] = d * (qp->Zl[i][j] + ds) * iden;
+                }
+            }
+            if (qp->has_ug[i][j]) {
+                const nmpc_real it = 1 / qp->riccati.t_ug[i][j], d = qp->lam_ug[i][j] * it;
+                qp->riccati.it_ug[i][j] = it;
+                qp->riccati.d_ug[i][j] = d;
+                if (qp->soft[i][j]) {
+                    const nmpc_real is = 1 / qp->su[i][j], ds = qp->riccati.lam_su[i][j] * is;
+                    const nmpc_real iden = 1 / (qp->Zu[i][j] + d + ds);
+                    qp->riccati.is_u[i][j] = is;
+                    qp->riccati.iden_u[i][j] = iden;
+                    qp->riccati.d_ug[i][j] = d * (qp->Zu[i][j] + ds) * iden;
+                }
+            }
+        }
+}
+
+static void eliminate(nmpc_qp *qp)
+{
+    int i, j, a, c;
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NG; ++j) {
+            qp->riccati.h_lg[i][j] = qp->riccati.h_ug[i][j] = 0;
+            if (qp->has_lg[i][j]) {
+                const nmpc_real it = qp->riccati.it_lg[i][j], d = qp->lam_lg[i][j] * it;
+                nmpc_real h = qp->riccati.rc_lg[i][j] * it + d * qp->riccati.rp_lg[i][j];
+                if (qp->soft[i][j]) {
+                    const nmpc_real e = qp->riccati.rs_l[i][j] + h + qp->riccati.rc_sl[i][j] * qp->riccati.is_l[i][j];
+                    qp->riccati.e_l[i][j] = e;
+                    h -= d * e * qp->riccati.iden_l[i][j];
+                }
+                qp->riccati.h_lg[i][j] = h;
+            }
+            if (qp->has_ug[i][j]) {
+                const nmpc_real it = qp->riccati.it_ug[i][j], d = qp->lam_ug[i][j] * it;
+                nmpc_real h = qp->riccati.rc_ug[i][j] * it + d * qp->riccati.rp_ug[i][j];
+                if (qp->soft[i][j]) {
+                    const nmpc_real e = qp->riccati.rs_u[i][j] + h + qp->riccati.rc_su[i][j] * qp->riccati.is_u[i][j];
+                    qp->riccati.e_u[i][j] = e;
+                    h -= d * e * qp->riccati.iden_u[i][j];
+                }
+                qp->riccati.h_ug[i][j] = h;
+            }
+        }
+    /* LQ gradient: dual residual without the dynamics multipliers (the LQ returns pi itself) plus the
+     * rows' constant parts; the LQ's dynamics offsets are the current dynamics residuals. */
+    for (i = 0; i <= NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a) {
+            nmpc_real s = qp->riccati.rd_z[i][a];
+            if (i < NMPC_N)
+                for (c = 0; c < NMPC_NZ; ++c)
+                    s -= qp->A[i][c][a] * qp->pi[i][c];
+            if (i > 0)
+                s += qp->pi[i - 1][a];
+            if (i < NMPC_N)
+                for (j = 0; j < NMPC_NG; ++j)
+                    s += qp->C[i][j][a] * (qp->riccati.h_lg[i][j] - qp->riccati.h_ug[i][j]);
+            qp->riccati.gz[i][a] = s;
+        }
+    for (i = 0; i < NMPC_N; ++i)
+        for (a = 0; a < NMPC_NU; ++a) {
+            nmpc_real s = qp->riccati.rd_u[i][a];
+            for (c = 0; c < NMPC_NZ; ++c)
+                s -= qp->B[i][c][a] * qp->pi[i][c];
+            for (j = 0; j < NMPC_NG; ++j)
+                s += qp->D[i][j][a] * (qp->riccati.h_lg[i][j] - qp->riccati.h_ug[i][j]);
+            qp->riccati.gu[i][a] = s;
+        }
+}
+
+/* The gradient above must be relative to dw = 0 of the current iterate: the LQ's Hessian (with barrier
+ * weights) times dw is accounted for by the Riccati recursion itself. Recover the inequality variables
+ * from ddz, ddu and return the largest step in (0, 1] that keeps t, lam, s, lam_s positive. */
+static nmpc_real recover(nmpc_qp *qp)
+{
+    int i, j;
+    nmpc_real alpha = 1;
+    /* (a division only where a variable limits the step further) */
+#define NMPC_QP_LIMIT(x, dx)                                   \
+    do {                                                           \
+        if ((dx) < 0 && NMPC_QP_TAU * (x) < alpha * -(dx))      \
+            alpha = NMPC_QP_TAU * (x) / -(dx);                 \
+    } while (0)
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NG; ++j) {
+            const nmpc_real ad = row(qp, i, j, qp->riccati.ddz[i], qp->riccati.ddu[i]);
+            if (qp->has_lg[i][j]) {
+                const nmpc_real it = qp->riccati.it_lg[i][j], d = qp->lam_lg[i][j] * it;
+                qp->riccati.dsl[i][j] = 0;
+                if (qp->soft[i][j]) {
+                    qp->riccati.dsl[i][j] = -(d * ad + qp->riccati.e_l[i][j]) * qp->riccati.iden_l[i][j];
+                    qp->riccati.dlam_sl[i][j] = -(qp->riccati.rc_sl[i][j] + qp->riccati.lam_sl[i][j] * qp->riccati.dsl[i][j]) * qp->riccati.is_l[i][j];
+                    NMPC_QP_LIMIT(qp->sl[i][j], qp->riccati.dsl[i][j]);
+                    NMPC_QP_LIMIT(qp->riccati.lam_sl[i][j], qp->riccati.dlam_sl[i][j]);
+                }
+                qp->riccati.dt_lg[i][j] = ad + qp->riccati.dsl[i][j] + qp->riccati.rp_lg[i][j];
+                qp->riccati.dlam_lg[i][j] = -(qp->riccati.rc_lg[i][j] + qp->lam_lg[i][j] * qp->riccati.dt_lg[i][j]) * it;
+                NMPC_QP_LIMIT(qp->riccati.t_lg[i][j], qp->riccati.dt_lg[i][j]);
+                NMPC_QP_LIMIT(qp->lam_lg[i][j], qp->riccati.dlam_lg[i][j]);
+            }
+            if (qp->has_ug[i][j]) {
+                const nmpc_real it = qp->riccati.it_ug[i][j], d = qp->lam_ug[i][j] * it;
+                qp->riccati.dsu[i][j] = 0;
+                if (qp->soft[i][j]) {
+                    qp->riccati.dsu[i][j] = -(d * (-ad) + qp->riccati.e_u[i][j]) * qp->riccati.iden_u[i][j];
+                    qp->riccati.dlam_su[i][j] = -(qp->riccati.rc_su[i][j] + qp->riccati.lam_su[i][j] * qp->riccati.dsu[i][j]) * qp->riccati.is_u[i][j];
+                    NMPC_QP_LIMIT(qp->su[i][j], qp->riccati.dsu[i][j]);
+                    NMPC_QP_LIMIT(qp->riccati.lam_su[i][j], qp->riccati.dlam_su[i][j]);
+                }
+                qp->riccati.dt_ug[i][j] = -ad + qp->riccati.dsu[i][j] + qp->riccati.rp_ug[i][j];
+                qp->riccati.dlam_ug[i][j] = -(qp->riccati.rc_ug[i][j] + qp->lam_ug[i][j] * qp->riccati.dt_ug[i][j]) * it;
+                NMPC_QP_LIMIT(qp->riccati.t_ug[i][j], qp->riccati.dt_ug[i][j]);
+                NMPC_QP_LIMIT(qp->lam_ug[i][j], qp->riccati.dlam_ug[i][j]);
+            }
+        }
+#undef NMPC_QP_LIMIT
+    return alpha;
+}
+
+/* complementarity targets: rc = t lam + (second-order term) - sigma mu */
+static void ipm_set_rc(nmpc_qp *qp, nmpc_real sigma_mu, int corrector)
+{
+    int i, j;
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NG; ++j) {
+            qp->riccati.rc_lg[i][j] = qp->riccati.t_lg[i][j] * qp->lam_lg[i][j] - sigma_mu;
+            qp->riccati.rc_ug[i][j] = qp->riccati.t_ug[i][j] * qp->lam_ug[i][j] - sigma_mu;
+            qp->riccati.rc_sl[i][j] = qp->sl[i][j] * qp->riccati.lam_sl[i][j] - sigma_mu;
+            qp->riccati.rc_su[i][j] = qp->su[i][j] * qp->riccati.lam_su[i][j] - sigma_mu;
+            if (corrector) {
+                qp->riccati.rc_lg[i][j] += qp->riccati.dt_lg[i][j] * qp->riccati.dlam_lg[i][j];
+                qp->riccati.rc_ug[i][j] += qp->riccati.dt_ug[i][j] * qp->riccati.dlam_ug[i][j];
+                qp->riccati.rc_sl[i][j] += qp->riccati.dsl[i][j] * qp->riccati.dlam_sl[i][j];
+                qp->riccati.rc_su[i][j] += qp->riccati.dsu[i][j] * qp->riccati.dlam_su[i][j];
+            }
+        }
+}
+
+/* complementarity after a step alpha along the current direction */
+static nmpc_real ipm_mu_after(nmpc_qp *qp, nmpc_real alpha, int m)
+{
+    int i, j;
+    nmpc_real s = 0;
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NG; ++j) {
+            if (qp->has_lg[i][j]) {
+                s += (qp->riccati.t_lg[i][j] + alpha * qp->riccati.dt_lg[i][j]) * (qp->lam_lg[i][j] + alpha * qp->riccati.dlam_lg[i][j]);
+                if (qp->soft[i][j])
+                    s += (qp->sl[i][j] + alpha * qp->riccati.dsl[i][j]) * (qp->riccati.lam_sl[i][j] + alpha * qp->riccati.dlam_sl[i][j]);
+            }
+            if (qp->has_ug[i][j]) {
+                s += (qp->riccati.t_ug[i][j] + alpha * qp->riccati.dt_ug[i][j]) * (qp->lam_ug[i][j] + alpha * qp->riccati.dlam_ug[i][j]);
+                if (qp->soft[i][j])
+                    s += (qp->su[i][j] + alpha * qp->riccati.dsu[i][j]) * (qp->riccati.lam_su[i][j] + alpha * qp->riccati.dlam_su[i][j]);
+            }
+        }
+    return m > 0 ? s / m : 0;
+}
+
+static void ipm_take_step(nmpc_qp *qp, nmpc_real alpha)
+{
+    int i, j, a;
+    for (i = 0; i <= NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a)
+            qp->dz[i][a] += alpha * qp->riccati.ddz[i][a];
+    for (i = 0; i < NMPC_N; ++i) {
+        for (a = 0; a < NMPC_NU; ++a)
+            qp->du[i][a] += alpha * qp->riccati.ddu[i][a];
+        for (a = 0; a < NMPC_NZ; ++a)
+            qp->pi[i][a] += alpha * (qp->riccati.pi_new[i][a] - qp->pi[i][a]);
+        for (j = 0; j < NMPC_NG; ++j) {
+            qp->riccati.t_lg[i][j] += alpha * qp->riccati.dt_lg[i][j];
+            qp->lam_lg[i][j] += alpha * qp->riccati.dlam_lg[i][j];
+            qp->riccati.t_ug[i][j] += alpha * qp->riccati.dt_ug[i][j];
+            qp->lam_ug[i][j] += alpha * qp->riccati.dlam_ug[i][j];
+            qp->sl[i][j] += alpha * qp->riccati.dsl[i][j];
+            qp->riccati.lam_sl[i][j] += alpha * qp->riccati.dlam_sl[i][j];
+            qp->su[i][j] += alpha * qp->riccati.dsu[i][j];
+            qp->riccati.lam_su[i][j] += alpha * qp->riccati.dlam_su[i][j];
+        }
+    }
+}
+
+/* Start: primal zero (except the fixed dz_0); sides that do not exist keep t = lam = 0 and are skipped
+ * everywhere.
+ * Cold (warm_start = 0): slacks at max(1, margin) (a soft side's margin counts its slack s = 1),
+ * multipliers 1.
+ * Warm (warm_start = 1): the multipliers and soft slacks are those found in lam_lg, lam_ug, sl, su (the
+ * previous solve's, or the caller's), the soft slacks' multipliers those that make their stationarity
+ * hold (lam_s = Z s + z - lam), and t the margin plus s; every one floored at NMPC_QP_WARM_FLOOR,
+ * so the start is strictly interior whatever those fields hold (a NaN fails the comparison and takes
+ * the floor too). The same start as the condensed method's (qp_condensed.c). */
+static nmpc_real at_least(nmpc_real x, nmpc_real floor)
+{
+    return x > floor ? x : floor;
+}
+
+static void start(nmpc_qp *qp)
+{
+    int i, j, a;
+    const nmpc_real floor = NMPC_QP_WARM_FLOOR;
+    for (i = 0; i <= NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a)
+            qp->dz[i][a] = i == 0 ? qp->dz0[a] : (nmpc_real)0;
+    for (i = 0; i < NMPC_N; ++i) {
+        for (a = 0; a < NMPC_NU; ++a)
+            qp->du[i][a] = 0;
+        for (a = 0; a < NMPC_NZ; ++a)
+            qp->pi[i][a] = 0;
+        for (j = 0; j < NMPC_NG; ++j) {
+            const nmpc_real v = row(qp, i, j, qp->dz[i], qp->du[i]);
+            const int soft = qp->soft[i][j];
+            /* the warm start's values, read before the fields are reset */
+            const nmpc_real wl = at_least(qp->lam_lg[i][j], floor), wu = at_least(qp->lam_ug[i][j], floor);
+            const nmpc_real wsl = at_least(qp->sl[i][j], floor), wsu = at_least(qp->su[i][j], floor);
+            qp->riccati.t_lg[i][j] = qp->lam_lg[i][j] = qp->riccati.t_ug[i][j] = qp->lam_ug[i][j] = 0;
+            qp->sl[i][j] = qp->su[i][j] = qp->riccati.lam_sl[i][j] = qp->riccati.lam_su[i][j] = 0;
+            qp->riccati.dt_lg[i][j] = qp->riccati.dlam_lg[i][j] = qp->riccati.dt_ug[i][j] = qp->riccati.dlam_ug[i][j] = 0;
+            qp->riccati.dsl[i][j] = qp->riccati.dsu[i][j] = qp->riccati.dlam_sl[i][j] = qp->riccati.dlam_su[i][j] = 0;
+            if (qp->has_lg[i][j]) {
+                const nmpc_real margin = v - qp->lg[i][j];
+                if (!qp->warm_start) {
+                    qp->riccati.t_lg[i][j] = at_least(margin + (soft ? 1 : 0), 1);
+                    qp->lam_lg[i][j] = 1;
+                    if (soft)
+                        qp->sl[i][j] = qp->riccati.lam_sl[i][j] = 1;
+                } else {
+                    qp->lam_lg[i][j] = wl;
+                    if (soft) {
+                        qp->sl[i][j] = wsl;
+                        qp->riccati.lam_sl[i][j] = at_least(qp->Zl[i][j] * wsl + qp->zl[i][j] - wl, floor);
+                    }
+                    qp->riccati.t_lg[i][j] = at_least(margin + qp->sl[i][j], floor);
+                }
+            }
+            if (qp->has_ug[i][j]) {
+                const nmpc_real margin = qp->ug[i][j] - v;
+                if (!qp->warm_start) {
+                    qp->riccati.t_ug[i][j] = at_least(margin + (soft ? 1 : 0), 1);
+                    qp->lam_ug[i][j] = 1;
+                    if (soft)
+                        qp->su[i][j] = qp->riccati.lam_su[i][j] = 1;
+                } else {
+                    qp->lam_ug[i][j] = wu;
+                    if (soft) {
+                        qp->su[i][j] = wsu;
+                        qp->riccati.lam_su[i][j] = at_least(qp->Zu[i][j] * wsu + qp->zu[i][j] - wu, floor);
+                    }
+                    qp->riccati.t_ug[i][j] = at_least(margin + qp->su[i][j], floor);
+                }
+            }
+        }
+    }
+}
+
+/* On a failed solve the primal solution is set to zero wherever it is not finite, so no NaN leaves. */
+static void sanitize(nmpc_qp *qp)
+{
+    int i, a;
+    for (i = 0; i <= NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a)
+            if (!(qp->dz[i][a] - qp->dz[i][a] == 0))
+                qp->dz[i][a] = 0;
+    for (i = 0; i < NMPC_N; ++i)
+        for (a = 0; a < NMPC_NU; ++a)
+            if (!(qp->du[i][a] - qp->du[i][a] == 0))
+                qp->du[i][a] = 0;
+}
+
+/* largest multiplier: grows without bound on an infeasible problem */
+static nmpc_real ipm_lam_max(const nmpc_qp *qp)
+{
+    int i, j;
+    nmpc_real m = 0;
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NG; ++j) {
+            if (qp->lam_lg[i][j] > m)
+                m = qp->lam_lg[i][j];
+            if (qp->lam_ug[i][j] > m)
+                m = qp->lam_ug[i][j];
+        }
+    return m;
+}
+
+/* ---- the interior-point core's operations (nmpc_ipm_core.c) ---- */
+
+static void ipm_start(nmpc_qp *qp)
+{
+    if (qp->hessian_factor)
+        expand_hessian(qp);
+    start(qp);
+}
+
+static int ipm_factorize(nmpc_qp *qp)
+{
+    barrier_weights(qp);
+    return factor(qp);
+}
+
+static nmpc_real ipm_direction(nmpc_qp *qp)
+{
+    eliminate(qp);
+    lq_solve(qp);
+    return recover(qp);
+}
+
+static void ipm_finish(nmpc_qp *qp, int failed)
+{
+    if (failed)
+        sanitize(qp);
+}
+
+static int ipm_iterate_arrays(nmpc_qp *qp, nmpc_real *x[], nmpc_real *best[], int n[])
+{
+    nmpc_qp_riccati_ws *w = &qp->riccati;
+    nmpc_real *rows[8];
+    int v;
+    rows[0] = &w->t_lg[0][0];
+    rows[1] = &qp->lam_lg[0][0];
+    rows[2] = &w->t_ug[0][0];
+    rows[3] = &qp->lam_ug[0][0];
+    rows[4] = &qp->sl[0][0];
+    rows[5] = &w->lam_sl[0][0];
+    rows[6] = &qp->su[0][0];
+    rows[7] = &w->lam_su[0][0];
+    x[0] = &qp->dz[0][0];
+    best[0] = &w->best_dz[0][0];
+    n[0] = (NMPC_N + 1) * NMPC_NZ;
+    x[1] = &qp->du[0][0];
+    best[1] = &w->best_du[0][0];
+    n[1] = NMPC_N * NMPC_NU;
+    x[2] = &qp->pi[0][0];
+    best[2] = &w->best_pi[0][0];
+    n[2] = NMPC_N * NMPC_NZ;
+    for (v = 0; v < 8; ++v) {
+        x[3 + v] = rows[v];
+        best[3 + v] = &w->best_rows[v][0][0];
+        n[3 + v] = NMPC_N * NMPC_NG;
+    }
+    return 11;
+}
+
+#include "nmpc_ipm_core.c"
+
+int nmpc_qp_solve(nmpc_qp *qp)
+{
+    return ipm_solve(qp);
+}
+
+/* Nothing depends on the matrices alone here: the Riccati recursion runs on the barrier weights of
+ * each iteration. The pair exists so that callers are the same for every method. */
+void nmpc_qp_prepare(nmpc_qp *qp)
+{
+    (void)qp;
+}
+
+int nmpc_qp_solve_prepared(nmpc_qp *qp)
+{
+    return ipm_solve(qp);
+}
