@@ -1,7 +1,8 @@
 # nmpcgen_add_solver(<target> SPEC <spec.json> [PRECISION_FLAGS ...])
 # Generates the C sources for <spec.json> at build time with the nmpcgen binary of this build and defines
 # a static library <target> from them (C99, POSIX phase timers on), with the include folder attached.
-# The generated name prefix is the spec's "name"; the files are <name>_model.c, _qp.c, _solver.c.
+# The generated name prefix is the spec's "name"; the compiled files are <name>_model.c, _qp.c, _solver.c
+# (they include the algorithm sources nmpc_*.c of the same folder).
 function(nmpcgen_add_solver target)
   cmake_parse_arguments(A "" "SPEC;NAME" "" ${ARGN})
   if(NOT A_SPEC OR NOT A_NAME)
@@ -9,7 +10,7 @@ function(nmpcgen_add_solver target)
   endif()
   set(dir ${CMAKE_CURRENT_BINARY_DIR}/nmpcgen_${target})
   set(srcs ${dir}/${A_NAME}_model.c ${dir}/${A_NAME}_qp.c ${dir}/${A_NAME}_solver.c)
-  add_custom_command(OUTPUT ${srcs} ${dir}/${A_NAME}_model.h ${dir}/${A_NAME}_qp.h ${dir}/${A_NAME}_solver.h
+  add_custom_command(OUTPUT ${srcs} ${dir}/${A_NAME}_model.h ${dir}/${A_NAME}_qp.h ${dir}/${A_NAME}_solver.h ${dir}/${A_NAME}_config.h
     COMMAND nmpcgen generate ${A_SPEC} -o ${dir} -q
     DEPENDS nmpcgen ${A_SPEC}
     COMMENT "nmpcgen generate ${A_SPEC}" VERBATIM)

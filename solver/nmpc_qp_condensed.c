@@ -285,7 +285,7 @@ static int factor(nmpc_qp *qp)
             X[nh][a] = sd * g[a];
         ++nh;
     }
-    nmpc_qp_householder_update(qp->ipm.Lc, X, nh, NMPC_QP_NW);
+    householder_update(qp->ipm.Lc, X, nh, NMPC_QP_NW);
     /* the reciprocal diagonal, for the two solves of the iteration */
     for (a = 0; a < NMPC_QP_NW; ++a)
         qp->ipm.iLd[a] = 1 / qp->ipm.Lc[a][a];

@@ -237,12 +237,12 @@ TEST(RtiStep, PreparesAtTheModelsResponseToTheAppliedInput) {
         hcci_solver_set_reference_all(s.get(), ref);
         hcci_solver_feedback(s.get());
         ASSERT_EQ(s->stats.status, HCCI_SUCCESS) << "cycle " << k;
-        EXPECT_EQ(s->plan_simulated, 0) << "feedback left the simulation out";
+        EXPECT_EQ(s->work.plan_simulated, 0) << "feedback left the simulation out";
         hcci_real pu[HCCI_N][HCCI_NU], py[HCCI_N][HCCI_NY], px[HCCI_N + 1][HCCI_NX];
         hcci_solver_get_plan(s.get(), pu, py, px);
         hcci_solver_prepare(s.get());
-        for (int a = 0; a < HCCI_NX; ++a) EXPECT_EQ(s->z0_lin[a], px[1][a]) << "cycle " << k << " LSTM state " << a;
-        for (int j = 0; j < HCCI_NU; ++j) EXPECT_EQ(s->z0_lin[HCCI_NX + HCCI_NF + j], pu[0][j]) << "cycle " << k << " input " << j;
+        for (int a = 0; a < HCCI_NX; ++a) EXPECT_EQ(s->work.z0_lin[a], px[1][a]) << "cycle " << k << " LSTM state " << a;
+        for (int j = 0; j < HCCI_NU; ++j) EXPECT_EQ(s->work.z0_lin[HCCI_NX + HCCI_NF + j], pu[0][j]) << "cycle " << k << " input " << j;
         hcci_solver_get_control(s.get(), u);
     }
 }

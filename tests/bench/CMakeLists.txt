@@ -98,15 +98,16 @@ foreach(name IN ITEMS hcci_r3 hcci_c3 hcci_a3)
   set(out ${CMAKE_CURRENT_BINARY_DIR}/flop/${name})
   add_custom_command(OUTPUT ${out}/${name}flop_model.cpp ${out}/${name}flop_qp.cpp ${out}/${name}flop_solver.cpp
                             ${out}/${name}flop_model.h ${out}/${name}flop_qp.h ${out}/${name}flop_solver.h
+                            ${out}/${name}flop_config.h
     COMMAND ${CMAKE_COMMAND} -DIN_DIR=${gen} -DNAME=${name} -DOUT_DIR=${out} -P ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
     DEPENDS ${gen}/${name}_model.c ${gen}/${name}_qp.c ${gen}/${name}_solver.c ${gen}/${name}_model.h ${gen}/${name}_qp.h
-            ${gen}/${name}_solver.h ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
+            ${gen}/${name}_solver.h ${gen}/${name}_config.h ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
     COMMENT "operation-counting copy of ${name}" VERBATIM)
   string(TOUPPER ${name} NAME_UPPER)
   set(NAME ${name})
   configure_file(${CMAKE_CURRENT_SOURCE_DIR}/flop_adapter.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_flop.cpp @ONLY)
   set(srcs ${out}/${name}flop_model.cpp ${out}/${name}flop_qp.cpp ${out}/${name}flop_solver.cpp ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_flop.cpp)
-  set_source_files_properties(${srcs} PROPERTIES INCLUDE_DIRECTORIES "${out};${CMAKE_CURRENT_SOURCE_DIR}")
+  set_source_files_properties(${srcs} PROPERTIES INCLUDE_DIRECTORIES "${out};${gen};${CMAKE_CURRENT_SOURCE_DIR}")
   list(APPEND BENCH_FLOP_SOURCES ${srcs})
 endforeach()
 # the copies are C compiled as C++ with a class type: quiet about what is fine there

@@ -49,5 +49,6 @@ inline nmpc_bench::Counted log1p(nmpc_bench::Counted x) { ++nmpc_bench::op_count
 inline nmpc_bench::Counted expf(nmpc_bench::Counted x) { return exp(x); }
 inline nmpc_bench::Counted tanhf(nmpc_bench::Counted x) { return tanh(x); }
 inline nmpc_bench::Counted log1pf(nmpc_bench::Counted x) { return log1p(x); }
-// sqrt is called on (double) casts in the generated code; counted where it appears on a Counted
 inline nmpc_bench::Counted sqrt(nmpc_bench::Counted x) { ++nmpc_bench::op_counts().sqrt; return std::sqrt(x.v); }
+// (a sign, not an operation)
+inline nmpc_bench::Counted fabs(nmpc_bench::Counted x) { return std::fabs(x.v); }

@@ -1,10 +1,14 @@
 # cmake -DIN_DIR=<generated dir> -DNAME=<prefix> -DOUT_DIR=<dir> -P flop_transform.cmake
 # Copies the generated C of <NAME> as C++ with <NAME>_real = nmpc_bench::Counted (tests/bench/flop_count.hpp)
-# and the prefix renamed to <NAME>flop, so that the copy links next to the original.
+# and the prefix renamed to <NAME>flop, so that the copy links next to the original. The algorithm sources
+# (nmpc_*) are used from IN_DIR as they are: the renamed instantiations give them the new prefix.
 string(TOUPPER ${NAME} UPPER)
 file(MAKE_DIRECTORY ${OUT_DIR})
-foreach(part model qp solver)
+foreach(part config model qp solver)
   foreach(ext h c)
+    if(NOT EXISTS ${IN_DIR}/${NAME}_${part}.${ext})
+      continue()  # (config has no .c)
+    endif()
     file(READ ${IN_DIR}/${NAME}_${part}.${ext} text)
     if(text MATCHES "typedef (double|float) ${NAME}_real;")
       # (the include goes first: the typedef itself sits inside the header's extern "C" block)
