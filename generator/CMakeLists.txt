@@ -16,6 +16,7 @@ add_library(nmpcgen_core STATIC
   c_format.cpp
   emit_model.cpp
   pipeline.cpp
+  output_folder.cpp
   ocp_ir.cpp
   emit_solver.cpp
   reference_model.cpp

@@ -4,6 +4,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "output_folder.hpp"
 #include "pipeline.hpp"
 #include "spec_parse.hpp"
 #include "verify.hpp"

@@ -19,8 +19,4 @@ std::optional<Spec> load_spec_text(const std::string& json_text, Diagnostics& di
 // Every file of the generated folder, in memory.
 FileSet generate_files(const Spec& validated_spec);
 
-// Writes the files into out_dir: all of them or none (they go to a temporary folder beside out_dir
-// first, which then replaces out_dir). Existing files in out_dir that nmpcgen did not write are an error.
-bool write_files(const FileSet& files, const std::string& out_dir, Diagnostics& diag);
-
 }  // namespace nmpcgen
