@@ -2,10 +2,11 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
+#include <sstream>
 #include <functional>
 #include <set>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 
@@ -34,6 +35,9 @@ std::string join_path(const std::string& base, const std::string& key) {
 std::string index_path(const std::string& base, size_t i) {
     return base + "[" + std::to_string(i) + "]";
 }
+
+// Integers beyond this magnitude are refused while parsing; validation bounds each field further.
+constexpr long long kIntegerLimit = 1000000000LL;
 
 // Reads one JSON object: each getter marks its key as known; finish() reports the unknown ones.
 class ObjectReader {
@@ -81,16 +85,18 @@ public:
     std::optional<int> integer(const std::string& key, bool required) {
         const json* v = get(key, required);
         if (!v) return std::nullopt;
-        if (!v->is_number_integer() && !v->is_number_unsigned()) {
+        // beyond 64 bits the JSON library holds an integer as a double: out of range, not fractional
+        const bool beyond = v->is_number_float() && !(std::abs(v->get<double>()) <= kIntegerLimit);
+        if (!v->is_number_integer() && !v->is_number_unsigned() && !beyond) {
             d_.error(sub(key), "expected an integer, got " + (v->is_number() ? std::string("a fractional number") : type_name(*v)));
             return std::nullopt;
         }
-        const long long x = v->get<long long>();
-        if (x < -1000000000LL || x > 1000000000LL) {
-            d_.error(sub(key), "integer out of range");
+        if (beyond || (v->is_number_unsigned() && v->get<unsigned long long>() > kIntegerLimit) ||
+            (v->is_number_integer() && std::llabs(v->get<long long>()) > kIntegerLimit)) {
+            d_.error(sub(key), "integer out of range: " + v->dump() + " (at most " + std::to_string(kIntegerLimit) + " in magnitude)");
             return std::nullopt;
         }
-        return static_cast<int>(x);
+        return static_cast<int>(v->get<long long>());
     }
     std::optional<bool> boolean(const std::string& key, bool required) {
         const json* v = get(key, required);
@@ -165,7 +171,7 @@ std::optional<Matrix> matrix(ObjectReader& parent, const std::string& key) {
     if (!shape->is_array() || shape->size() != 2 || !(*shape)[0].is_number_integer() ||
         !(*shape)[1].is_number_integer() || (*shape)[0].get<long long>() < 0 || (*shape)[1].get<long long>() < 0 ||
         (*shape)[0].get<long long>() > 100000 || (*shape)[1].get<long long>() > 100000) {
-        d.error(r.sub("shape"), "expected [rows, cols] with two non-negative integers");
+        d.error(r.sub("shape"), "expected [rows, cols] with two integers in 0..100000");
         return std::nullopt;
     }
     Matrix m;
@@ -463,6 +469,49 @@ size_t nesting_depth(const std::string& text, size_t limit, size_t& where) {
     return worst;
 }
 
+// Records the JSON path of every key that occurs twice in one object (the JSON library would keep the
+// last value silently). Called by the parser for each event, in document order.
+class DuplicateKeys {
+public:
+    explicit DuplicateKeys(std::vector<std::string>& found) : found_(found) {}
+    bool operator()(int, json::parse_event_t event, json& parsed) {
+        using E = json::parse_event_t;
+        switch (event) {
+            case E::object_start: stack_.push_back({true}); break;
+            case E::array_start: stack_.push_back({false}); break;
+            case E::key:
+                stack_.back().key = parsed.get<std::string>();
+                if (!stack_.back().keys.insert(stack_.back().key).second) found_.push_back(path());
+                break;
+            case E::object_end:
+            case E::array_end:
+                stack_.pop_back();
+                element_done();
+                break;
+            case E::value: element_done(); break;
+        }
+        return true;
+    }
+
+private:
+    struct Frame {
+        bool object;
+        std::set<std::string> keys = {};
+        std::string key = {};  // objects: the member being read
+        size_t index = 0;      // arrays: the element being read
+    };
+    void element_done() {
+        if (!stack_.empty() && !stack_.back().object) ++stack_.back().index;
+    }
+    std::string path() const {
+        std::string p;
+        for (const Frame& f : stack_) p = f.object ? join_path(p, f.key) : index_path(p, f.index);
+        return p;
+    }
+    std::vector<Frame> stack_;
+    std::vector<std::string>& found_;
+};
+
 }  // namespace
 
 std::optional<Spec> parse_spec(const std::string& text, Diagnostics& d) {
@@ -472,8 +521,9 @@ std::optional<Spec> parse_spec(const std::string& text, Diagnostics& d) {
         d.error("", "not a spec: arrays and objects nested deeper than 64 levels (at " + line_col(text, deep_at) + ")");
         return std::nullopt;
     }
+    std::vector<std::string> duplicates;
     try {
-        j = json::parse(text);
+        j = json::parse(text, DuplicateKeys(duplicates));
     } catch (const json::parse_error& e) {
         // e.what() ends with nlohmann's own description of the token; keep only that part.
         std::string what = e.what();
@@ -493,6 +543,8 @@ std::optional<Spec> parse_spec(const std::string& text, Diagnostics& d) {
         d.error("", "not valid JSON" + where + ": number is not finite (" + what.substr(what.find(']') + 2) + ")");
         return std::nullopt;
     }
+    for (const std::string& p : duplicates) d.error(p, "duplicate key (the object already has a field of this name)");
+    if (!duplicates.empty()) return std::nullopt;
     const size_t before = d.items().size();
     ObjectReader top(j, "", d);
     std::string hash;

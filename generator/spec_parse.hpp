@@ -1,5 +1,5 @@
 // Stage 1 of the pipeline: JSON text -> Spec.
-// Checks syntax (with line and column), field names, JSON types, finiteness and the shape of every
+// Checks syntax (with line and column), duplicate keys, field names, JSON types, finiteness and the shape of every
 // matrix against its own "shape" field. Relations between fields are spec_validate's job.
 #pragma once
 

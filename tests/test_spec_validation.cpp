@@ -373,3 +373,40 @@ TEST(SpecValidation, MpcPartIsReadAndValidatedToo) {
                                     "mpc.outputs[0].weight: must be >= 0, got -1",
                                     "mpc.inputs[0]: lower 1 > upper 0"}));
 }
+
+namespace {
+
+// The base spec as compact JSON text with `from` replaced by `to` (once; the test fails when absent).
+std::string valid_text_with(const std::string& from, const std::string& to) {
+    std::string text = valid_spec().dump();
+    const size_t at = text.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    if (at != std::string::npos) text.replace(at, from.size(), to);
+    return text;
+}
+
+}  // namespace
+
+TEST(SpecValidation, DuplicateKeysAreRefusedWithTheirPath) {
+    // JSON parsers keep the last of two equal keys silently; a spec naming a field twice is ambiguous
+    std::string text = valid_text_with("\"units\":2", "\"units\":2,\"units\":3");
+    text.replace(0, 1, "{\"name\":\"other\",");
+    EXPECT_EQ(errors_of_text(text), (Errors{"name: duplicate key (the object already has a field of this name)",
+                                            "network.layers[1].units: duplicate key (the object already has a field of this name)"}));
+    // equal keys in different objects are not duplicates
+    Diagnostics d;
+    EXPECT_TRUE(load_spec_text(valid_spec().dump(), d).has_value()) << d.text();
+}
+
+TEST(SpecValidation, IntegersBeyond64BitsAreOutOfRangeNotFractional) {
+    // 2^64 + 2 does not fit the JSON library's integers and arrives as a double; 2^64 - 1 fits its
+    // unsigned integers and must not wrap to -1
+    EXPECT_EQ(errors_of_text(valid_text_with("\"units\":2", "\"units\":18446744073709551618")),
+              Errors{"network.layers[1].units: integer out of range: 1.8446744073709552e+19 (at most 1000000000 in magnitude)"});
+    EXPECT_EQ(errors_of_text(valid_text_with("\"units\":2", "\"units\":18446744073709551615")),
+              Errors{"network.layers[1].units: integer out of range: 18446744073709551615 (at most 1000000000 in magnitude)"});
+    EXPECT_EQ(errors_of_text(valid_text_with("\"version\":1", "\"version\":-1000000001")),
+              Errors{"version: integer out of range: -1000000001 (at most 1000000000 in magnitude)"});
+    EXPECT_EQ(errors_of_text(valid_text_with("\"version\":1", "\"version\":1.5")),
+              Errors{"version: expected an integer, got a fractional number"});
+}
