@@ -2,6 +2,7 @@
 // so a user sees all of them at once ("network.layers[3].weights: expected 16x20, got 16x19").
 #pragma once
 
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -13,22 +14,30 @@ struct Diagnostic {
     std::string text() const { return path.empty() ? message : path + ": " + message; }
 };
 
+// Keeps the first kMaxKept problems and counts all of them: a hostile file can hold millions of bad
+// values, and their messages would take more memory and output than the file.
 class Diagnostics {
 public:
+    static constexpr size_t kMaxKept = 100;
     void error(std::string path, std::string message) {
-        items_.push_back({std::move(path), std::move(message)});
+        ++count_;
+        if (items_.size() < kMaxKept) items_.push_back({std::move(path), std::move(message)});
     }
-    bool ok() const { return items_.empty(); }
+    bool ok() const { return count_ == 0; }
+    // Every problem recorded, including those not kept.
+    size_t count() const { return count_; }
     const std::vector<Diagnostic>& items() const { return items_; }
-    // All messages, one per line.
+    // The kept messages, one per line, and how many more there were.
     std::string text() const {
         std::string s;
         for (const auto& d : items_) s += d.text() + "\n";
+        if (count_ > items_.size()) s += "(and " + std::to_string(count_ - items_.size()) + " more)\n";
         return s;
     }
 
 private:
     std::vector<Diagnostic> items_;
+    size_t count_ = 0;
 };
 
 }  // namespace nmpcgen

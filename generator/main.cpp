@@ -1,6 +1,7 @@
 // nmpcgen command line: `generate` and `check` (and `verify`, see verify.cpp).
 #include <cstdio>
 #include <iostream>
+#include <new>
 
 #include <CLI/CLI.hpp>
 
@@ -15,12 +16,13 @@ namespace {
 
 void print_errors(const std::string& spec_path, const Diagnostics& d) {
     for (const auto& e : d.items()) std::cerr << spec_path << ": error: " << e.text() << "\n";
-    std::cerr << spec_path << ": " << d.items().size() << (d.items().size() == 1 ? " error" : " errors") << ", nothing written\n";
+    if (d.count() > d.items().size()) std::cerr << spec_path << ": (" << d.count() - d.items().size() << " more errors not shown)\n";
+    std::cerr << spec_path << ": " << d.count() << (d.count() == 1 ? " error" : " errors") << ", nothing written\n";
 }
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
     CLI::App app{
         "nmpcgen: generates a self-contained C99 nonlinear MPC solver for a recurrent network (dense and LSTM "
         "layers) from one JSON spec.\n\n"
@@ -42,6 +44,9 @@ int main(int argc, char** argv) {
     auto* check = app.add_subcommand("check", "Validate SPEC (fields, shapes, names, embedded test vectors) and "
                                               "print every error; writes nothing.");
     check->add_option("spec", spec_path, "spec file")->required();
+    size_t max_spec_mib = kDefaultSpecSizeLimit >> 20;
+    for (CLI::App* cmd : {gen, check})
+        cmd->add_option("--max-spec-size", max_spec_mib, "largest spec file read, in MiB")->capture_default_str()->check(CLI::Range(1, 1 << 20));
 
     VerifyOptions vopt;
     auto* verify = app.add_subcommand(
@@ -60,6 +65,8 @@ int main(int argc, char** argv) {
     if (*verify) {
         try {
             return run_verify(vopt);
+        } catch (const std::bad_alloc&) {
+            throw;
         } catch (const std::exception& e) {
             std::cerr << "verify: " << e.what() << "\n";
             return 2;
@@ -67,7 +74,12 @@ int main(int argc, char** argv) {
     }
 
     Diagnostics diag;
-    auto spec = load_spec(spec_path, diag);
+    if (*gen && !check_output_path(out_dir, diag)) {
+        print_errors(spec_path, diag);
+        return 1;
+    }
+    const auto text = read_spec_file(spec_path, max_spec_mib << 20, diag);
+    auto spec = text ? load_spec_text(*text, diag) : std::nullopt;
     if (!spec) {
         print_errors(spec_path, diag);
         return 1;
@@ -79,6 +91,8 @@ int main(int argc, char** argv) {
     FileSet files;
     try {
         files = generate_files(*spec);
+    } catch (const std::bad_alloc&) {
+        throw;
     } catch (const std::exception& e) {
         std::cerr << "nmpcgen: internal error while emitting: " << e.what() << "\n";
         return 2;
@@ -92,4 +106,15 @@ int main(int argc, char** argv) {
         for (const auto& [name, text] : files) std::cout << "  " << name << " (" << text.size() << " bytes)\n";
     }
     return 0;
+}
+
+// Running out of memory anywhere (a huge spec under a memory limit) is a message and exit code 2,
+// not an abort.
+int main(int argc, char** argv) {
+    install_out_of_memory_exit();
+    try {
+        return run(argc, argv);
+    } catch (const std::bad_alloc&) {
+        exit_out_of_memory();
+    }
 }

@@ -1,14 +1,18 @@
 #include "spec_parse.hpp"
 
+#include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
-#include <sstream>
 #include <functional>
 #include <set>
 
 #include <nlohmann/json.hpp>
+
+#include <sys/stat.h>
 
 namespace nmpcgen {
 namespace {
@@ -545,7 +549,7 @@ std::optional<Spec> parse_spec(const std::string& text, Diagnostics& d) {
     }
     for (const std::string& p : duplicates) d.error(p, "duplicate key (the object already has a field of this name)");
     if (!duplicates.empty()) return std::nullopt;
-    const size_t before = d.items().size();
+    const size_t before = d.count();
     ObjectReader top(j, "", d);
     std::string hash;
     {
@@ -621,19 +625,48 @@ std::optional<Spec> parse_spec(const std::string& text, Diagnostics& d) {
     if (const json* m = top.get("mpc", false))
         if (auto mm = mpc(*m, "mpc", d)) s.mpc = *mm;
     top.finish();
-    if (d.items().size() != before) return std::nullopt;
+    if (d.count() != before) return std::nullopt;
     return s;
 }
 
-std::optional<Spec> parse_spec_file(const std::string& path, Diagnostics& d) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) {
-        d.error("", "cannot read spec file \"" + path + "\"");
+std::optional<std::string> read_spec_file(const std::string& path, size_t max_bytes, Diagnostics& d) {
+    struct stat st {};
+    if (::stat(path.c_str(), &st) != 0) {
+        d.error("", "cannot read spec file \"" + path + "\": " + std::strerror(errno));
         return std::nullopt;
     }
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return parse_spec(ss.str(), d);
+    if (S_ISDIR(st.st_mode)) {
+        d.error("", "cannot read spec file \"" + path + "\": it is a directory");
+        return std::nullopt;
+    }
+    std::ifstream in(path, std::ios::binary);
+    if (!in) {
+        d.error("", "cannot read spec file \"" + path + "\": " + std::strerror(errno));
+        return std::nullopt;
+    }
+    // read at most one byte beyond the limit: a device or a pipe may never end
+    std::string text;
+    char buf[65536];
+    while (in && text.size() <= max_bytes) {
+        in.read(buf, static_cast<std::streamsize>(std::min(sizeof buf, max_bytes + 1 - text.size())));
+        text.append(buf, static_cast<size_t>(in.gcount()));
+    }
+    if (text.size() > max_bytes) {
+        d.error("", "spec file \"" + path + "\" is larger than the limit of " + std::to_string(max_bytes >> 20) +
+                        " MiB (--max-spec-size raises it)");
+        return std::nullopt;
+    }
+    if (in.bad()) {
+        d.error("", "cannot read spec file \"" + path + "\": read error");
+        return std::nullopt;
+    }
+    return text;
+}
+
+std::optional<Spec> parse_spec_file(const std::string& path, Diagnostics& d) {
+    auto text = read_spec_file(path, kDefaultSpecSizeLimit, d);
+    if (!text) return std::nullopt;
+    return parse_spec(*text, d);
 }
 
 }  // namespace nmpcgen

@@ -3,6 +3,7 @@
 // matrix against its own "shape" field. Relations between fields are spec_validate's job.
 #pragma once
 
+#include <cstddef>
 #include <optional>
 #include <string>
 
@@ -15,7 +16,14 @@ namespace nmpcgen {
 // found (not only the first) and returns nullopt.
 std::optional<Spec> parse_spec(const std::string& json_text, Diagnostics& diag);
 
-// Reads a file and parses it; an unreadable file is a diagnostic too.
+// The largest spec file read unless the caller allows more (nmpcgen --max-spec-size).
+constexpr size_t kDefaultSpecSizeLimit = size_t{64} << 20;
+
+// The text of a spec file of at most max_bytes; a missing, unreadable or larger file, or a directory,
+// is a diagnostic.
+std::optional<std::string> read_spec_file(const std::string& path, size_t max_bytes, Diagnostics& diag);
+
+// Reads a file (at most kDefaultSpecSizeLimit bytes) and parses it; an unreadable file is a diagnostic too.
 std::optional<Spec> parse_spec_file(const std::string& path, Diagnostics& diag);
 
 }  // namespace nmpcgen

@@ -154,7 +154,7 @@ bool is_c_identifier(const std::string& s) {
 }
 
 bool validate_spec(Spec& s, Diagnostics& d) {
-    const size_t before = d.items().size();
+    const size_t before = d.count();
     if (s.format != "nmpcgen-spec") d.error("format", "expected \"nmpcgen-spec\", got \"" + s.format + "\"");
     if (s.version != 1) d.error("version", "this generator reads version 1, got " + std::to_string(s.version));
     if (!is_c_identifier(s.name))
@@ -221,7 +221,7 @@ bool validate_spec(Spec& s, Diagnostics& d) {
         if (!(tv.tolerance > 0)) d.error(p + ".tolerance", "must be > 0, got " + num(tv.tolerance));
     }
     if (s.mpc) validate_mpc(s, d);
-    return d.items().size() == before;
+    return d.count() == before;
 }
 
 }  // namespace nmpcgen

@@ -16,6 +16,7 @@
 
 #include "emit_model.hpp"
 #include "model_ir.hpp"
+#include "output_folder.hpp"
 #include "pipeline.hpp"
 #include "reference_model.hpp"
 #include "reference_solver.hpp"
@@ -155,10 +156,20 @@ int run_verify(const VerifyOptions& opt) {
     const bool has_mpc = spec.mpc.has_value();
     const bool is_float = spec.precision == Precision::Float;
 
-    // 1. sources: the given folder (checked against a fresh generation) or a fresh generation
-    const fs::path work = fs::temp_directory_path() / ("nmpcgen_verify_" + std::to_string(getpid()));
-    fs::remove_all(work);
-    fs::create_directories(work);
+    // 1. sources: the given folder (checked against a fresh generation) or a fresh generation, copied
+    //    into a new folder of our own that is removed on every way out
+    std::error_code ec;
+    if (!opt.generated_dir.empty() && !fs::is_directory(opt.generated_dir, ec)) {
+        std::cerr << "verify: --generated \"" << opt.generated_dir << "\" is not a folder"
+                  << (fs::exists(opt.generated_dir, ec) ? "" : " (it does not exist)") << "\n";
+        return 2;
+    }
+    const TemporaryFolder work_folder((fs::temp_directory_path() / "nmpcgen_verify_").string());
+    if (work_folder.path().empty()) {
+        std::cerr << "verify: cannot create a temporary folder in " << fs::temp_directory_path() << ": " << work_folder.error() << "\n";
+        return 2;
+    }
+    const fs::path& work = work_folder.path();
     const FileSet fresh = generate_files(spec);
     if (!opt.generated_dir.empty()) {
         for (const auto& [name, text] : fresh) {
@@ -167,7 +178,8 @@ int run_verify(const VerifyOptions& opt) {
             ss << f.rdbuf();
             if (!f || ss.str() != text) {
                 std::cout << "note: " << (fs::path(opt.generated_dir) / name).string()
-                          << " differs from what this spec generates now; verifying the folder as it is\n";
+                          << (f ? " differs from what this spec generates now" : " is missing")
+                          << "; verifying the folder as it is\n";
                 break;
             }
         }
@@ -194,12 +206,10 @@ int run_verify(const VerifyOptions& opt) {
     cmd += " -lm 2>&1";
     if (!has_mpc) {
         std::cerr << "verify: model-only specs are verified by the test suite; this command needs an mpc section\n";
-        fs::remove_all(work);
         return 1;
     }
     if (std::system(cmd.c_str()) != 0) {
         std::cerr << "verify: the generated sources do not compile with " << opt.c_compiler << "\n";
-        fs::remove_all(work);
         return 2;
     }
 
@@ -460,7 +470,6 @@ int run_verify(const VerifyOptions& opt) {
         }
     }
     drv.ask("R");
-    fs::remove_all(work);
 
     // table
     bool ok = true;

@@ -336,3 +336,12 @@ nmpcgen_activation_accuracy_test(rqf3 ${NMPCGEN_TEST_GEN}/ocp_rqf3)
 foreach(name IN ITEMS rqc10 rqr3 rqa3)
   nmpcgen_no_heap_test(${name} ${NMPCGEN_TEST_GEN}/ocp_${name})
 endforeach()
+
+# The nmpcgen command against hostile or careless use (issue 23): concurrent runs into one output folder,
+# symbolic links and foreign folders, spec size and memory limits, verify's temporary folders.
+add_executable(generator_hardening_tests test_generator_hardening.cpp)
+target_link_libraries(generator_hardening_tests PRIVATE nlohmann_json::nlohmann_json GTest::gtest_main)
+target_compile_definitions(generator_hardening_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                              NMPCGEN_BINARY="$<TARGET_FILE:nmpcgen>")
+add_dependencies(generator_hardening_tests nmpcgen)
+gtest_discover_tests(generator_hardening_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)

@@ -410,3 +410,16 @@ TEST(SpecValidation, IntegersBeyond64BitsAreOutOfRangeNotFractional) {
     EXPECT_EQ(errors_of_text(valid_text_with("\"version\":1", "\"version\":1.5")),
               Errors{"version: expected an integer, got a fractional number"});
 }
+
+TEST(SpecValidation, TheFirst100ProblemsAreKeptAndAllCounted) {
+    // a hostile file can hold millions of bad values: their messages are counted, the first 100 kept
+    json j = valid_spec();
+    j["network"]["layers"][0]["bias"] = json::array();
+    for (int i = 0; i < 1000; ++i) j["network"]["layers"][0]["bias"].push_back("x");
+    Diagnostics d;
+    EXPECT_FALSE(load_spec_text(j.dump(), d).has_value());
+    EXPECT_EQ(d.count(), 1000u);
+    ASSERT_EQ(d.items().size(), 100u);
+    EXPECT_EQ(d.items()[99].text(), "network.layers[0].bias[99]: expected a number, got a string");
+    EXPECT_EQ(d.text().substr(d.text().size() - 15), "(and 900 more)\n");
+}
