@@ -423,3 +423,146 @@ TEST(SpecValidation, TheFirst100ProblemsAreKeptAndAllCounted) {
     EXPECT_EQ(d.items()[99].text(), "network.layers[0].bias[99]: expected a number, got a string");
     EXPECT_EQ(d.text().substr(d.text().size() - 15), "(and 900 more)\n");
 }
+
+namespace {
+
+json with_mpc(json j) {
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
+                               "outputs": [{"signal": "y", "weight": 1, "reference": 2}]})");
+    return j;
+}
+
+}  // namespace
+
+TEST(SpecValidation, NumbersOutsideThePrecisionAreRefused) {
+    // every number the generated code holds must be a constant of its precision: a float weight above
+    // 3.4e38 or a float bound of 1e39 was printed as "inf.0f", C that does not compile
+    json j = with_mpc(valid_spec());
+    j["precision"] = "float";
+    j["network"]["layers"][0]["weights"]["data"][1][0] = 3.5e38;
+    j["network"]["layers"][1]["bias"][3] = -1e39;
+    j["network"]["output_scaling"]["offset"][0] = 1e300;
+    j["mpc"]["outputs"][0]["upper"] = 1e39;
+    j["mpc"]["inputs"][0]["rate_weight"] = 4e38;
+    EXPECT_EQ(errors_of(j), (Errors{"network.output_scaling.offset[0]: 1e+300 is outside the range of float (largest 3.40282e+38)",
+                                    "network.layers[0].weights.data[1][0]: 3.5e+38 is outside the range of float (largest 3.40282e+38)",
+                                    "network.layers[1].bias[3]: -1e+39 is outside the range of float (largest 3.40282e+38)",
+                                    "mpc.outputs[0].upper: 1e+39 is outside the range of float (largest 3.40282e+38); leave the bound out for none",
+                                    "mpc.inputs[0].rate_weight: 4e+38 is outside the range of float (largest 3.40282e+38)"}));
+    // the same numbers are doubles, and an absent bound is no number at all
+    j["precision"] = "double";
+    j["mpc"]["outputs"][0].erase("upper");
+    Diagnostics d;
+    load_spec_text(j.dump(), d);
+    for (const auto& e : d.items()) EXPECT_EQ(e.text().find("outside the range"), std::string::npos) << e.text();
+}
+
+TEST(SpecValidation, ScalesAndTheirInversesMustBeNormalNumbers) {
+    // a float scale of 2e-39 is subnormal and its inverse overflows; a double scale of 1e-310 likewise
+    json j = valid_spec();
+    j["precision"] = "float";
+    j["network"]["input_scaling"]["scale"][1] = 2e-39;
+    j["network"]["output_scaling"]["scale"][0] = 1e38;
+    EXPECT_EQ(errors_of(j), (Errors{"network.input_scaling.scale[1]: 2e-39 is outside 1.17549e-38 .. 8.50706e+37, where a scale and its inverse are both normal float numbers",
+                                    "network.output_scaling.scale[0]: 1e+38 is outside 1.17549e-38 .. 8.50706e+37, where a scale and its inverse are both normal float numbers"}));
+    j["precision"] = "double";
+    j["network"]["input_scaling"]["scale"][1] = 1e-310;
+    j["network"]["output_scaling"]["scale"][0] = 1.0;
+    EXPECT_EQ(errors_of(j), Errors{"network.input_scaling.scale[1]: 1e-310 is outside 2.22507e-308 .. 4.49423e+307, where a scale and its inverse are both normal double numbers"});
+}
+
+TEST(SpecValidation, TolerancesMustStayPositiveInThePrecision) {
+    // 1e-40 becomes 0 (or a subnormal) in float: a tolerance of 0 is never met
+    json j = with_mpc(valid_spec());
+    j["precision"] = "float";
+    j["mpc"]["solver"] = {{"tol_stationarity", 1e-40}, {"tol_constraint", 1e39}};
+    EXPECT_EQ(errors_of(j), (Errors{"mpc.solver.tol_stationarity: 1e-40 is below the smallest normal float (1.17549e-38)",
+                                    "mpc.solver.tol_constraint: 1e+39 is outside the range of float (largest 3.40282e+38)"}));
+}
+
+TEST(SpecValidation, UnitsCannotEndOrOpenACommentOfTheGeneratedCode) {
+    // a unit is copied into comments of <name>_model.h and <name>_solver.h; this one closed the comment
+    // and put a definition into the header
+    const std::string rule = "; a unit is copied into comments of the generated code, so it must be printable ASCII without \"/*\", \"*/\", \"\\\" or \"??\"";
+    json j = valid_spec();
+    j["inputs"][0]["unit"] = "ms */ int injected = 1; /*";
+    j["outputs"][0]["unit"] = "bar\n#define X";
+    EXPECT_EQ(errors_of(j), (Errors{"inputs[0].unit: contains \"*/\"" + rule, "outputs[0].unit: contains a line break" + rule}));
+    const std::vector<std::pair<std::string, std::string>> refused = {
+        {"/* x", "\"/*\""}, {"ms\\", "\"\\\""}, {"ms ?" "?/", "\"??\""}, {"\xc2\xb0" "C", "a character outside printable ASCII"}, {"a\tb", "a character outside printable ASCII"}};
+    for (const auto& [unit, why] : refused) {
+        j["outputs"][0]["unit"] = unit;
+        j["inputs"][0]["unit"] = "ms";
+        EXPECT_EQ(errors_of(j), Errors{"outputs[0].unit: contains " + why + rule}) << unit;
+    }
+    j["outputs"][0]["unit"] = std::string(65, 'm');
+    EXPECT_EQ(errors_of(j), Errors{"outputs[0].unit: at most 64 characters, got 65"});
+    j["outputs"][0]["unit"] = "bar/CAD (x*y) [-] 100% a/b";
+    Diagnostics d;
+    EXPECT_TRUE(load_spec_text(j.dump(), d).has_value()) << d.text();
+}
+
+TEST(SpecValidation, TheDescriptionIsNotCopiedIntoTheGeneratedFiles) {
+    // the description may hold any text because no generated file contains it (nor a test vector's name)
+    json j = with_mpc(valid_spec());
+    j["description"] = "DESCRIPTION_MARK */ int injected = 1; /*";
+    Diagnostics d;
+    auto plain = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(plain.has_value()) << d.text();
+    for (const auto& [name, text] : generate_files(*plain)) {
+        EXPECT_EQ(text.find("DESCRIPTION_MARK"), std::string::npos) << name;
+        EXPECT_EQ(text.find("injected"), std::string::npos) << name;
+    }
+}
+
+TEST(SpecValidation, SizesAreBoundedSoThatNoProductOverflows) {
+    // units = 10^9 made 4 * units overflow ("expected -294967296x3"); every size has a bound, and the
+    // layers after an oversized one are not compared with it
+    json j = valid_spec();
+    j["network"]["layers"][1]["units"] = 1000000000;
+    EXPECT_EQ(errors_of(j), Errors{"network.layers[1].units: expected at most 1024, got 1000000000"});
+    json k = valid_spec();
+    k["network"]["layers"][0]["weights"] = {{"shape", {4097, 0}}, {"data", json::array()}};
+    for (int r = 0; r < 4097; ++r) k["network"]["layers"][0]["weights"]["data"].push_back({0.0, 0.0});
+    k["network"]["layers"][0]["weights"]["shape"] = {4097, 2};
+    EXPECT_EQ(errors_of(k)[0], "network.layers[0].weights: at most 4096 rows (outputs of a dense layer), got 4097");
+    json m = valid_spec();
+    for (int i = 0; i < 64; ++i) m["outputs"].push_back({{"name", "z" + std::to_string(i)}, {"unit", "1"}, {"range", {0, 1}}});
+    EXPECT_EQ(errors_of(m)[0], "outputs: at most 64 signals, got 65");
+    json layers = valid_spec();
+    for (int i = 0; i < 62; ++i) layers["network"]["layers"].push_back(layers["network"]["layers"][2]);
+    EXPECT_EQ(errors_of(layers)[0], "network.layers: at most 64 layers, got 65");
+}
+
+TEST(SpecValidation, TheGeneratedQpArraysAreBounded) {
+    // horizon x (states z)^2, and for the condensed and active-set methods (N NU + 2 N NG)^2, stay
+    // below 2^24 elements; the tiny spec has at most 4 + 1 + 1 = 6 states z and 3 rows per stage
+    json j = with_mpc(valid_spec());
+    j["mpc"]["horizon"] = 1000;
+    j["mpc"]["outputs"][0].erase("reference");
+    Diagnostics d;
+    EXPECT_TRUE(load_spec_text(j.dump(), d).has_value()) << d.text();  // Riccati: 1001 x 6 x 6
+    j["mpc"]["solver"] = {{"qp", {{"method", "active_set"}, {"max_iterations", 100}}}};
+    EXPECT_EQ(errors_of(j), Errors{"mpc.horizon: the generated QP would need arrays of up to 49000000 elements (horizon 1000, 6 states z at most), "
+                                   "more than 16777216; shorten the horizon or choose a smaller network"});
+}
+
+TEST(SpecValidation, ReservedIdentifiersAreRefused) {
+    // C reserves an underscore and a capital letter first (the macros <NAME>_...), C++ "__" anywhere
+    json j = valid_spec();
+    j["name"] = "_Mini";
+    EXPECT_EQ(errors_of(j), Errors{"name: \"_Mini\" would make reserved identifiers in the generated code (_MINI_NX): "
+                                   "the name must not start or end with an underscore or contain \"__\""});
+    j["name"] = "mini_";
+    EXPECT_EQ(errors_of(j), Errors{"name: \"mini_\" would make reserved identifiers in the generated code (mini__model_step): "
+                                   "the name must not start or end with an underscore or contain \"__\""});
+    j["name"] = "mi__ni";
+    EXPECT_EQ(errors_of(j).size(), 1u);
+    j["name"] = "true";
+    EXPECT_EQ(errors_of(j), Errors{"name: \"true\" is not a C identifier (letters, digits, underscore; not starting with a digit; at most 31 characters; not a keyword)"});
+    j["name"] = "tiny";
+    j["inputs"][0]["name"] = "_u";
+    j["network"]["inputs"][1]["signal"] = "_u";
+    EXPECT_EQ(errors_of(j), Errors{"inputs[0].name: \"_u\" would make reserved identifiers in the generated code (TINY_U__U): "
+                                   "a signal name must not start with an underscore or contain \"__\""});
+}
