@@ -1,5 +1,7 @@
 #include "verify.hpp"
 
+#include "emit_solver.hpp"
+
 #include <cmath>
 #include <csignal>
 #include <cstdio>
@@ -188,9 +190,6 @@ int run_verify(const VerifyOptions& opt) {
     } else {
         for (const auto& [name, text] : fresh) std::ofstream(work / name, std::ios::binary) << text;
     }
-    if (!has_mpc) {
-        for (const char* f : {"_qp.c", "_solver.c"}) fs::remove(work / (spec.name + f));
-    }
     {
         const ModelIR ir = build_model_ir(spec);
         kainjow::mustache::data d = common_data(ir, EmitInfo{kGeneratorVersion, spec.hash});
@@ -200,9 +199,9 @@ int run_verify(const VerifyOptions& opt) {
         }
         std::ofstream(work / "verify_driver.c") << driver;
     }
-    std::string cmd = opt.c_compiler + " -std=c99 -O2 -o " + (work / "driver").string();
-    for (const auto& e : fs::directory_iterator(work))
-        if (e.path().extension() == ".c") cmd += " " + e.path().string();
+    // the folder's compiled sources (they include the algorithm sources) and the driver
+    std::string cmd = opt.c_compiler + " -std=c99 -O2 -o " + (work / "driver").string() + " " + (work / "verify_driver.c").string();
+    for (const std::string& f : compiled_sources(spec.name, has_mpc)) cmd += " " + (work / f).string();
     cmd += " -lm 2>&1";
     if (!has_mpc) {
         std::cerr << "verify: model-only specs are verified by the test suite; this command needs an mpc section\n";
