@@ -91,17 +91,48 @@ target_link_libraries(nmpc_proto PUBLIC m)
 rt_flags(nmpc_proto)
 
 # ---- model-independent parts of the runtime ----
-add_library(nmpc_rt_common STATIC src/rt_options.c src/rt_log.c src/rt_realtime.c)
+# The optional shared key's MAC is GNU Nettle's HMAC-SHA-256 (Debian: nettle-dev); without it the build
+# has no --key (the cross build, unless an arm64 Nettle is installed).
+find_path(RT_NETTLE_INCLUDE nettle/hmac.h)
+find_library(RT_NETTLE_LIB nettle)
+add_library(nmpc_rt_common STATIC src/rt_options.c src/rt_log.c src/rt_realtime.c src/rt_key.c)
 target_include_directories(nmpc_rt_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(nmpc_rt_common PRIVATE ${RT_C_WARNINGS})
-target_link_libraries(nmpc_rt_common PUBLIC m)
+target_link_libraries(nmpc_rt_common PUBLIC nmpc_proto m)
+if(RT_NETTLE_INCLUDE AND RT_NETTLE_LIB)
+  target_compile_definitions(nmpc_rt_common PRIVATE RT_HAVE_NETTLE)
+  target_include_directories(nmpc_rt_common PRIVATE ${RT_NETTLE_INCLUDE})
+  target_link_libraries(nmpc_rt_common PUBLIC ${RT_NETTLE_LIB})
+else()
+  message(STATUS "runtime: GNU Nettle not found (nettle-dev): built without the shared key (--key)")
+endif()
 rt_flags(nmpc_rt_common)
 
-# nmpc_runtime_for_spec(<name> <solver target>): the runtime built against one generated solver:
-#   nmpc_rt_<name> (library: rt_server + binding) and the executable nmpc_runtime_<name>.
-function(nmpc_runtime_for_spec name solver)
+# nmpc_runtime_for_spec(<name> <solver target> <spec>): the runtime built against one generated solver:
+#   nmpc_rt_<name> (library: rt_server + binding) and the executable nmpc_runtime_<name>. The binding also
+#   carries the spec's output ranges (the runtime's plausibility limits), read from the spec here.
+function(nmpc_runtime_for_spec name solver spec)
   set(RT_NAME ${name})
   string(TOUPPER ${name} RT_NAME_UPPER)
+  file(READ ${spec} spec_text)
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${spec})
+  string(JSON n_out ERROR_VARIABLE json_err LENGTH "${spec_text}" outputs)
+  if(json_err)
+    message(FATAL_ERROR "runtime: ${spec}: outputs: ${json_err}")
+  endif()
+  set(ranges "")
+  math(EXPR last "${n_out} - 1")
+  foreach(i RANGE ${last})
+    string(JSON lo ERROR_VARIABLE e1 GET "${spec_text}" outputs ${i} range 0)
+    string(JSON hi ERROR_VARIABLE e2 GET "${spec_text}" outputs ${i} range 1)
+    if(e1 OR e2)  # no range: lo >= hi tells the runtime so
+      set(lo 0)
+      set(hi 0)
+    endif()
+    list(APPEND ranges "{${lo}, ${hi}}")
+  endforeach()
+  list(JOIN ranges ", " RT_Y_RANGE)
+  set(RT_Y_RANGE_COUNT ${n_out})
   set(bdir ${CMAKE_CURRENT_BINARY_DIR}/binding_${name})
   configure_file(${CMAKE_CURRENT_SOURCE_DIR}/nmpc_binding.h.in ${bdir}/nmpc_binding.h @ONLY)
   add_library(nmpc_rt_${name} STATIC src/rt_server.c)
@@ -117,7 +148,7 @@ endfunction()
 
 set(RT_SPEC_NAME ${NMPCGEN_RUNTIME_NAME})
 rt_add_solver(runtime_${RT_SPEC_NAME}_solver ${NMPCGEN_RUNTIME_SPEC} ${RT_SPEC_NAME})
-nmpc_runtime_for_spec(${RT_SPEC_NAME} runtime_${RT_SPEC_NAME}_solver)
+nmpc_runtime_for_spec(${RT_SPEC_NAME} runtime_${RT_SPEC_NAME}_solver ${NMPCGEN_RUNTIME_SPEC})
 
 # ---- ECU simulator (HCCI plant) ----
 if(RT_SPEC_NAME STREQUAL "hcci")

@@ -338,3 +338,74 @@ const char *nmpc_proto_result_name(int result)
                                                     "length", "crc", "hash", "nonfinite", "arg"};
     return result >= 0 && result < NMPC_E_COUNT ? names[result] : "unknown";
 }
+
+/* ---- shared key ---- */
+
+size_t nmpc_tag_append(uint8_t *buf, size_t len, size_t cap, nmpc_mac_fn mac, void *ctx)
+{
+    if (!buf || !mac || len > cap || cap - len < NMPC_PROTO_TAG_SIZE)
+        return 0;
+    mac(ctx, buf, len, buf + len);
+    return len + NMPC_PROTO_TAG_SIZE;
+}
+
+size_t nmpc_tag_check(const uint8_t *buf, size_t len, nmpc_mac_fn mac, void *ctx)
+{
+    uint8_t tag[NMPC_PROTO_TAG_SIZE];
+    unsigned diff = 0;
+    size_t i, body;
+    if (!buf || !mac || len < NMPC_PROTO_TAG_SIZE)
+        return 0;
+    body = len - NMPC_PROTO_TAG_SIZE;
+    mac(ctx, buf, body, tag);
+    for (i = 0; i < NMPC_PROTO_TAG_SIZE; ++i) /* no early exit: the time does not depend on the tag */
+        diff |= (unsigned)(tag[i] ^ buf[body + i]);
+    return diff == 0 ? body : 0;
+}
+
+/* ---- ECU side ---- */
+
+void nmpc_ecu_init(nmpc_ecu *e, uint32_t session, unsigned dead_after)
+{
+    memset(e, 0, sizeof *e);
+    e->dead_after = dead_after ? dead_after : 1u;
+    e->session = session;
+    e->restart_pending = 1;
+}
+
+void nmpc_ecu_request(nmpc_ecu *e, nmpc_header *h)
+{
+    h->session = e->session;
+    h->seq = e->next_seq++;
+    if (e->restart_pending)
+        h->flags = (uint16_t)(h->flags | NMPC_REQ_RESTART);
+    e->out_seq = h->seq;
+    e->outstanding = 1;
+    e->answered = 0;
+}
+
+int nmpc_ecu_reply(nmpc_ecu *e, const nmpc_header *reply)
+{
+    if (!e->outstanding || e->answered || reply->session != e->session || reply->seq != e->out_seq)
+        return 0;
+    e->answered = 1;
+    e->restart_pending = 0;
+    e->missed = 0;
+    return 1;
+}
+
+int nmpc_ecu_cycle_end(nmpc_ecu *e)
+{
+    if (e->outstanding && !e->answered)
+        e->missed++;
+    e->outstanding = 0;
+    return e->missed >= e->dead_after || e->next_seq == 0xFFFFFFFFu;
+}
+
+void nmpc_ecu_renew(nmpc_ecu *e, uint32_t session)
+{
+    const unsigned dead_after = e->dead_after;
+    const unsigned long renewals = e->renewals + 1;
+    nmpc_ecu_init(e, session, dead_after);
+    e->renewals = renewals;
+}

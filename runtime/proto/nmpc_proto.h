@@ -4,7 +4,9 @@
  * target) compiles nmpc_proto.c as it is. Every multi-byte field is little-endian on the wire whatever
  * the host's byte order; reals are IEEE 754 binary64 (default) or binary32.
  *
- * Datagram = 32-byte header | payload | CRC32 (IEEE 802.3, over header and payload).
+ * Datagram = 32-byte header | payload | CRC32 (IEEE 802.3, over header and payload) [| 16-byte tag].
+ * The tag (a MAC of everything before it) is present when both sides share a key; the MAC itself is
+ * the caller's (nmpc_mac_fn), so that this library needs no crypto code of its own.
  * Sizes depend on the network (its NY outputs, NU inputs, N horizon) and are given by an nmpc_layout,
  * which both sides fill from the generated header (<name>_solver.h) or their own configuration.
  */
@@ -24,6 +26,7 @@ extern "C" {
 #define NMPC_PROTO_CRC_SIZE 4u
 #define NMPC_PROTO_MAX_DATAGRAM 1472u /* one Ethernet frame without fragmentation */
 #define NMPC_PROTO_REPLY_STATS_SIZE 20u
+#define NMPC_PROTO_TAG_SIZE 16u /* MAC tag appended with a shared key (HMAC-SHA-256 truncated to 128 bits) */
 
 /* message types */
 #define NMPC_MSG_REQUEST 1u /* ECU -> runtime */
@@ -46,14 +49,18 @@ extern "C" {
 #define NMPC_REP_DISABLED 0x0008u    /* ENABLE was clear: observer updated, control = applied input */
 #define NMPC_REP_RESTARTED 0x0010u   /* the controller was reset in this cycle (restart or reset flag) */
 #define NMPC_REP_BUSY 0x0020u        /* a late solve was still running: no new solve was started */
+#define NMPC_REP_STALE 0x0040u       /* the request waited in the runtime's queue past its deadline: no solve */
 
-/* results of the unpack functions; the order is the order of the checks */
+/* Results of the unpack functions. "Its message" is the size nmpc_request_size / nmpc_reply_size give
+ * for the datagram's type and format. The checks run in this order: short (below header + CRC), magic,
+ * version, format (type, payload format, reserved byte), short / long (against its message), length,
+ * crc, hash, format (unknown request flag), nonfinite. */
 enum nmpc_proto_result {
     NMPC_OK = 0,
     NMPC_E_SHORT,     /* datagram shorter than the header + CRC or than its message */
     NMPC_E_MAGIC,     /* wrong magic */
     NMPC_E_VERSION,   /* unsupported protocol version */
-    NMPC_E_FORMAT,    /* unknown type or payload format, or a reserved field set */
+    NMPC_E_FORMAT,    /* unknown type or payload format, a reserved field set, or an unknown request flag */
     NMPC_E_LONG,      /* datagram longer than its message */
     NMPC_E_LENGTH,    /* payload length field disagrees with the layout */
     NMPC_E_CRC,       /* CRC mismatch */
@@ -112,8 +119,8 @@ size_t nmpc_pack_request(const nmpc_layout *l, const nmpc_header *h, const doubl
 size_t nmpc_pack_reply(const nmpc_layout *l, const nmpc_header *h, const double *u,
                        const nmpc_reply_stats *st, uint8_t *buf, size_t cap);
 
-/* Unpack and check: length, magic, version, type and format, payload length, CRC, spec hash, and
- * finiteness of every real, in this order; returns NMPC_OK or the first failed check. The output arrays
+/* Unpack and check, in the order of enum nmpc_proto_result; returns NMPC_OK or the first failed check.
+ * The output arrays
  * are written only when the result is NMPC_OK (so a bad datagram never changes the caller's data). */
 int nmpc_unpack_request(const nmpc_layout *l, const uint8_t *buf, size_t len, nmpc_header *h,
                         double *y_meas, double *u_applied, double *y_ref);
@@ -123,11 +130,51 @@ int nmpc_unpack_reply(const nmpc_layout *l, const uint8_t *buf, size_t len, nmpc
 /* Peek at the header of any datagram with a valid magic/version/length/CRC (for diagnostics). */
 int nmpc_peek_header(const uint8_t *buf, size_t len, nmpc_header *h);
 
-/* "c8fed775f12d5006" -> 64-bit value; returns 0 on success, -1 if not exactly 16 hex digits. */
+/* "0123456789abcdef" -> 0x0123456789abcdef; returns 0 on success, -1 if not exactly 16 hex digits. */
 int nmpc_parse_hash(const char *hex, uint64_t *value);
 
 /* Name of a result code, e.g. "crc". */
 const char *nmpc_proto_result_name(int result);
+
+/* ---- shared key (optional) ----
+ * mac(ctx, data, len, tag) writes the NMPC_PROTO_TAG_SIZE-byte tag of data; both sides use the same
+ * function and key (the runtime: HMAC-SHA-256 truncated to 16 bytes, docs/protocol.md). */
+typedef void (*nmpc_mac_fn)(void *ctx, const uint8_t *data, size_t len, uint8_t *tag);
+
+/* Appends the tag of buf[0..len) at buf + len. Returns len + NMPC_PROTO_TAG_SIZE, 0 if cap is too small
+ * or an argument is NULL. */
+size_t nmpc_tag_append(uint8_t *buf, size_t len, size_t cap, nmpc_mac_fn mac, void *ctx);
+/* Checks the tag at the end of buf[0..len) in constant time. Returns the length without the tag
+ * (len - NMPC_PROTO_TAG_SIZE) when it is valid, 0 otherwise. */
+size_t nmpc_tag_check(const uint8_t *buf, size_t len, nmpc_mac_fn mac, void *ctx);
+
+/* ---- ECU side: session, sequence and recovery (no clock, no heap) ----
+ * The ECU calls nmpc_ecu_request() for every request it sends, nmpc_ecu_reply() for every valid reply it
+ * receives, and nmpc_ecu_cycle_end() once per cycle. A session is dead after dead_after consecutive
+ * requests without a matching reply (the runtime refuses it, or it restarted and lost it, or the link is
+ * down): nmpc_ecu_cycle_end() then returns 1 and the ECU starts a new one with nmpc_ecu_renew() and a
+ * new random session id. The same happens before seq would wrap. */
+typedef struct {
+    uint32_t session, next_seq;
+    uint32_t out_seq;         /* seq of the outstanding request */
+    unsigned outstanding;     /* a request of this cycle awaits its reply */
+    unsigned answered;        /* the outstanding request was answered */
+    unsigned restart_pending; /* RESTART is set until the first reply of the session */
+    unsigned missed;          /* consecutive requests without a matching reply */
+    unsigned dead_after;      /* >= 1 */
+    unsigned long renewals;   /* sessions started by nmpc_ecu_renew */
+} nmpc_ecu;
+
+void nmpc_ecu_init(nmpc_ecu *e, uint32_t session, unsigned dead_after);
+/* Fills session and seq of h and ORs RESTART into h->flags while the session is new. */
+void nmpc_ecu_request(nmpc_ecu *e, nmpc_header *h);
+/* Returns 1 if the reply answers the outstanding request (session and seq match), else 0. */
+int nmpc_ecu_reply(nmpc_ecu *e, const nmpc_header *reply);
+/* Ends a cycle; returns 1 if the session is dead and must be renewed. */
+int nmpc_ecu_cycle_end(nmpc_ecu *e);
+/* Starts a new session (sequence from 0, RESTART until the first reply). session must differ from the
+ * current one. */
+void nmpc_ecu_renew(nmpc_ecu *e, uint32_t session);
 
 #ifdef __cplusplus
 }

@@ -23,6 +23,11 @@ static const char usage_text[] =
     "  --payload auto|f64|f32 accepted payload format; auto replies in the request's (default auto)\n"
     "  --max-abs X            plausibility bound on every received value (default 1e6)\n"
     "  --input-tolerance X    relative slack of the applied inputs' hardware bounds (default 1e-6)\n"
+    "  --plausibility-margin X  measurement/reference limits: the spec's output range widened by X\n"
+    "                         times its span on each side (default 0.5)\n"
+    "  --max-step X           largest change of a measurement per cycle, times its span (default 1; 0 off)\n"
+    "  --key FILE             shared key (hex, 32..128 digits, mode 0600): a MAC on every datagram\n"
+    "  --session-timeout-ms X a session idle this long may be replaced without proof (default 500)\n"
     "  --rt-priority N        SCHED_FIFO priority 1..99 (0 = off, default)\n"
     "  --mlockall             lock current and future memory (mlockall)\n"
     "  --cpu N                pin the process to CPU N (Linux; -1 = off, default)\n"
@@ -48,6 +53,9 @@ void rt_options_defaults(rt_options *o)
     o->payload = RT_PAYLOAD_AUTO;
     o->max_abs = 1e6;
     o->input_tolerance = 1e-6;
+    o->plausibility_margin = 0.5;
+    o->max_step = 1.0;
+    o->session_timeout_ms = 500.0;
     o->cpu = -1;
     o->log_max_bytes = 64LL * 1024 * 1024;
 }
@@ -190,6 +198,21 @@ int rt_options_set(rt_options *o, const char *key, const char *v, char *err, siz
         if (parse_double(v, 0.0, 1.0, &d))
             return fail(err, n, "input-tolerance", "expected a number in 0..1", v);
         o->input_tolerance = d;
+    } else if (!strcmp(key, "plausibility-margin")) {
+        if (parse_double(v, 0.0, 100.0, &d))
+            return fail(err, n, "plausibility-margin", "expected a number in 0..100", v);
+        o->plausibility_margin = d;
+    } else if (!strcmp(key, "max-step")) {
+        if (parse_double(v, 0.0, 1000.0, &d))
+            return fail(err, n, "max-step", "expected a number in 0..1000 (0 = off)", v);
+        o->max_step = d;
+    } else if (!strcmp(key, "key")) {
+        if (!*v || copy_str(o->key_path, sizeof o->key_path, v))
+            return fail(err, n, "key", "expected a file name (at most 511 bytes)", v);
+    } else if (!strcmp(key, "session-timeout-ms")) {
+        if (parse_double(v, 1.0, 600000.0, &d))
+            return fail(err, n, "session-timeout-ms", "expected milliseconds in 1..600000", v);
+        o->session_timeout_ms = d;
     } else if (!strcmp(key, "rt-priority")) {
         if (parse_ll(v, 0, 99, &ll))
             return fail(err, n, "rt-priority", "expected an integer 0..99", v);

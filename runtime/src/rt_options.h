@@ -25,6 +25,12 @@ typedef struct {
     int payload;                  /* RT_PAYLOAD_*: accepted payload format, default auto (reply in kind) */
     double max_abs;               /* plausibility bound on every received real, default 1e6 */
     double input_tolerance;       /* relative slack on the hardware bounds of u_applied, default 1e-6 */
+    double plausibility_margin;   /* y_meas and y_ref limits: the spec's output range widened by this
+                                     fraction of its span on each side, default 0.5 */
+    double max_step;              /* largest change of y_meas between accepted cycles, as a fraction of the
+                                     output's span; default 1.0, 0 = off */
+    char key_path[RT_PATH_MAX];   /* shared key file (hex); empty = no MAC */
+    double session_timeout_ms;    /* an idle session may be replaced by a RESTART without proof, default 500 */
     int rt_priority;              /* SCHED_FIFO priority 1..99, 0 = off */
     int mlockall;                 /* lock all memory */
     int cpu;                      /* CPU affinity, -1 = off */

@@ -21,6 +21,7 @@
 #include <time.h>
 
 #include "nmpc_binding.h"
+#include "rt_key.h"
 
 #define NU NMPC_UP(NU)
 #define NY NMPC_UP(NY)
@@ -28,6 +29,10 @@
 #define NH NMPC_UP(N)
 #define NREF (NH + 1)
 #define RETIRED_SESSIONS 8
+
+/* the spec's output ranges {lo, hi} in output order (lo >= hi: the spec gives none) */
+static const double y_range[NY][2] = NMPC_Y_RANGE;
+typedef char y_range_matches_the_outputs[NMPC_Y_RANGE_COUNT == NY ? 1 : -1];
 
 typedef NMPC(real) real_t;
 
@@ -55,13 +60,20 @@ struct rt_server {
     double plan[NH][NU]; /* last plan sent (solver's or fallback), for the deadline fallback */
     int have_plan;
     double u_lo[NU], u_hi[NU];
+    double y_lo[NY], y_hi[NY], y_step[NY]; /* plausibility limits and the largest step per cycle (0: none) */
     int have_session;
     uint32_t session, last_seq;
+    double t_last_accept; /* arrival of the last accepted request */
     uint32_t retired[RETIRED_SESSIONS];
-    int n_retired;
+    unsigned long long n_retired; /* sessions retired so far; the ring index is n_retired % RETIRED_SESSIONS */
     struct in_addr ecu_addr;
     int ecu_any;
+    int have_key;
+    rt_key key;
+    /* the accepted request's data; rx_* hold a datagram's data until it passes every check */
     double y_meas[NY], u_applied[NU], y_ref[NREF * NY], u_out[NU];
+    double rx_y[NY], rx_u[NU], rx_ref[NREF * NY];
+    int have_y_last; /* y_meas is the last accepted measurement (for the step check) */
 
     /* shared, under mu */
     pthread_mutex_t mu;
@@ -92,9 +104,9 @@ const rt_counters *rt_server_counters(const rt_server *s) { return &s->c; }
 
 const char *rt_drop_reason_name(int r)
 {
-    static const char *const names[RT_DROP_COUNT] = {"short", "magic",     "version", "format",  "long",
-                                                     "length", "crc",      "hash",    "nonfinite", "range",
-                                                     "foreign", "stale",   "session"};
+    static const char *const names[RT_DROP_COUNT] = {"short",   "magic", "version", "format",  "long",
+                                                     "length",  "crc",   "hash",    "nonfinite", "range",
+                                                     "foreign", "stale", "session", "auth",    "implausible"};
     return r >= 0 && r < RT_DROP_COUNT ? names[r] : "unknown";
 }
 
@@ -205,16 +217,43 @@ rt_server *rt_server_create(const rt_options *o, char *err, size_t n)
         return NULL;
     }
     s->ecu_any = !strcmp(o->ecu_addr, "any");
+    if (s->ecu_any)
+        s->opt.ecu_port = -1;
     if (!s->ecu_any && inet_pton(AF_INET, o->ecu_addr, &s->ecu_addr) != 1) {
         snprintf(err, n, "ecu: '%s' is not an IPv4 address", o->ecu_addr);
         free(s);
         return NULL;
+    }
+    if (o->key_path[0]) {
+        if (rt_key_load(&s->key, o->key_path, err, n) != 0) {
+            free(s);
+            return NULL;
+        }
+        s->have_key = 1;
+        if (nmpc_request_size(&s->layout, NMPC_FMT_F64) + NMPC_PROTO_TAG_SIZE > NMPC_PROTO_MAX_DATAGRAM) {
+            snprintf(err, n, "key: the network's request with its tag exceeds one datagram of %u bytes",
+                     NMPC_PROTO_MAX_DATAGRAM);
+            free(s);
+            return NULL;
+        }
     }
     NMPC(solver_init)(&s->solver);
     apply_solver_options(s);
     for (j = 0; j < NU; ++j) { /* the first NU rows are the inputs' hardware bounds (docs/formulation.md) */
         s->u_lo[j] = (double)s->solver.g_lower[j];
         s->u_hi[j] = (double)s->solver.g_upper[j];
+    }
+    for (j = 0; j < NY; ++j) { /* the spec's output ranges (nmpc_binding.h), widened by the margin */
+        const double span = y_range[j][1] - y_range[j][0];
+        if (span > 0) {
+            s->y_lo[j] = y_range[j][0] - o->plausibility_margin * span;
+            s->y_hi[j] = y_range[j][1] + o->plausibility_margin * span;
+            s->y_step[j] = o->max_step * span;
+        } else { /* no range in the spec: only --max-abs applies */
+            s->y_lo[j] = -o->max_abs;
+            s->y_hi[j] = o->max_abs;
+            s->y_step[j] = 0;
+        }
     }
     NMPC(model_init)(&s->obs);
     s->solver_reset_needed = 1;
@@ -265,45 +304,72 @@ static int source_allowed(const rt_server *s, const struct sockaddr *src, sockle
     return s->opt.ecu_port < 0 || ntohs(in->sin_port) == (unsigned)s->opt.ecu_port;
 }
 
+/* --max-abs on every received value and the hardware bounds on u_applied (the datagram's rx_* data) */
 static int values_in_range(const rt_server *s)
 {
     int i;
     const double m = s->opt.max_abs;
     for (i = 0; i < NY; ++i)
-        if (fabs(s->y_meas[i]) > m)
+        if (fabs(s->rx_y[i]) > m)
             return 0;
     for (i = 0; i < NREF * NY; ++i)
-        if (fabs(s->y_ref[i]) > m)
+        if (fabs(s->rx_ref[i]) > m)
             return 0;
     for (i = 0; i < NU; ++i) {
         double scale = fabs(s->u_lo[i]) > fabs(s->u_hi[i]) ? fabs(s->u_lo[i]) : fabs(s->u_hi[i]);
         double tol = s->opt.input_tolerance * (scale > 1 ? scale : 1);
-        if (fabs(s->u_applied[i]) > m || s->u_applied[i] < s->u_lo[i] - tol || s->u_applied[i] > s->u_hi[i] + tol)
+        if (fabs(s->rx_u[i]) > m || s->rx_u[i] < s->u_lo[i] - tol || s->rx_u[i] > s->u_hi[i] + tol)
             return 0;
     }
     return 1;
 }
 
-static int session_retired(const rt_server *s, uint32_t session)
+/* Plausibility limits on y_meas and y_ref; the step limit on y_meas against the last accepted
+ * measurement of the same session (not across a new session or a RESET, which start afresh). */
+static int values_plausible(const rt_server *s, const nmpc_header *h)
 {
     int i;
-    for (i = 0; i < s->n_retired && i < RETIRED_SESSIONS; ++i)
+    const int step = s->have_y_last && s->have_session && h->session == s->session && !(h->flags & NMPC_REQ_RESET);
+    for (i = 0; i < NY; ++i) {
+        if (s->rx_y[i] < s->y_lo[i] || s->rx_y[i] > s->y_hi[i])
+            return 0;
+        if (step && s->y_step[i] > 0 && fabs(s->rx_y[i] - s->y_meas[i]) > s->y_step[i])
+            return 0;
+    }
+    for (i = 0; i < NREF * NY; ++i)
+        if (s->rx_ref[i] < s->y_lo[i % NY] || s->rx_ref[i] > s->y_hi[i % NY])
+            return 0;
+    return 1;
+}
+
+static int session_retired(const rt_server *s, uint32_t session)
+{
+    const unsigned used = s->n_retired < RETIRED_SESSIONS ? (unsigned)s->n_retired : RETIRED_SESSIONS;
+    unsigned i;
+    for (i = 0; i < used; ++i)
         if (s->retired[i] == session)
             return 1;
     return 0;
 }
 
-/* Sequence and session rule (docs/protocol.md). Returns -1 to accept, else a drop reason; sets *restart. */
-static int check_sequence(const rt_server *s, const nmpc_header *h, int *restart)
+/* Sequence and session rule (docs/protocol.md). Returns -1 to accept, else a drop reason; *restart: the
+ * datagram starts a session (the first after the runtime started, or a new one with RESTART). A new
+ * session replaces the current one only with proof: a valid MAC (with a key every accepted datagram has
+ * one), the pinned ECU port (the source was checked), or a current session idle for the timeout. */
+static int check_sequence(const rt_server *s, const nmpc_header *h, double t_rx, int *restart)
 {
     *restart = 0;
     if (!s->have_session) {
-        *restart = (h->flags & NMPC_REQ_RESTART) != 0;
+        *restart = 1;
         return -1;
     }
-    if (h->session == s->session)
-        return h->seq > s->last_seq ? -1 : RT_DROP_STALE;
-    if ((h->flags & NMPC_REQ_RESTART) && !session_retired(s, h->session)) {
+    if (h->session == s->session) {
+        const uint32_t ahead = h->seq - s->last_seq; /* mod 2^32 */
+        return ahead >= 1u && ahead <= RT_SEQ_WINDOW ? -1 : RT_DROP_STALE;
+    }
+    if (!(h->flags & NMPC_REQ_RESTART) || session_retired(s, h->session))
+        return RT_DROP_SESSION;
+    if (s->have_key || s->opt.ecu_port >= 0 || t_rx - s->t_last_accept >= 1e-3 * s->opt.session_timeout_ms) {
         *restart = 1;
         return -1;
     }
@@ -376,10 +442,12 @@ size_t rt_server_handle(rt_server *s, const uint8_t *buf, size_t len, const stru
 {
     nmpc_header h, rh;
     nmpc_reply_stats st;
-    int r, restart, i, j, status = -1, sqp = 0, qp = 0;
+    int r, restart, i, j, status = -1, sqp = 0, qp = 0, stale;
     unsigned flags = 0;
     double solve_s = 0;
     size_t n;
+    const double t_pick = rt_now();
+    const double queue_s = t_pick > t_rx ? t_pick - t_rx : 0;
 
     s->c.rx++;
     if (rec) {
@@ -390,10 +458,17 @@ size_t rt_server_handle(rt_server *s, const uint8_t *buf, size_t len, const stru
         rec->nu = NU;
         rec->u = s->u_out;
     }
+    if (rec)
+        rec->queue_s = queue_s;
     /* every check first: nothing below changes state until the datagram is accepted */
     if (!source_allowed(s, src, srclen))
         return drop(s, RT_DROP_FOREIGN, rec);
-    r = nmpc_unpack_request(&s->layout, buf, len, &h, s->y_meas, s->u_applied, s->y_ref);
+    if (s->have_key) {
+        len = nmpc_tag_check(buf, len, rt_key_mac, &s->key);
+        if (len == 0)
+            return drop(s, RT_DROP_AUTH, rec);
+    }
+    r = nmpc_unpack_request(&s->layout, buf, len, &h, s->rx_y, s->rx_u, s->rx_ref);
     if (r != NMPC_OK)
         return drop(s, r >= NMPC_E_SHORT && r <= NMPC_E_NONFINITE ? r - 1 : RT_DROP_FORMAT, rec);
     if (rec) {
@@ -406,7 +481,9 @@ size_t rt_server_handle(rt_server *s, const uint8_t *buf, size_t len, const stru
         return drop(s, RT_DROP_FORMAT, rec);
     if (!values_in_range(s))
         return drop(s, RT_DROP_RANGE, rec);
-    r = check_sequence(s, &h, &restart);
+    if (!values_plausible(s, &h))
+        return drop(s, RT_DROP_IMPLAUSIBLE, rec);
+    r = check_sequence(s, &h, t_rx, &restart);
     if (r >= 0)
         return drop(s, r, rec);
 
@@ -414,15 +491,22 @@ size_t rt_server_handle(rt_server *s, const uint8_t *buf, size_t len, const stru
     s->c.accepted++;
     if (rec)
         rec->accepted = 1;
-    if (s->have_session && h.session == s->session && h.seq > s->last_seq + 1u)
+    memcpy(s->y_meas, s->rx_y, sizeof s->y_meas);
+    memcpy(s->u_applied, s->rx_u, sizeof s->u_applied);
+    memcpy(s->y_ref, s->rx_ref, sizeof s->y_ref);
+    s->have_y_last = 1;
+    if (!restart && h.seq - s->last_seq > 1u)
         s->c.seq_gaps += h.seq - s->last_seq - 1u;
     if (restart && s->have_session) {
-        s->retired[s->n_retired % RETIRED_SESSIONS] = s->session;
+        s->retired[(unsigned)(s->n_retired % RETIRED_SESSIONS)] = s->session;
         s->n_retired++;
     }
     s->have_session = 1;
     s->session = h.session;
     s->last_seq = h.seq;
+    s->t_last_accept = t_rx;
+    if (queue_s > s->c.queue_max_s)
+        s->c.queue_max_s = queue_s;
     if (restart || (h.flags & NMPC_REQ_RESET)) {
         reset_controller(s);
         flags |= NMPC_REP_RESTARTED;
@@ -431,6 +515,8 @@ size_t rt_server_handle(rt_server *s, const uint8_t *buf, size_t len, const stru
         else
             s->c.resets++;
     }
+
+    stale = queue_s >= 1e-3 * s->opt.deadline_ms;
 
     /* observer: every accepted cycle */
     {
@@ -442,15 +528,24 @@ size_t rt_server_handle(rt_server *s, const uint8_t *buf, size_t len, const stru
         NMPC(model_observe)(&s->obs, ua, ym, NULL);
     }
 
+    if (stale) { /* waited in the queue past its deadline: answered at once, without a solve */
+        flags |= NMPC_REP_STALE;
+        s->c.stale_requests++;
+    }
     if (!(h.flags & NMPC_REQ_ENABLE)) {
         flags |= NMPC_REP_DISABLED;
         s->c.disabled++;
         for (j = 0; j < NU; ++j)
-            s->u_out[j] = s->u_applied[j];
+            s->u_out[j] = clampd(s->u_applied[j], s->u_lo[j], s->u_hi[j]);
         s->have_plan = 0;
         pthread_mutex_lock(&s->mu);
         s->solver_reset_needed = 1;
         pthread_mutex_unlock(&s->mu);
+    } else if (stale) {
+        fallback_control(s);
+        flags |= NMPC_REP_FALLBACK | NMPC_REP_DEADLINE;
+        s->c.deadline_misses++;
+        s->c.fallbacks++;
     } else {
         job_t *jb;
         unsigned long long id;
@@ -542,7 +637,7 @@ size_t rt_server_handle(rt_server *s, const uint8_t *buf, size_t len, const stru
     st.sqp_iterations = sat16(sqp);
     st.qp_iterations = sat16(qp);
     st.solve_time_us = us32(solve_s);
-    st.dropped_total = (uint32_t)s->c.dropped;
+    st.dropped_total = (uint32_t)(s->c.dropped + s->c.kernel_drops);
     {
         const double t_tx = rt_now();
         st.turnaround_us = us32(t_tx - t_rx);
@@ -552,6 +647,8 @@ size_t rt_server_handle(rt_server *s, const uint8_t *buf, size_t len, const stru
             rec->turnaround_s = t_tx - t_rx;
     }
     n = nmpc_pack_reply(&s->layout, &rh, s->u_out, &st, out, cap);
+    if (n && s->have_key)
+        n = nmpc_tag_append(out, n, cap, rt_key_mac, &s->key);
     if (n)
         s->c.replies++;
     if (rec) {
@@ -565,6 +662,20 @@ size_t rt_server_handle(rt_server *s, const uint8_t *buf, size_t len, const stru
 }
 
 void rt_server_set_deadline(rt_server *s, double deadline_ms) { s->opt.deadline_ms = deadline_ms; }
+void rt_server_set_kernel_drops(rt_server *s, unsigned long long n) { s->c.kernel_drops = n; }
+void rt_server_input_bounds(const rt_server *s, double *lo, double *hi)
+{
+    memcpy(lo, s->u_lo, sizeof s->u_lo);
+    memcpy(hi, s->u_hi, sizeof s->u_hi);
+}
+
+void rt_server_output_limits(const rt_server *s, double *lo, double *hi)
+{
+    memcpy(lo, s->y_lo, sizeof s->y_lo);
+    memcpy(hi, s->y_hi, sizeof s->y_hi);
+}
+
+void rt_server_test_set_retired_count(rt_server *s, unsigned long long n) { s->n_retired = n; }
 
 int rt_server_fallback_plan(const rt_server *s, double *plan, int max_stages)
 {
@@ -594,12 +705,13 @@ void rt_server_format_stats(const rt_server *s, char *buf, size_t n)
         off += (size_t)snprintf(buf + off, n - off, " drop_%s=%llu", rt_drop_reason_name(i), c->drop[i]);
     if (off < n)
         snprintf(buf + off, n - off,
-                 " fallbacks=%llu deadline_misses=%llu solver_failures=%llu busy=%llu restarts=%llu resets=%llu"
-                 " disabled=%llu seq_gaps=%llu solves=%llu solve_us_mean=%.1f solve_us_max=%.1f"
-                 " turnaround_us_max=%.1f prepare_us_max=%.1f",
-                 c->fallbacks, c->deadline_misses, c->solver_failures, c->busy, c->restarts, c->resets,
-                 c->disabled, c->seq_gaps, c->solves, c->solves ? 1e6 * c->solve_sum_s / (double)c->solves : 0.0,
-                 1e6 * c->solve_max_s, 1e6 * c->turnaround_max_s, 1e6 * prep);
+                 " kernel_drops=%llu fallbacks=%llu deadline_misses=%llu stale_requests=%llu solver_failures=%llu"
+                 " busy=%llu restarts=%llu resets=%llu disabled=%llu seq_gaps=%llu solves=%llu solve_us_mean=%.1f"
+                 " solve_us_max=%.1f turnaround_us_max=%.1f queue_us_max=%.1f prepare_us_max=%.1f",
+                 c->kernel_drops, c->fallbacks, c->deadline_misses, c->stale_requests, c->solver_failures, c->busy,
+                 c->restarts, c->resets, c->disabled, c->seq_gaps, c->solves,
+                 c->solves ? 1e6 * c->solve_sum_s / (double)c->solves : 0.0, 1e6 * c->solve_max_s,
+                 1e6 * c->turnaround_max_s, 1e6 * c->queue_max_s, 1e6 * prep);
 }
 
 void rt_server_log_header(const rt_server *s, char *buf, size_t n)
@@ -608,7 +720,7 @@ void rt_server_log_header(const rt_server *s, char *buf, size_t n)
     int j;
     (void)s;
     off = (size_t)snprintf(buf, n, "t_rx_s,accepted,drop_reason,session,seq,cycle,req_flags,rep_flags,status,"
-                                   "sqp_iterations,qp_iterations,solve_us,turnaround_us");
+                                   "sqp_iterations,qp_iterations,solve_us,turnaround_us,queue_us");
     for (j = 0; j < NU && off < n; ++j)
         off += (size_t)snprintf(buf + off, n - off, ",u%d", j);
 }
@@ -617,10 +729,11 @@ void rt_server_format_record(const rt_cycle_record *r, char *buf, size_t n)
 {
     size_t off;
     int j;
-    off = (size_t)snprintf(buf, n, "%.6f,%d,%s,%lu,%lu,%lu,%u,%u,%d,%d,%d,%.1f,%.1f", r->t_rx, r->accepted,
+    off = (size_t)snprintf(buf, n, "%.6f,%d,%s,%lu,%lu,%lu,%u,%u,%d,%d,%d,%.1f,%.1f,%.1f", r->t_rx, r->accepted,
                            r->accepted ? "" : rt_drop_reason_name(r->drop_reason), (unsigned long)r->session,
                            (unsigned long)r->seq, (unsigned long)r->cycle, r->req_flags, r->rep_flags, r->status,
-                           r->sqp_iterations, r->qp_iterations, 1e6 * r->solve_s, 1e6 * r->turnaround_s);
+                           r->sqp_iterations, r->qp_iterations, 1e6 * r->solve_s, 1e6 * r->turnaround_s,
+                           1e6 * r->queue_s);
     for (j = 0; j < r->nu && off < n; ++j)
         off += (size_t)snprintf(buf + off, n - off, ",%.17g", r->accepted ? r->u[j] : 0.0);
 }

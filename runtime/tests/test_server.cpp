@@ -5,11 +5,16 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <fstream>
+#include <string>
+#include <sys/stat.h>
 #include <memory>
 #include <vector>
 
+#include "rt_key.h"
 #include "rt_server.h"
 
 namespace {
@@ -27,6 +32,8 @@ struct Server {
     nmpc_layout L{};
     sockaddr_in ecu = addr("10.1.1.1", 4000);
     double lo[64], hi[64];
+    rt_key key{};        // with a key: send() tags requests (unless untagged) and checks the reply's tag
+    bool keyed = false;
     explicit Server(rt_options o) {
         char err[512];
         s = rt_server_create(&o, err, sizeof err);
@@ -80,14 +87,23 @@ struct Reply {
     int rc = -1;
 };
 
-Reply send(Server& sv, const std::vector<uint8_t>& b, const sockaddr_in* from = nullptr) {
+// t_rx < 0: the datagram arrives now
+Reply send(Server& sv, std::vector<uint8_t> b, const sockaddr_in* from = nullptr, double t_rx = -1,
+           bool untagged = false) {
     Reply r;
     uint8_t out[NMPC_PROTO_MAX_DATAGRAM];
     const sockaddr_in& src = from ? *from : sv.ecu;
-    r.n = rt_server_handle(sv.s, b.data(), b.size(), reinterpret_cast<const sockaddr*>(&src), sizeof src, rt_now(),
-                           out, sizeof out, &r.rec);
+    if (sv.keyed && !untagged) {
+        const size_t n = b.size();
+        b.resize(n + NMPC_PROTO_TAG_SIZE);
+        EXPECT_EQ(nmpc_tag_append(b.data(), n, b.size(), rt_key_mac, &sv.key), b.size());
+    }
+    r.n = rt_server_handle(sv.s, b.data(), b.size(), reinterpret_cast<const sockaddr*>(&src), sizeof src,
+                           t_rx < 0 ? rt_now() : t_rx, out, sizeof out, &r.rec);
     r.u.assign(sv.L.nu, NAN);
-    if (r.n) r.rc = nmpc_unpack_reply(&sv.L, out, r.n, &r.h, r.u.data(), &r.st);
+    size_t n = r.n;
+    if (n && sv.keyed) n = nmpc_tag_check(out, n, rt_key_mac, &sv.key);
+    if (n) r.rc = nmpc_unpack_reply(&sv.L, out, n, &r.h, r.u.data(), &r.st);
     return r;
 }
 
@@ -231,7 +247,9 @@ TEST(Server, SequenceGapsAreCounted) {
 }
 
 TEST(Server, EcuRestartStartsANewSessionAndRetiresTheOld) {
-    Server sv;
+    rt_options o = Server::defaults();
+    o.ecu_port = 4000;  // a RESTART from the pinned address and port needs no other proof
+    Server sv(o);
     ASSERT_GT(send(sv, Request(sv.L, 100, NMPC_REQ_ENABLE | NMPC_REQ_RESTART, 1).bytes(sv.L)).n, 0u);
     ASSERT_GT(send(sv, Request(sv.L, 101, NMPC_REQ_ENABLE, 1).bytes(sv.L)).n, 0u);
     // another session without RESTART: dropped
@@ -355,6 +373,237 @@ TEST(Server, StatsLineHasEveryCounter) {
     rt_server_format_stats(sv.s, line, sizeof line);
     const std::string s = line;
     for (const char* k : {"rx=1", "accepted=1", "replies=1", "dropped=0", "drop_crc=0", "drop_foreign=0",
-                          "drop_stale=0", "fallbacks=0", "deadline_misses=0", "restarts=0", "solve_us_max="})
+                          "drop_stale=0", "drop_auth=0", "drop_implausible=0", "kernel_drops=0", "fallbacks=0",
+                          "deadline_misses=0", "stale_requests=0", "restarts=1", "solve_us_max=", "queue_us_max="})
         EXPECT_NE(s.find(k), std::string::npos) << k << " in " << s;
+}
+
+// ---- issue 23: no single packet takes over or freezes the session ----
+
+// Without a key and with --ecu ADDR (no port), a RESTART of another session from the ECU's address needs
+// the current session to be idle for --session-timeout-ms: one forged packet cannot retire a live session.
+TEST(Server, RestartWithoutProofCannotTakeOverALiveSession) {
+    rt_options o = Server::defaults();
+    o.session_timeout_ms = 50;
+    Server sv(o);
+    const sockaddr_in other_port = addr("10.1.1.1", 4999);
+    ASSERT_GT(send(sv, Request(sv.L, 1, NMPC_REQ_ENABLE, 1).bytes(sv.L)).n, 0u);
+    EXPECT_EQ(send(sv, Request(sv.L, 0, NMPC_REQ_ENABLE | NMPC_REQ_RESTART, 66).bytes(sv.L), &other_port).n, 0u);
+    EXPECT_EQ(sv.c().drop[RT_DROP_SESSION], 1u);
+    const auto r = send(sv, Request(sv.L, 2, NMPC_REQ_ENABLE, 1).bytes(sv.L));  // the ECU goes on
+    ASSERT_GT(r.n, 0u);
+    EXPECT_EQ(r.h.session, 1u);
+    // the ECU restarted (its old session fell silent): the new session is accepted after the timeout
+    const double t_idle = rt_now() + 0.051;
+    const auto r2 = send(sv, Request(sv.L, 0, NMPC_REQ_ENABLE | NMPC_REQ_RESTART, 2).bytes(sv.L), &other_port, t_idle);
+    ASSERT_GT(r2.n, 0u);
+    EXPECT_TRUE(r2.h.flags & NMPC_REP_RESTARTED);
+    EXPECT_EQ(sv.c().restarts, 2u);
+}
+
+// seq = 0xFFFFFFFF (or any jump beyond the window) is stale and does not move the sequence; the
+// sequence wraps through 0 like any other step.
+TEST(Server, SequenceJumpCannotFreezeTheSession) {
+    Server sv;
+    auto at = [&sv](uint32_t seq) {  // the measurement of seq 1 (Request's values depend on seq)
+        Request q(sv.L, seq);
+        q.y = Request(sv.L, 1).y;
+        return q.bytes(sv.L);
+    };
+    ASSERT_GT(send(sv, at(5)).n, 0u);
+    EXPECT_EQ(send(sv, at(0xFFFFFFFFu)).n, 0u);
+    EXPECT_EQ(send(sv, at(5 + RT_SEQ_WINDOW + 1)).n, 0u);
+    EXPECT_EQ(sv.c().drop[RT_DROP_STALE], 2u);
+    EXPECT_GT(send(sv, at(6)).n, 0u);
+    EXPECT_GT(send(sv, at(6 + RT_SEQ_WINDOW)).n, 0u);  // the window's far end
+    EXPECT_EQ(sv.c().seq_gaps, RT_SEQ_WINDOW - 1u);
+    Server wrap;
+    for (uint32_t seq : {0xFFFFFFFEu, 0xFFFFFFFFu, 0u, 1u}) EXPECT_GT(send(wrap, at(seq)).n, 0u) << seq;
+    EXPECT_EQ(wrap.c().seq_gaps, 0u);
+}
+
+// The first reply after the runtime starts says RESTARTED even when the ECU's session is an old one.
+TEST(Server, FirstReplyAfterARuntimeStartIsRestarted) {
+    Server sv;
+    const auto r = send(sv, Request(sv.L, 500, NMPC_REQ_ENABLE).bytes(sv.L));
+    ASSERT_GT(r.n, 0u);
+    EXPECT_TRUE(r.h.flags & NMPC_REP_RESTARTED);
+    EXPECT_FALSE(send(sv, Request(sv.L, 501).bytes(sv.L)).h.flags & NMPC_REP_RESTARTED);
+}
+
+std::string write_key(const std::string& name, const std::string& hex, mode_t mode = 0600) {
+    const std::string path = std::string(RT_TEST_TMP) + "/" + name;
+    std::remove(path.c_str());
+    std::ofstream(path) << hex;
+    chmod(path.c_str(), mode);
+    return path;
+}
+
+const char* kKeyHex = "000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f\n";
+
+// With a key every datagram needs a valid tag; a tagged RESTART is the proof that replaces a session at
+// once, from any port.
+TEST(Server, SharedKeyAuthenticatesEveryDatagram) {
+    if (!rt_key_supported()) GTEST_SKIP() << "built without Nettle";
+    rt_options o = Server::defaults();
+    const std::string path = write_key("server.key", kKeyHex);
+    std::strcpy(o.key_path, path.c_str());
+    Server sv(o);
+    char err[256];
+    ASSERT_EQ(rt_key_load(&sv.key, path.c_str(), err, sizeof err), 0) << err;
+    sv.keyed = true;
+    auto r = send(sv, Request(sv.L, 1, NMPC_REQ_ENABLE, 1).bytes(sv.L));
+    ASSERT_GT(r.n, 0u);
+    EXPECT_EQ(r.rc, NMPC_OK);  // the reply's tag checked in send()
+    EXPECT_EQ(send(sv, Request(sv.L, 2, NMPC_REQ_ENABLE, 1).bytes(sv.L), nullptr, -1, true).n, 0u);  // untagged
+    auto forged = Request(sv.L, 2, NMPC_REQ_ENABLE | NMPC_REQ_RESTART, 7).bytes(sv.L);
+    forged.resize(forged.size() + NMPC_PROTO_TAG_SIZE, 0xA5);
+    EXPECT_EQ(send(sv, forged, nullptr, -1, true).n, 0u);
+    EXPECT_EQ(send(sv, std::vector<uint8_t>(8, 0), nullptr, -1, true).n, 0u);
+    EXPECT_EQ(sv.c().drop[RT_DROP_AUTH], 3u);
+    const sockaddr_in other_port = addr("10.1.1.1", 4999);
+    r = send(sv, Request(sv.L, 0, NMPC_REQ_ENABLE | NMPC_REQ_RESTART, 2).bytes(sv.L), &other_port);
+    ASSERT_GT(r.n, 0u);
+    EXPECT_TRUE(r.h.flags & NMPC_REP_RESTARTED);
+    EXPECT_EQ(sv.c().restarts, 2u);
+}
+
+TEST(Server, BadKeyFilesAreRefusedNamingTheFile) {
+    if (!rt_key_supported()) GTEST_SKIP() << "built without Nettle";
+    rt_key k;
+    char err[512];
+    const std::string shared = write_key("open.key", kKeyHex, 0644);
+    EXPECT_EQ(rt_key_load(&k, shared.c_str(), err, sizeof err), -1);
+    EXPECT_NE(std::string(err).find("open.key: readable or writable by group or others"), std::string::npos) << err;
+    const std::string shortk = write_key("short.key", "0011223344");
+    EXPECT_EQ(rt_key_load(&k, shortk.c_str(), err, sizeof err), -1);
+    EXPECT_NE(std::string(err).find("expected an even number of 32..128 hex digits, got 10"), std::string::npos) << err;
+    const std::string bad = write_key("bad.key", "zz0102030405060708090a0b0c0d0e0f");
+    EXPECT_EQ(rt_key_load(&k, bad.c_str(), err, sizeof err), -1);
+    EXPECT_NE(std::string(err).find("another character"), std::string::npos) << err;
+    EXPECT_EQ(rt_key_load(&k, "/nonexistent/x.key", err, sizeof err), -1);
+    EXPECT_NE(std::string(err).find("key /nonexistent/x.key: cannot open"), std::string::npos) << err;
+}
+
+// RFC 4231 test case 1 (key: 20 bytes 0x0b, data "Hi There"): the tag is the first 16 bytes of the MAC.
+TEST(Server, MacIsHmacSha256TruncatedTo16Bytes) {
+    if (!rt_key_supported()) GTEST_SKIP() << "built without Nettle";
+    rt_key k{};
+    k.len = 20;
+    std::memset(k.bytes, 0x0b, 20);
+    const std::string data = "Hi There";
+    uint8_t tag[NMPC_PROTO_TAG_SIZE];
+    rt_key_mac(&k, reinterpret_cast<const uint8_t*>(data.data()), data.size(), tag);
+    const uint8_t expected[16] = {0xb0, 0x34, 0x4c, 0x61, 0xd8, 0xdb, 0x38, 0x53,
+                                  0x5c, 0xa8, 0xaf, 0xce, 0xaf, 0x0b, 0xf1, 0x2b};
+    EXPECT_EQ(std::memcmp(tag, expected, 16), 0);
+}
+
+// DISABLED echoes u_applied clamped to the hardware bounds (it may exceed them by --input-tolerance).
+TEST(Server, DisabledEchoIsClampedToTheHardwareBounds) {
+    Server sv;
+    std::vector<double> lo(sv.L.nu), hi(sv.L.nu);
+    rt_server_input_bounds(sv.s, lo.data(), hi.data());
+    for (uint32_t seq = 1; seq <= 2; ++seq) {
+        Request q(sv.L, seq, 0);
+        for (int j = 0; j < sv.L.nu; ++j) {  // outside by 0.9 of the tolerance: accepted
+            const double scale = std::max({std::fabs(lo[j]), std::fabs(hi[j]), 1.0});
+            q.u[j] = seq == 1 ? hi[j] + 0.9e-6 * scale : lo[j] - 0.9e-6 * scale;
+        }
+        const auto r = send(sv, q.bytes(sv.L));
+        ASSERT_GT(r.n, 0u);
+        EXPECT_TRUE(r.h.flags & NMPC_REP_DISABLED);
+        for (int j = 0; j < sv.L.nu; ++j) EXPECT_EQ(r.u[j], seq == 1 ? hi[j] : lo[j]) << "input " << j;
+    }
+}
+
+// The retired-session ring's index stays in range past 2^31 and 2^32 retired sessions: every retired
+// session is still refused and the hardware bounds (next to the ring) are intact.
+TEST(Server, RetiredSessionRingSurvivesTheIntLimits) {
+    for (unsigned long long start : {0x7FFFFFFFull - 3, 0xFFFFFFFFull - 3}) {
+        rt_options o = Server::defaults();
+        o.ecu_port = 4000;
+        Server sv(o);
+        std::vector<double> lo(sv.L.nu), hi(sv.L.nu), lo2(sv.L.nu), hi2(sv.L.nu);
+        rt_server_input_bounds(sv.s, lo.data(), hi.data());
+        ASSERT_GT(send(sv, Request(sv.L, 0, NMPC_REQ_RESTART, 1000).bytes(sv.L)).n, 0u);
+        rt_server_test_set_retired_count(sv.s, start);
+        for (uint32_t k = 1; k <= 10; ++k) {
+            const auto r = send(sv, Request(sv.L, 0, NMPC_REQ_RESTART, 1000 + k).bytes(sv.L));
+            ASSERT_GT(r.n, 0u) << "restart " << k;
+            for (int j = 0; j < sv.L.nu; ++j) {
+                EXPECT_GE(r.u[j], lo[j]);
+                EXPECT_LE(r.u[j], hi[j]);
+            }
+        }
+        // the last eight retired sessions (1002..1009) are refused, with RESTART
+        for (uint32_t k = 2; k <= 9; ++k)
+            EXPECT_EQ(send(sv, Request(sv.L, 5, NMPC_REQ_RESTART, 1000 + k).bytes(sv.L)).n, 0u) << k;
+        EXPECT_EQ(sv.c().drop[RT_DROP_SESSION], 8u);
+        rt_server_input_bounds(sv.s, lo2.data(), hi2.data());
+        EXPECT_EQ(lo, lo2);
+        EXPECT_EQ(hi, hi2);
+    }
+}
+
+// Measurements and references outside the spec's output range widened by --plausibility-margin, and
+// measurements that move more than --max-step spans in one cycle, are dropped as implausible.
+TEST(Server, ImplausibleMeasurementsAreDroppedAndHeld) {
+    rt_options o = Server::defaults();
+    o.plausibility_margin = 0.5;
+    o.max_step = 0.5;
+    Server sv(o);
+    std::vector<double> ylo(sv.L.ny), yhi(sv.L.ny);
+    rt_server_output_limits(sv.s, ylo.data(), yhi.data());
+    ASSERT_GT(send(sv, Request(sv.L, 1).bytes(sv.L)).n, 0u);
+    const Request base(sv.L, 2);
+    for (int j = 0; j < sv.L.ny; ++j) EXPECT_LT(ylo[j], yhi[j]) << "output " << j << " has no range";
+    Request q = base;
+    q.y[0] = yhi[0] + 1e-9 * std::fabs(yhi[0]) + 1e-12;  // just above the limit
+    EXPECT_EQ(send(sv, q.bytes(sv.L)).n, 0u);
+    q = base;
+    q.r[0] = ylo[0] - 1.0;
+    EXPECT_EQ(send(sv, q.bytes(sv.L)).n, 0u);
+    EXPECT_EQ(sv.c().drop[RT_DROP_IMPLAUSIBLE], 2u);
+    // the step check (span = (hi - lo) / (1 + 2 * margin), step = 0.5 spans)
+    const double span0 = (yhi[0] - ylo[0]) / 2.0;
+    q = base;
+    q.y[0] = base.y[0] + 0.51 * span0;
+    if (q.y[0] <= yhi[0]) {
+        EXPECT_EQ(send(sv, q.bytes(sv.L)).n, 0u);
+        EXPECT_EQ(sv.c().drop[RT_DROP_IMPLAUSIBLE], 3u);
+        q.h.flags = NMPC_REQ_ENABLE | NMPC_REQ_RESET;  // a reset starts afresh: no step check
+        EXPECT_GT(send(sv, q.bytes(sv.L)).n, 0u);
+    }
+    // a dropped datagram does not move the step check's reference: a range-dropped wild value is followed by
+    // a normal one, which is accepted
+    Request wild(sv.L, 10);
+    wild.y[0] = 1e7;
+    wild.u[0] = 1e7;
+    EXPECT_EQ(send(sv, wild.bytes(sv.L)).n, 0u);
+    Request normal(sv.L, 11);
+    normal.y[0] = q.y[0];
+    EXPECT_GT(send(sv, normal.bytes(sv.L)).n, 0u);
+}
+
+// A request that waited in the socket's queue past its deadline is answered at once with the fallback,
+// flagged STALE|DEADLINE|FALLBACK and counted; its age is in turnaround_us.
+TEST(Server, StaleRequestIsFlaggedAndCounted) {
+    rt_options o = Server::defaults();
+    o.deadline_ms = 50;
+    Server sv(o);
+    ASSERT_GT(send(sv, Request(sv.L, 1).bytes(sv.L)).n, 0u);
+    const auto solves = sv.c().solves;
+    const auto r = send(sv, Request(sv.L, 2).bytes(sv.L), nullptr, rt_now() - 0.1);
+    ASSERT_GT(r.n, 0u);
+    EXPECT_EQ(r.h.flags & (NMPC_REP_STALE | NMPC_REP_DEADLINE | NMPC_REP_FALLBACK),
+              NMPC_REP_STALE | NMPC_REP_DEADLINE | NMPC_REP_FALLBACK);
+    EXPECT_GE(r.st.turnaround_us, 100000u);
+    EXPECT_GE(r.rec.queue_s, 0.1);
+    EXPECT_EQ(sv.c().stale_requests, 1u);
+    EXPECT_EQ(sv.c().deadline_misses, 1u);
+    EXPECT_EQ(sv.c().solves, solves);
+    const auto fresh = send(sv, Request(sv.L, 3).bytes(sv.L), nullptr, rt_now() - 0.01);  // within the deadline
+    ASSERT_GT(fresh.n, 0u);
+    EXPECT_FALSE(fresh.h.flags & (NMPC_REP_STALE | NMPC_REP_DEADLINE));
 }
