@@ -8,7 +8,10 @@
 //  - after start and after every restart: `warmup` cycles with ENABLE clear, own open-loop input;
 //  - every packet of a new session carries RESTART until the first reply of that session arrives;
 //  - a reply is used only if it matches the request's session and sequence and arrives before the reply
-//    timeout; without one the ECU holds its last command.
+//    timeout; without one the ECU holds its last command;
+//  - after --dead-after consecutive requests without a reply the session is dead (the runtime refuses it or
+//    lost it): the ECU starts a new one (nmpc_ecu in nmpc_proto.h), without a new warm-up;
+//  - with --key every datagram carries the MAC tag and only tagged replies count.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -29,6 +32,7 @@
 
 #include "hcci_scenario.hpp"
 #include "nmpc_proto.h"
+#include "rt_key.h"
 
 using namespace ecusim;
 
@@ -67,6 +71,8 @@ struct Options {
     std::uint64_t fault_seed = 7;
     std::string log_path, summary_path;
     bool quiet = false;
+    std::string key_path;
+    int dead_after = 10;
 };
 
 const char* kUsage =
@@ -91,6 +97,8 @@ const char* kUsage =
     "  --bad P                a malformed request (short, long, magic, version, format, length, crc,\n"
     "                         hash, nonfinite, range, stale, session in turn) is sent before the request\n"
     "  --restart K[,K...]     the ECU restarts at these cycles (new session, sequence from 0)\n"
+    "  --dead-after N         a session without a reply for N requests is renewed (default 10)\n"
+    "  --key FILE             shared key of the runtime's --key: tag requests, check replies\n"
     "  --log FILE             per-cycle CSV   --summary FILE  JSON summary   --quiet\n";
 
 [[noreturn]] void die_usage(const std::string& msg) {
@@ -195,6 +203,8 @@ Options parse(int argc, char** argv) {
         else if (a == "--log") o.log_path = val();
         else if (a == "--summary") o.summary_path = val();
         else if (a == "--quiet") o.quiet = true;
+        else if (a == "--key") o.key_path = val();
+        else if (a == "--dead-after") o.dead_after = static_cast<int>(parse_int(a, val(), 1, 1000000));
         else die_usage(a + ": unknown option (see --help)");
     }
     if (o.reply_timeout_ms < 0) o.reply_timeout_ms = o.fast ? 200.0 : 22.0;
@@ -256,6 +266,12 @@ int main(int argc, char** argv) {
     Lbadhash.spec_hash ^= 0x1ull;
     const unsigned fmt = o.f32 ? NMPC_FMT_F32 : NMPC_FMT_F64;
 
+    rt_key key{};
+    const bool keyed = !o.key_path.empty();
+    if (keyed) {
+        char err[600];
+        if (rt_key_load(&key, o.key_path.c_str(), err, sizeof err) != 0) die_usage(std::string("--") + err);
+    }
     const int fd = udp_socket(o.bind_addr, o.bind_port, "--bind");
     int foreign_fd = -1;
     if (o.foreign > 0) foreign_fd = udp_socket(o.foreign_addr, 0, "--foreign-addr");
@@ -263,7 +279,12 @@ int main(int argc, char** argv) {
     rt.sin_family = AF_INET;
     rt.sin_port = htons(static_cast<uint16_t>(o.runtime_port));
     inet_pton(AF_INET, o.runtime_addr.c_str(), &rt.sin_addr);
-    auto send_to_rt = [&](int sock, const std::vector<uint8_t>& b) {
+    auto send_to_rt = [&](int sock, std::vector<uint8_t> b) {
+        if (keyed) {
+            const size_t n = b.size();
+            b.resize(n + NMPC_PROTO_TAG_SIZE);
+            nmpc_tag_append(b.data(), n, b.size(), rt_key_mac, &key);
+        }
         if (sendto(sock, b.data(), b.size(), 0, reinterpret_cast<sockaddr*>(&rt), sizeof rt) < 0 && !o.quiet)
             std::fprintf(stderr, "nmpc_ecu_sim: sendto: %s\n", std::strerror(errno));
     };
@@ -289,7 +310,7 @@ int main(int argc, char** argv) {
 
     // counters
     long sent = 0, replies = 0, missing = 0, late = 0, bad_replies = 0, fallbacks = 0, deadline_flags = 0,
-         solver_fail = 0, disabled_replies = 0, busy_flags = 0;
+         solver_fail = 0, disabled_replies = 0, busy_flags = 0, stale_flags = 0, recoveries = 0;
     long n_drop = 0, n_delay = 0, n_corrupt = 0, n_dup = 0, n_reorder = 0, n_foreign = 0, n_restart = 0, n_processed = 0;
     long bad_count[kNumBad] = {0};
     long expect_stale = 0, expect_session = 0;
@@ -302,9 +323,13 @@ int main(int argc, char** argv) {
 
     // session ids: new at every start (time and pid), independent of the fault stream
     std::mt19937_64 srng(static_cast<std::uint64_t>(now_s() * 1e9) ^ (static_cast<std::uint64_t>(getpid()) << 32));
-    uint32_t session = static_cast<uint32_t>(srng());
-    uint32_t next_seq = 0;
-    bool restart_pending = true;  // the ECU just started: RESTART until the first reply
+    nmpc_ecu ecu;  // session, sequence, RESTART until the first reply, dead-session detection
+    nmpc_ecu_init(&ecu, static_cast<uint32_t>(srng()), static_cast<unsigned>(o.dead_after));
+    auto new_session_id = [&]() {
+        uint32_t s2;
+        do s2 = static_cast<uint32_t>(srng()); while (s2 == ecu.session);
+        return s2;
+    };
     bool session_started = false; // a packet of this session reached the runtime in order
     long session_start_k = 0;
     Packet held;                  // reordered packet waiting for the next cycle
@@ -322,11 +347,9 @@ int main(int argc, char** argv) {
         if (!o.fast) sleep_until(t0 + k * o.period_ms * 1e-3);
         const double t_cycle = now_s();
         if (std::find(o.restarts.begin(), o.restarts.end(), k) != o.restarts.end()) {
-            uint32_t s2;
-            do s2 = static_cast<uint32_t>(srng()); while (s2 == session);
-            session = s2;
-            next_seq = 0;
-            restart_pending = true;
+            const unsigned long renewals = ecu.renewals;
+            nmpc_ecu_renew(&ecu, new_session_id());
+            ecu.renewals = renewals;  // a restart, not a recovery
             session_started = false;
             session_start_k = k;
             ++n_restart;
@@ -344,10 +367,11 @@ int main(int argc, char** argv) {
 
         nmpc_header h{};
         h.format = static_cast<uint8_t>(fmt);
-        h.session = session;
-        h.seq = next_seq++;
         h.cycle = static_cast<uint32_t>(k);
-        h.flags = static_cast<uint16_t>((enabled ? NMPC_REQ_ENABLE : 0u) | (restart_pending ? NMPC_REQ_RESTART : 0u));
+        h.flags = static_cast<uint16_t>(enabled ? NMPC_REQ_ENABLE : 0u);
+        const bool restart_pending = ecu.restart_pending != 0;
+        nmpc_ecu_request(&ecu, &h);
+        const uint32_t session = ecu.session;
         Packet P;
         P.session = h.session;
         P.seq = h.seq;
@@ -462,11 +486,13 @@ int main(int argc, char** argv) {
             nmpc_header hh{};
             nmpc_reply_stats ss{};
             double uu[NU];
-            if (nmpc_unpack_reply(&Lsend, rbuf.data(), static_cast<size_t>(n), &hh, uu, &ss) != NMPC_OK) {
+            size_t len = static_cast<size_t>(n);
+            if (keyed) len = nmpc_tag_check(rbuf.data(), len, rt_key_mac, &key);
+            if (len == 0 || nmpc_unpack_reply(&Lsend, rbuf.data(), len, &hh, uu, &ss) != NMPC_OK) {
                 ++bad_replies;
                 continue;
             }
-            if (hh.session != P.session || hh.seq != P.seq) {
+            if (hh.session != P.session || hh.seq != P.seq || !nmpc_ecu_reply(&ecu, &hh)) {
                 ++late;
                 continue;
             }
@@ -480,14 +506,20 @@ int main(int argc, char** argv) {
             ++replies;
             rtts.push_back(rtt);
             runtime_dropped = rs.dropped_total;
-            restart_pending = false;
             if (rh.flags & NMPC_REP_FALLBACK) ++fallbacks;
             if (rh.flags & NMPC_REP_DEADLINE) ++deadline_flags;
             if (rh.flags & NMPC_REP_SOLVER_FAIL) ++solver_fail;
             if (rh.flags & NMPC_REP_DISABLED) ++disabled_replies;
             if (rh.flags & NMPC_REP_BUSY) ++busy_flags;
+            if (rh.flags & NMPC_REP_STALE) ++stale_flags;
         } else if (processed) {
             ++missing;
+        }
+        if (!processed) ecu.outstanding = 0;  // not sent (dropped or held back): not a missed reply
+        if (nmpc_ecu_cycle_end(&ecu)) {
+            nmpc_ecu_renew(&ecu, new_session_id());
+            session_started = false;
+            ++recoveries;
         }
         // the ECU's input for the next cycle
         if (!enabled) sc.open_loop_input(u_cmd);
@@ -524,10 +556,11 @@ int main(int argc, char** argv) {
     std::snprintf(line, sizeof line,
                   "cycles=%ld processed=%ld replies=%ld missing=%ld late=%ld bad_replies=%ld fallbacks=%ld "
                   "deadline=%ld solver_fail=%ld disabled=%ld rtt_ms_p50=%.3f rtt_ms_p99=%.3f rtt_ms_max=%.3f "
-                  "rmse_imep=%.4f rmse_ca50=%.4f injected_drops_expected=%ld runtime_dropped_reported=%u",
+                  "rmse_imep=%.4f rmse_ca50=%.4f injected_drops_expected=%ld runtime_dropped_reported=%u "
+                  "recoveries=%ld",
                   o.cycles, n_processed, replies, missing, late, bad_replies, fallbacks, deadline_flags, solver_fail,
                   disabled_replies, 1e3 * percentile(rtts, 50), 1e3 * percentile(rtts, 99), 1e3 * worst, rmse[0],
-                  rmse[1], expected_drops, runtime_dropped);
+                  rmse[1], expected_drops, runtime_dropped, recoveries);
     std::printf("nmpc_ecu_sim: summary %s\n", line);
 
     if (!o.summary_path.empty()) {
@@ -544,8 +577,9 @@ int main(int argc, char** argv) {
         std::fprintf(f, "  \"missing_replies\": %ld,\n  \"late_replies\": %ld,\n  \"bad_replies\": %ld,\n", missing, late,
                      bad_replies);
         std::fprintf(f, "  \"fallbacks\": %ld,\n  \"deadline_flags\": %ld,\n  \"solver_failure_flags\": %ld,\n"
-                        "  \"busy_flags\": %ld,\n  \"disabled_replies\": %ld,\n",
-                     fallbacks, deadline_flags, solver_fail, busy_flags, disabled_replies);
+                        "  \"busy_flags\": %ld,\n  \"stale_flags\": %ld,\n  \"disabled_replies\": %ld,\n"
+                        "  \"recoveries\": %ld,\n",
+                     fallbacks, deadline_flags, solver_fail, busy_flags, stale_flags, disabled_replies, recoveries);
         std::fprintf(f, "  \"rtt_ms\": {\"p50\": %.4f, \"p99\": %.4f, \"max\": %.4f, \"mean\": %.4f},\n",
                      1e3 * percentile(rtts, 50), 1e3 * percentile(rtts, 99), 1e3 * worst, 1e3 * mean);
         std::fprintf(f, "  \"worst_round_trip_ms\": %.4f,\n", 1e3 * worst);

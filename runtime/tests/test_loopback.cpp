@@ -5,7 +5,10 @@
 //  - wrong network, deadline overrun, signals, command-line errors, real-time options, bounded memory.
 #include <gtest/gtest.h>
 
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <signal.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -74,14 +77,32 @@ int wait_exit(const Proc& p, int timeout_s = 240) {
 
 int run(const std::vector<std::string>& args, const std::string& tag) { return wait_exit(spawn(args, tag)); }
 
+// A UDP port of 127.0.0.1 that is free now (for the ECU simulator's pinned source port).
+int free_udp_port() {
+    const int fd = socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+    socklen_t len = sizeof a;
+    if (fd < 0 || bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+        getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0)
+        return 0;
+    close(fd);
+    return ntohs(a.sin_port);
+}
+
+// The runtime with the ECU pinned to 127.0.0.1:ecu_port (the recommended configuration; pin = false:
+// --ecu 127.0.0.1, any port).
 struct Runtime {
     Proc p;
     int port = 0;
-    Runtime(const std::string& tag, std::vector<std::string> extra) {
+    int ecu_port = 0;
+    Runtime(const std::string& tag, std::vector<std::string> extra, bool pin = true) {
         const std::string pf = kTmp + "/" + tag + ".port";
         std::remove(pf.c_str());
+        ecu_port = pin ? free_udp_port() : 0;
         std::vector<std::string> args = {RT_RUNTIME_BIN, "--bind", "127.0.0.1", "--port", "0", "--port-file", pf,
-                                         "--ecu", "127.0.0.1"};
+                                         "--ecu", pin ? "127.0.0.1:" + std::to_string(ecu_port) : "127.0.0.1"};
         args.insert(args.end(), extra.begin(), extra.end());
         p = spawn(args, tag + "_runtime");
         for (int i = 0; i < 1000 && port == 0; ++i) {
@@ -126,8 +147,9 @@ std::map<std::string, double> summary_numbers(const std::string& path) {
     return m;
 }
 
-std::vector<std::string> sim_args(int port, const std::string& tag, std::vector<std::string> extra) {
-    std::vector<std::string> a = {RT_ECU_SIM_BIN, "--runtime", "127.0.0.1:" + std::to_string(port), "--bind", "127.0.0.1",
+std::vector<std::string> sim_args(const Runtime& rt, const std::string& tag, std::vector<std::string> extra) {
+    const std::string bind = rt.ecu_port ? "127.0.0.1:" + std::to_string(rt.ecu_port) : "127.0.0.1";
+    std::vector<std::string> a = {RT_ECU_SIM_BIN, "--runtime", "127.0.0.1:" + std::to_string(rt.port), "--bind", bind,
                                   "--log", kTmp + "/" + tag + "_ecu.csv", "--summary", kTmp + "/" + tag + "_ecu.json",
                                   "--quiet"};
     a.insert(a.end(), extra.begin(), extra.end());
@@ -183,9 +205,10 @@ Equality compare_with_inprocess(const std::string& tag, rtloop::LoopConfig cfg, 
 }  // namespace
 
 TEST(Loopback, ThousandCyclesAnsweredAndEqualToTheInProcessLoop) {
+    std::remove((kTmp + "/loop1200_runtime.csv").c_str());  // the log appends
     Runtime rt("loop1200", {"--deadline-ms", "2000", "--log", kTmp + "/loop1200_runtime.csv"});
     ASSERT_GT(rt.port, 0) << slurp(rt.p.err);
-    ASSERT_EQ(run(sim_args(rt.port, "loop1200", {"--fast", "--cycles", "1200", "--reply-timeout-ms", "1000"}), "loop1200_ecu"), 0);
+    ASSERT_EQ(run(sim_args(rt, "loop1200", {"--fast", "--cycles", "1200", "--reply-timeout-ms", "1000"}), "loop1200_ecu"), 0);
     const auto kv = rt.stop();
     const auto s = summary_numbers(kTmp + "/loop1200_ecu.json");
     EXPECT_EQ(s.at("replies"), 1200);
@@ -209,7 +232,7 @@ TEST(Loopback, ThousandCyclesAnsweredAndEqualToTheInProcessLoop) {
 TEST(Loopback, Float32PayloadEqualsTheRoundedInProcessLoop) {
     Runtime rt("f32", {"--deadline-ms", "2000", "--payload", "f32"});
     ASSERT_GT(rt.port, 0);
-    ASSERT_EQ(run(sim_args(rt.port, "f32", {"--fast", "--cycles", "300", "--f32", "--reply-timeout-ms", "1000"}), "f32_ecu"), 0);
+    ASSERT_EQ(run(sim_args(rt, "f32", {"--fast", "--cycles", "300", "--f32", "--reply-timeout-ms", "1000"}), "f32_ecu"), 0);
     const auto kv = rt.stop();
     EXPECT_EQ(num(kv, "replies"), 300);
     rtloop::LoopConfig c;
@@ -220,7 +243,7 @@ TEST(Loopback, Float32PayloadEqualsTheRoundedInProcessLoop) {
 TEST(Loopback, RealTimeIterationModeEqualsTheInProcessLoop) {
     Runtime rt("rti", {"--deadline-ms", "2000", "--mode", "rti"});
     ASSERT_GT(rt.port, 0);
-    ASSERT_EQ(run(sim_args(rt.port, "rti", {"--fast", "--cycles", "300", "--reply-timeout-ms", "1000"}), "rti_ecu"), 0);
+    ASSERT_EQ(run(sim_args(rt, "rti", {"--fast", "--cycles", "300", "--reply-timeout-ms", "1000"}), "rti_ecu"), 0);
     const auto kv = rt.stop();
     EXPECT_EQ(num(kv, "replies"), 300);
     rtloop::LoopConfig c;
@@ -232,7 +255,7 @@ TEST(Loopback, RealTimePacingAtTheCyclePeriod) {
     Runtime rt("paced", {});
     ASSERT_GT(rt.port, 0);
     const auto t0 = std::chrono::steady_clock::now();
-    ASSERT_EQ(run(sim_args(rt.port, "paced", {"--cycles", "60", "--period-ms", "10"}), "paced_ecu"), 0);
+    ASSERT_EQ(run(sim_args(rt, "paced", {"--cycles", "60", "--period-ms", "10"}), "paced_ecu"), 0);
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const auto kv = rt.stop();
     EXPECT_GE(dt, 0.59);
@@ -246,7 +269,7 @@ TEST(Loopback, RealTimePacingAtTheCyclePeriod) {
 TEST(Faults, BadPacketsAreCountedAndNeverChangeTheControllerState) {
     Runtime rt("extras", {"--deadline-ms", "2000"});
     ASSERT_GT(rt.port, 0);
-    ASSERT_EQ(run(sim_args(rt.port, "extras", {"--fast", "--cycles", "1000", "--reply-timeout-ms", "1000", "--corrupt", "10",
+    ASSERT_EQ(run(sim_args(rt, "extras", {"--fast", "--cycles", "1000", "--reply-timeout-ms", "1000", "--corrupt", "10",
                                                "--bad", "15", "--foreign", "5", "--duplicate", "10"}),
                   "extras_ecu"),
               0);
@@ -257,9 +280,11 @@ TEST(Faults, BadPacketsAreCountedAndNeverChangeTheControllerState) {
     EXPECT_GT(s.at("bad_crc"), 5);
     EXPECT_GT(s.at("foreign"), 20);
     EXPECT_GT(s.at("duplicate"), 50);
-    EXPECT_EQ(num(kv, "dropped"), static_cast<long>(s.at("expected_runtime_drops")));
+    // foreign datagrams (from 127.0.0.2) never reach user space: the socket filter drops and counts them
+    EXPECT_EQ(num(kv, "dropped") + num(kv, "kernel_drops"), static_cast<long>(s.at("expected_runtime_drops")));
     EXPECT_EQ(s.at("runtime_dropped_reported"), s.at("expected_runtime_drops"));
-    EXPECT_EQ(num(kv, "drop_foreign"), static_cast<long>(s.at("foreign")));
+    EXPECT_EQ(num(kv, "drop_foreign"), 0);
+    EXPECT_EQ(num(kv, "kernel_drops"), static_cast<long>(s.at("foreign")));
     EXPECT_EQ(num(kv, "drop_stale"), static_cast<long>(s.at("expected_stale")));
     EXPECT_EQ(num(kv, "drop_session"), static_cast<long>(s.at("expected_session")));
     for (const char* k : {"short", "long", "hash", "nonfinite", "range"})
@@ -284,7 +309,7 @@ TEST(Faults, BadPacketsAreCountedAndNeverChangeTheControllerState) {
 TEST(Faults, LossReorderDelayAndRestartsAreSurvived) {
     Runtime rt("lossy", {"--deadline-ms", "2000"});
     ASSERT_GT(rt.port, 0);
-    ASSERT_EQ(run(sim_args(rt.port, "lossy", {"--fast", "--cycles", "1000", "--reply-timeout-ms", "30", "--drop", "10",
+    ASSERT_EQ(run(sim_args(rt, "lossy", {"--fast", "--cycles", "1000", "--reply-timeout-ms", "30", "--drop", "10",
                                               "--reorder", "3", "--delay", "2:45", "--duplicate", "3", "--corrupt", "3",
                                               "--restart", "400,700"}),
                   "lossy_ecu"),
@@ -312,7 +337,7 @@ TEST(Faults, LossReorderDelayAndRestartsAreSurvived) {
 TEST(Faults, RuntimeBuiltForAnotherNetworkRefusesEverything) {
     Runtime rt("hash", {});
     ASSERT_GT(rt.port, 0);
-    ASSERT_EQ(run(sim_args(rt.port, "hash", {"--fast", "--cycles", "40", "--reply-timeout-ms", "20", "--hash",
+    ASSERT_EQ(run(sim_args(rt, "hash", {"--fast", "--cycles", "40", "--reply-timeout-ms", "20", "--hash",
                                              "0123456789abcdef"}),
                   "hash_ecu"),
               0);
@@ -325,7 +350,7 @@ TEST(Faults, RuntimeBuiltForAnotherNetworkRefusesEverything) {
 TEST(Faults, DeadlineOverrunSendsTheFlaggedFallback) {
     Runtime rt("deadline", {"--deadline-ms", "0.001"});
     ASSERT_GT(rt.port, 0);
-    ASSERT_EQ(run(sim_args(rt.port, "deadline", {"--fast", "--cycles", "100", "--warmup", "10"}), "deadline_ecu"), 0);
+    ASSERT_EQ(run(sim_args(rt, "deadline", {"--fast", "--cycles", "100", "--warmup", "10"}), "deadline_ecu"), 0);
     const auto kv = rt.stop();
     const auto s = summary_numbers(kTmp + "/deadline_ecu.json");
     EXPECT_EQ(s.at("replies"), 100);
@@ -346,7 +371,7 @@ TEST(Faults, DeadlineOverrunSendsTheFlaggedFallback) {
 TEST(Runtime, SigintShutsDownCleanlyWithAFinalStatisticsLine) {
     Runtime rt("sigint", {});
     ASSERT_GT(rt.port, 0);
-    ASSERT_EQ(run(sim_args(rt.port, "sigint", {"--fast", "--cycles", "30"}), "sigint_ecu"), 0);
+    ASSERT_EQ(run(sim_args(rt, "sigint", {"--fast", "--cycles", "30"}), "sigint_ecu"), 0);
     int rc = -1;
     const auto kv = rt.stop(SIGINT, &rc);
     EXPECT_EQ(rc, 0);
@@ -357,9 +382,9 @@ TEST(Runtime, SigintShutsDownCleanlyWithAFinalStatisticsLine) {
 TEST(Runtime, MemoryStaysFlat) {
     Runtime rt("memory", {"--log", kTmp + "/memory_runtime.csv", "--log-max-bytes", "65536"});
     ASSERT_GT(rt.port, 0);
-    ASSERT_EQ(run(sim_args(rt.port, "memory1", {"--fast", "--cycles", "300"}), "memory1_ecu"), 0);
+    ASSERT_EQ(run(sim_args(rt, "memory1", {"--fast", "--cycles", "300"}), "memory1_ecu"), 0);
     const long rss1 = rt.rss_kb();
-    ASSERT_EQ(run(sim_args(rt.port, "memory2", {"--fast", "--cycles", "3000", "--bad", "20", "--corrupt", "20"}), "memory2_ecu"), 0);
+    ASSERT_EQ(run(sim_args(rt, "memory2", {"--fast", "--cycles", "3000", "--bad", "20", "--corrupt", "20"}), "memory2_ecu"), 0);
     const long rss2 = rt.rss_kb();
     const auto kv = rt.stop();
     EXPECT_EQ(num(kv, "replies"), 3300);
@@ -390,7 +415,7 @@ TEST(Runtime, BadCommandLineAndConfigExitNonzeroNamingTheFlag) {
 TEST(Runtime, RealTimeOptionsFailGracefully) {
     Runtime rt("rtopts", {"--cpu", "4000", "--rt-priority", "10", "--mlockall"});
     ASSERT_GT(rt.port, 0) << slurp(rt.p.err);
-    ASSERT_EQ(run(sim_args(rt.port, "rtopts", {"--fast", "--cycles", "20"}), "rtopts_ecu"), 0);
+    ASSERT_EQ(run(sim_args(rt, "rtopts", {"--fast", "--cycles", "20"}), "rtopts_ecu"), 0);
     const auto kv = rt.stop();
     EXPECT_EQ(num(kv, "replies"), 20);
     const std::string err = slurp(rt.p.err);
