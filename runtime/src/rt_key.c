@@ -12,6 +12,7 @@
 
 #ifdef RT_HAVE_NETTLE
 #include <nettle/hmac.h>
+typedef char rt_key_state_fits[sizeof(struct hmac_sha256_ctx) <= sizeof(((rt_key *)0)->state) ? 1 : -1];
 #endif
 
 int rt_key_supported(void)
@@ -83,16 +84,26 @@ int rt_key_load(rt_key *key, const char *path, char *err, size_t n)
         memset(key, 0, sizeof *key);
         return -1;
     }
-    key->len = digits / 2;
+    rt_key_set(key, key->bytes, digits / 2);
     return 0;
+}
+
+void rt_key_set(rt_key *key, const uint8_t *bytes, size_t len)
+{
+    if (key->bytes != bytes)
+        memcpy(key->bytes, bytes, len);
+    key->len = len;
+#ifdef RT_HAVE_NETTLE
+    hmac_sha256_set_key((struct hmac_sha256_ctx *)(void *)key->state.bytes, len, key->bytes);
+#endif
 }
 
 void rt_key_mac(void *ctx, const uint8_t *data, size_t len, uint8_t *tag)
 {
 #ifdef RT_HAVE_NETTLE
     const rt_key *key = (const rt_key *)ctx;
-    struct hmac_sha256_ctx h;
-    hmac_sha256_set_key(&h, key->len, key->bytes);
+    struct hmac_sha256_ctx h; /* a copy of the keyed state: the key stays unchanged and shareable */
+    memcpy(&h, key->state.bytes, sizeof h);
     hmac_sha256_update(&h, len, data);
     hmac_sha256_digest(&h, NMPC_PROTO_TAG_SIZE, tag);
 #else

@@ -113,7 +113,7 @@ static ssize_t receive(int fd, uint8_t *buf, size_t cap, struct sockaddr_storage
     m.msg_iovlen = 1;
     m.msg_control = ctl.buf;
     m.msg_controllen = sizeof ctl.buf;
-    got = recvmsg(fd, &m, 0);
+    got = recvmsg(fd, &m, MSG_DONTWAIT);
     *t_arrival = rt_now();
     *slen = m.msg_namelen;
     if (got < 0)
@@ -156,6 +156,7 @@ int main(int argc, char **argv)
     uint8_t rx[NMPC_PROTO_MAX_DATAGRAM + 64], tx[NMPC_PROTO_MAX_DATAGRAM];
     double next_stats, next_summary;
     const char *warning;
+    int failed = 0;
     unsigned long long kernel_drops = 0, last_foreign = 0, last_kernel = 0, unlogged = 0, drop_lines = 0;
 
     rt_options_defaults(&opt);
@@ -255,14 +256,9 @@ int main(int argc, char **argv)
 
     next_stats = opt.stats_interval_s > 0 ? rt_now() + opt.stats_interval_s : 0;
     next_summary = rt_now() + 1.0;
-    while (!g_stop) {
+    while (!g_stop && !failed) {
         struct pollfd p;
-        struct sockaddr_storage src;
-        socklen_t slen = sizeof src;
-        ssize_t got;
-        double t_rx;
-        size_t n;
-        rt_cycle_record rec;
+        int burst;
         p.fd = fd;
         p.events = POLLIN;
         p.revents = 0;
@@ -294,26 +290,36 @@ int main(int argc, char **argv)
         }
         if (rc == 0)
             continue;
-        got = receive(fd, rx, sizeof rx, &src, &slen, &t_rx, &kernel_drops);
-        rt_server_set_kernel_drops(srv, kernel_drops);
-        if (got < 0) {
-            if (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK || errno == ECONNREFUSED)
-                continue;
-            fprintf(stderr, "nmpc_runtime: recvfrom: %s\n", strerror(errno));
-            break;
-        }
-        n = rt_server_handle(srv, rx, (size_t)got, (struct sockaddr *)&src, slen, t_rx, tx, sizeof tx, &rec);
-        if (n > 0 && sendto(fd, tx, n, 0, (struct sockaddr *)&src, slen) < 0)
-            fprintf(stderr, "nmpc_runtime: sendto: %s\n", strerror(errno));
-        if (have_log && (rec.accepted || rec.drop_reason != RT_DROP_FOREIGN)) {
-            if (!rec.accepted && drop_lines >= DROP_LINES_PER_S) {
-                unlogged++;
-            } else {
-                drop_lines += !rec.accepted;
-                rt_server_format_record(&rec, line, sizeof line);
-                if (rt_log_line(&log, line) < 0)
-                    fprintf(stderr, "nmpc_runtime: --log %s: %s failed: %s; the per-cycle log stops here\n",
-                            opt.log_path, log.what, strerror(log.failed));
+        /* a burst of queued datagrams without a poll() each; the checks above run between bursts */
+        for (burst = 0; burst < 64 && !g_stop; ++burst) {
+            struct sockaddr_storage src;
+            socklen_t slen = sizeof src;
+            ssize_t got;
+            double t_rx;
+            size_t n;
+            rt_cycle_record rec;
+            got = receive(fd, rx, sizeof rx, &src, &slen, &t_rx, &kernel_drops);
+            rt_server_set_kernel_drops(srv, kernel_drops);
+            if (got < 0) {
+                if (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK || errno == ECONNREFUSED)
+                    break;
+                fprintf(stderr, "nmpc_runtime: recvmsg: %s\n", strerror(errno));
+                failed = 1;
+                break;
+            }
+            n = rt_server_handle(srv, rx, (size_t)got, (struct sockaddr *)&src, slen, t_rx, tx, sizeof tx, &rec);
+            if (n > 0 && sendto(fd, tx, n, 0, (struct sockaddr *)&src, slen) < 0)
+                fprintf(stderr, "nmpc_runtime: sendto: %s\n", strerror(errno));
+            if (have_log && (rec.accepted || rec.drop_reason != RT_DROP_FOREIGN)) {
+                if (!rec.accepted && drop_lines >= DROP_LINES_PER_S) {
+                    unlogged++;
+                } else {
+                    drop_lines += !rec.accepted;
+                    rt_server_format_record(&rec, line, sizeof line);
+                    if (rt_log_line(&log, line) < 0)
+                        fprintf(stderr, "nmpc_runtime: --log %s: %s failed: %s; the per-cycle log stops here\n",
+                                opt.log_path, log.what, strerror(log.failed));
+                }
             }
         }
     }

@@ -14,6 +14,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -27,6 +28,9 @@
 #include <vector>
 
 #include "inprocess_loop.hpp"
+#include "nmpc_proto.h"
+#include "rt_key.h"
+#include "rt_server.h"
 
 namespace {
 
@@ -424,4 +428,216 @@ TEST(Runtime, RealTimeOptionsFailGracefully) {
                 err.find("warning: rt-priority 10:") != std::string::npos) << err;
     EXPECT_TRUE(err.find("memory locked") != std::string::npos || err.find("warning: mlockall") != std::string::npos)
         << err;
+}
+
+// ---- issue 23: flood, stall, takeover ----
+
+namespace {
+
+// Sends valid-looking requests (a random new session with RESTART, the runtime's layout) from 127.0.0.1,
+// another port than the ECU's, as fast as one socket can, until stop is set or max_packets are sent.
+struct Flooder {
+    std::atomic<bool> stop{false};
+    std::atomic<long> sent{0};
+    double seconds = 0;
+    std::thread t;
+    Flooder(int port, long max_packets) {
+        t = std::thread([this, port, max_packets] {
+            const int fd = socket(AF_INET, SOCK_DGRAM, 0);
+            sockaddr_in a{};
+            a.sin_family = AF_INET;
+            a.sin_port = htons(static_cast<uint16_t>(port));
+            inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+            nmpc_layout L{};
+            L.ny = rtloop::NY;
+            L.nu = rtloop::NU;
+            L.n_ref = rtloop::NREF;
+            nmpc_parse_hash(rt_server_spec_hash(), &L.spec_hash);
+            std::vector<double> y(L.ny, 3.0), u(L.nu, 0.5), r(static_cast<size_t>(L.n_ref) * L.ny, 3.0);
+            nmpc_header h{};
+            h.flags = NMPC_REQ_ENABLE | NMPC_REQ_RESTART;
+            uint8_t b[NMPC_PROTO_MAX_DATAGRAM];
+            const auto t0 = std::chrono::steady_clock::now();
+            long n = 0;
+            for (; n < max_packets && !stop.load(std::memory_order_relaxed); ++n) {
+                h.session = static_cast<uint32_t>(0x5EED0000u + (n >> 6));
+                h.seq = static_cast<uint32_t>(n);
+                const size_t len = nmpc_pack_request(&L, &h, y.data(), u.data(), r.data(), b, sizeof b);
+                sendto(fd, b, len, 0, reinterpret_cast<sockaddr*>(&a), sizeof a);
+            }
+            seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            sent = n;
+            close(fd);
+        });
+    }
+    void finish() {
+        stop = true;
+        if (t.joinable()) t.join();
+    }
+    ~Flooder() { finish(); }
+};
+
+
+struct FloodResult {
+    long sent = 0, replies = 0, cycles = 0;
+    double seconds = 0, on_time = 0;
+    std::map<std::string, std::string> kv;
+};
+
+// The ECU at its cycle period (10 ms, real time, the ECU's 22 ms reply timeout) beside a local flooder
+// sending as fast as it can from 127.0.0.1, another port. Bounded: 300 cycles (3 s); the flooder starts
+// 200 ms before the ECU and stops when the ECU is done, after at most 30 M datagrams.
+FloodResult flood_run(const std::string& tag, const std::vector<std::string>& rt_extra, bool pin,
+                      const std::vector<std::string>& sim_extra) {
+    FloodResult f;
+    std::remove((kTmp + "/" + tag + "_runtime.csv").c_str());
+    std::vector<std::string> extra = rt_extra;
+    extra.insert(extra.end(), {"--log", kTmp + "/" + tag + "_runtime.csv"});
+    Runtime rt(tag, extra, pin);
+    if (rt.port <= 0) {
+        ADD_FAILURE() << slurp(rt.p.err);
+        return f;
+    }
+    Flooder fl(rt.port, 30000000L);
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    f.cycles = 300;
+    std::vector<std::string> sx = {"--cycles", std::to_string(f.cycles), "--period-ms", "10"};
+    sx.insert(sx.end(), sim_extra.begin(), sim_extra.end());
+    const int rc = run(sim_args(rt, tag, sx), tag + "_ecu");
+    fl.finish();
+    f.kv = rt.stop();
+    EXPECT_EQ(rc, 0);
+    const auto s = summary_numbers(kTmp + "/" + tag + "_ecu.json");
+    f.sent = fl.sent.load();
+    f.seconds = fl.seconds;
+    f.replies = static_cast<long>(s.at("replies"));
+    f.on_time = f.replies / static_cast<double>(f.cycles);
+    std::printf("[ flood    ] %s: %ld flood datagrams in %.2f s (%.0f per s) from 127.0.0.1; ECU cycles answered on "
+                "time: %ld of %ld (%.2f %%); runtime rx %ld, accepted %ld, kernel_drops %ld, drop_auth %ld\n",
+                tag.c_str(), f.sent, f.seconds, f.sent / std::max(f.seconds, 1e-9), f.replies, f.cycles,
+                100.0 * f.on_time, num(f.kv, "rx"), num(f.kv, "accepted"), num(f.kv, "kernel_drops"),
+                num(f.kv, "drop_auth"));
+    // the per-cycle log: the header, the ECU's cycles, and at most 20 lines of dropped datagrams per second
+    // (the run lasts about 3.5 s: 4 one-second windows at most)
+    const std::string csv = slurp(kTmp + "/" + tag + "_runtime.csv");
+    const long lines = static_cast<long>(std::count(csv.begin(), csv.end(), '\n'));
+    EXPECT_GE(lines, num(f.kv, "accepted") + 1) << tag;
+    EXPECT_LE(lines, num(f.kv, "accepted") + 1 + 4 * 20) << tag;
+    return f;
+}
+
+std::string flood_key() {
+    const std::string path = kTmp + "/flood.key";
+    std::remove(path.c_str());
+    std::ofstream(path) << "8d3f0c2a9b7e41d6a5c8e2f01b3d4c6e7f8091a2b3c4d5e6f708192a3b4c5d6e\n";
+    chmod(path.c_str(), 0600);
+    return path;
+}
+
+}  // namespace
+
+// The ECU pinned by address and port: the socket filter drops the flood before it takes queue space;
+// >= 99 % of the ECU's cycles are answered in time at normal priority.
+TEST(Flood, PinnedEcuIsAnsweredOnTimeBesideALocalFlooder) {
+    const auto f = flood_run("flood_pinned", {}, true, {});
+    EXPECT_GE(f.on_time, 0.99);
+    EXPECT_GT(f.sent, 100000L);                       // it was a flood
+    EXPECT_EQ(num(f.kv, "rx"), num(f.kv, "accepted"));  // none of it reached user space
+    EXPECT_GT(num(f.kv, "kernel_drops"), 0);
+}
+
+// --ecu 127.0.0.1 without a port, with the shared key: the flood from the ECU's own address passes the
+// filter and is dropped in user space (no MAC), counted without a log line per datagram; none of it is
+// accepted and the ECU's session is never replaced. The on-time figure is printed, not asserted: here the
+// runtime's user-space capacity bounds it (docs/runtime.md; pin the port for the >= 99 % guarantee).
+TEST(Flood, KeyedEcuWithoutPortBesideALocalFlooder) {
+    if (!rt_key_supported()) GTEST_SKIP() << "built without Nettle";
+    const std::string key = flood_key();
+    const auto f = flood_run("flood_keyed", {"--key", key}, false, {"--key", key});
+    EXPECT_GT(num(f.kv, "drop_auth"), 10000L);
+    EXPECT_EQ(num(f.kv, "drop_session"), 0);
+    EXPECT_EQ(num(f.kv, "restarts"), 1);
+    EXPECT_LE(num(f.kv, "accepted"), f.cycles);  // only the ECU's requests
+    EXPECT_GT(f.replies, 0);
+}
+
+// A 200 ms stall of the runtime (SIGSTOP) while the ECU sends every 10 ms (its reply timeout 5 ms, so that it
+// goes on sending at its period while no replies come): the requests that waited past
+// the 22 ms deadline in the socket's queue are answered with STALE|DEADLINE|FALLBACK and counted, their
+// age (from the kernel's time stamp) in queue_us.
+TEST(Faults, StalledRuntimeFlagsStaleRequests) {
+    std::remove((kTmp + "/stall_runtime.csv").c_str());
+    Runtime rt("stall", {"--log", kTmp + "/stall_runtime.csv"});
+    ASSERT_GT(rt.port, 0);
+    const Proc ecu = spawn(sim_args(rt, "stall", {"--cycles", "100", "--period-ms", "10", "--reply-timeout-ms", "5"}),
+                           "stall_ecu");
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    kill(rt.p.pid, SIGSTOP);
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    kill(rt.p.pid, SIGCONT);
+    ASSERT_EQ(wait_exit(ecu), 0);
+    const auto kv = rt.stop();
+    // 200 ms / 10 ms = 20 requests queued, of which those older than 22 ms when read (about 18) are stale;
+    // at least 10 leaves room for the scheduling of a shared machine
+    EXPECT_GE(num(kv, "stale_requests"), 10);
+    EXPECT_GE(num(kv, "deadline_misses"), num(kv, "stale_requests"));
+    EXPECT_EQ(num(kv, "accepted"), 100);
+    const auto log = rtloop::read_sim_log(kTmp + "/stall_runtime.csv");
+    long flagged = 0;
+    for (size_t k = 0; k < log.rows.size(); ++k)
+        if (static_cast<long>(log.num(k, "rep_flags")) & NMPC_REP_STALE) {
+            ++flagged;
+            EXPECT_GE(log.num(k, "queue_us"), 22000.0) << "row " << k;
+            EXPECT_GE(log.num(k, "turnaround_us"), log.num(k, "queue_us")) << "row " << k;
+        }
+    EXPECT_EQ(flagged, num(kv, "stale_requests"));
+    std::printf("[ stall    ] 200 ms stall: %ld stale requests flagged, queue_us_max %s\n", flagged,
+                kv.at("queue_us_max").c_str());
+}
+
+// --ecu 127.0.0.1 (no port, no key): while the ECU pauses longer than --session-timeout-ms, a forged
+// RESTART from another port takes the idle session; the ECU's requests are then refused, it declares the
+// session dead after --dead-after 5 misses and starts a new one, which the runtime accepts once the forged
+// session is idle for the timeout. The last 50 cycles are all answered.
+TEST(Faults, EcuRecoversASessionTakenWhileIdle) {
+    Runtime rt("takeover", {"--session-timeout-ms", "300"}, false);
+    ASSERT_GT(rt.port, 0);
+    const Proc ecu = spawn(sim_args(rt, "takeover", {"--cycles", "150", "--period-ms", "20", "--dead-after", "5"}),
+                           "takeover_ecu");
+    std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+    kill(ecu.pid, SIGSTOP);
+    std::this_thread::sleep_for(std::chrono::milliseconds(350));
+    {  // one forged RESTART
+        const int fd = socket(AF_INET, SOCK_DGRAM, 0);
+        sockaddr_in a{};
+        a.sin_family = AF_INET;
+        a.sin_port = htons(static_cast<uint16_t>(rt.port));
+        inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+        nmpc_layout L{};
+        L.ny = rtloop::NY;
+        L.nu = rtloop::NU;
+        L.n_ref = rtloop::NREF;
+        nmpc_parse_hash(rt_server_spec_hash(), &L.spec_hash);
+        std::vector<double> y(L.ny, 3.0), u(L.nu, 0.5), r(static_cast<size_t>(L.n_ref) * L.ny, 3.0);
+        y[1] = r[1] = 6.0;
+        u[2] = 200.0;
+        nmpc_header h{};
+        h.session = 0xBADu;
+        h.flags = NMPC_REQ_ENABLE | NMPC_REQ_RESTART;
+        uint8_t b[NMPC_PROTO_MAX_DATAGRAM];
+        const size_t len = nmpc_pack_request(&L, &h, y.data(), u.data(), r.data(), b, sizeof b);
+        sendto(fd, b, len, 0, reinterpret_cast<sockaddr*>(&a), sizeof a);
+        close(fd);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    kill(ecu.pid, SIGCONT);
+    ASSERT_EQ(wait_exit(ecu), 0);
+    const auto kv = rt.stop();
+    const auto s = summary_numbers(kTmp + "/takeover_ecu.json");
+    EXPECT_GE(s.at("recoveries"), 1);
+    EXPECT_GE(num(kv, "restarts"), 3);  // start, forged, recovery
+    EXPECT_GT(num(kv, "drop_session"), 0);
+    const auto log = rtloop::read_sim_log(kTmp + "/takeover_ecu.csv");
+    ASSERT_EQ(log.rows.size(), 150u);
+    for (size_t k = 100; k < 150; ++k) EXPECT_EQ(log.num(k, "reply"), 1) << "cycle " << k;
 }

@@ -489,8 +489,9 @@ TEST(Server, BadKeyFilesAreRefusedNamingTheFile) {
 TEST(Server, MacIsHmacSha256TruncatedTo16Bytes) {
     if (!rt_key_supported()) GTEST_SKIP() << "built without Nettle";
     rt_key k{};
-    k.len = 20;
-    std::memset(k.bytes, 0x0b, 20);
+    uint8_t key[20];
+    std::memset(key, 0x0b, sizeof key);
+    rt_key_set(&k, key, sizeof key);
     const std::string data = "Hi There";
     uint8_t tag[NMPC_PROTO_TAG_SIZE];
     rt_key_mac(&k, reinterpret_cast<const uint8_t*>(data.data()), data.size(), tag);
