@@ -239,15 +239,20 @@ if(NMPCGEN_BUILD_TESTS)
     if(RT_FUZZ_OK)
       include(ExternalProject)
       set(FUZZ_BIN ${CMAKE_CURRENT_BINARY_DIR}/fuzz-build)
+      # fuzz_server compiles rt_server.c with the generated solver of this build and its binding
+      get_target_property(rt_solver_dir runtime_${RT_SPEC_NAME}_solver INTERFACE_INCLUDE_DIRECTORIES)
+      string(TOUPPER ${RT_SPEC_NAME} rt_name_upper)
       ExternalProject_Add(runtime_fuzzers
         SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/fuzz
         BINARY_DIR ${FUZZ_BIN}
         CMAKE_ARGS -DCMAKE_C_COMPILER=${RT_CLANG} -DCMAKE_CXX_COMPILER=${RT_CLANGXX} -DCMAKE_BUILD_TYPE=RelWithDebInfo
-                   -DNMPCGEN_ROOT=${NMPCGEN_ROOT}
+                   -DNMPCGEN_ROOT=${NMPCGEN_ROOT} -DRT_SOLVER_DIR=${rt_solver_dir}
+                   -DRT_BINDING_DIR=${CMAKE_CURRENT_BINARY_DIR}/binding_${RT_SPEC_NAME} -DRT_NAME_UPPER=${rt_name_upper}
+        DEPENDS runtime_${RT_SPEC_NAME}_solver
         INSTALL_COMMAND ""
         BUILD_ALWAYS ON
-        BUILD_BYPRODUCTS ${FUZZ_BIN}/fuzz_packet ${FUZZ_BIN}/fuzz_spec)
-      foreach(t packet spec)
+        BUILD_BYPRODUCTS ${FUZZ_BIN}/fuzz_packet ${FUZZ_BIN}/fuzz_spec ${FUZZ_BIN}/fuzz_server)
+      foreach(t packet spec server)
         set(work ${CMAKE_CURRENT_BINARY_DIR}/fuzz_work/${t})
         add_test(NAME fuzz_${t}_run
           COMMAND ${CMAKE_COMMAND} -DFUZZER=${FUZZ_BIN}/fuzz_${t} -DWORK=${work}

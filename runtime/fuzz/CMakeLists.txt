@@ -2,6 +2,8 @@
 # or directly: cmake -S runtime/fuzz -B build-fuzz -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++).
 #   fuzz_packet: the protocol parser (nmpc_unpack_request/reply, nmpc_peek_header) and a pack round trip
 #   fuzz_spec:   the generator's spec parser and validator (generator/spec_parse.cpp, spec_validate.cpp)
+#   fuzz_server: the runtime's handler rt_server_handle (built when RT_SOLVER_DIR, RT_BINDING_DIR and
+#                RT_NAME_UPPER name a generated solver and its binding; runtime/CMakeLists.txt passes them)
 cmake_minimum_required(VERSION 3.20)
 project(nmpcgen_runtime_fuzz C CXX)
 set(CMAKE_CXX_STANDARD 17)
@@ -24,3 +26,25 @@ target_include_directories(fuzz_spec PRIVATE ${NMPCGEN_ROOT}/generator)
 target_compile_options(fuzz_spec PRIVATE ${FUZZ_FLAGS})
 target_link_options(fuzz_spec PRIVATE ${FUZZ_FLAGS})
 target_link_libraries(fuzz_spec PRIVATE nlohmann_json::nlohmann_json)
+
+if(RT_SOLVER_DIR AND RT_BINDING_DIR AND RT_NAME_UPPER)
+  target_compile_definitions(fuzz_packet PRIVATE RT_HAVE_BINDING)
+  target_include_directories(fuzz_packet PRIVATE ${RT_BINDING_DIR} ${RT_SOLVER_DIR})
+  string(TOLOWER ${RT_NAME_UPPER} rt_name)
+  set(RT ${NMPCGEN_ROOT}/runtime)
+  add_executable(fuzz_server fuzz_server.c ${RT}/src/rt_server.c ${RT}/src/rt_options.c ${RT}/src/rt_key.c
+                 ${RT}/proto/nmpc_proto.c ${RT_SOLVER_DIR}/${rt_name}_model.c ${RT_SOLVER_DIR}/${rt_name}_qp.c
+                 ${RT_SOLVER_DIR}/${rt_name}_solver.c)
+  target_include_directories(fuzz_server PRIVATE ${RT}/src ${RT}/proto ${RT_BINDING_DIR} ${RT_SOLVER_DIR})
+  target_compile_definitions(fuzz_server PRIVATE ${RT_NAME_UPPER}_POSIX_CLOCK)
+  target_compile_options(fuzz_server PRIVATE ${FUZZ_FLAGS} -Wall -Wextra)
+  target_link_options(fuzz_server PRIVATE ${FUZZ_FLAGS})
+  find_package(Threads REQUIRED)
+  target_link_libraries(fuzz_server PRIVATE Threads::Threads m)
+  find_path(RT_NETTLE_INCLUDE nettle/hmac.h)
+  find_library(RT_NETTLE_LIB nettle)
+  if(RT_NETTLE_INCLUDE AND RT_NETTLE_LIB)
+    target_compile_definitions(fuzz_server PRIVATE RT_HAVE_NETTLE)
+    target_link_libraries(fuzz_server PRIVATE ${RT_NETTLE_LIB})
+  endif()
+endif()

@@ -7,15 +7,34 @@
 #include <string.h>
 
 #include "nmpc_proto.h"
+#ifdef RT_HAVE_BINDING
+#include "nmpc_binding.h"
+#endif
 
 #define MAXR 256
 
-static const nmpc_layout layouts[4] = {
-    {4, 3, 4, 0xc8fed775f12d5006ull}, /* HCCI-like: NY 4, NU 3, N 3 */
+/* layouts[0] is the runtime's network when the binding is given (sizes and spec hash of the generated
+ * solver, set in LLVMFuzzerInitialize), else HCCI's sizes with an arbitrary hash */
+static nmpc_layout layouts[4] = {
+    {4, 3, 4, 0x0123456789abcdefull},
     {1, 1, 1, 0x0123456789abcdefull},
     {8, 4, 11, 0xfedcba9876543210ull},
     {2, 2, 30, 0x0ull},
 };
+
+int LLVMFuzzerInitialize(int *argc, char ***argv)
+{
+    (void)argc;
+    (void)argv;
+#ifdef RT_HAVE_BINDING
+    layouts[0].ny = NMPC_UP(NY);
+    layouts[0].nu = NMPC_UP(NU);
+    layouts[0].n_ref = NMPC_UP(N) + 1;
+    if (nmpc_parse_hash(NMPC_UP(SPEC_HASH), &layouts[0].spec_hash) != 0)
+        abort();
+#endif
+    return 0;
+}
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
