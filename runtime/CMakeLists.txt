@@ -188,6 +188,7 @@ if(NMPCGEN_BUILD_TESTS)
   target_link_libraries(runtime_unit_tests PRIVATE nmpc_rt_${RT_SPEC_NAME} GTest::gtest_main)
   target_compile_definitions(runtime_unit_tests PRIVATE
     RT_FUZZ_REGRESSIONS="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/regressions/packet"
+    RT_DOCS_DIR="${NMPCGEN_ROOT}/docs"
     RT_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/test_tmp")
   target_compile_options(runtime_unit_tests PRIVATE ${RT_CXX_WARNINGS})
   rt_flags(runtime_unit_tests)

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "nmpc_proto.h"
+#include "rt_server.h"
 
 namespace {
 
@@ -241,8 +242,19 @@ TEST(Proto, ParseHash) {
 // Every input the fuzzer ever found (runtime/fuzz/regressions/packet) goes through the parsers here too,
 // so the sanitizer build of the unit tests covers them.
 TEST(Proto, FuzzRegressionInputs) {
-    const nmpc_layout layouts[4] = {{4, 3, 4, 0xc8fed775f12d5006ull}, {1, 1, 1, 0x0123456789abcdefull},
-                                    {8, 4, 11, 0xfedcba9876543210ull}, {2, 2, 30, 0}};
+    // fuzz_packet's layouts; the first is the generated network's
+    nmpc_layout layouts[4] = {{4, 3, 4, 0x0123456789abcdefull}, {1, 1, 1, 0x0123456789abcdefull},
+                              {8, 4, 11, 0xfedcba9876543210ull}, {2, 2, 30, 0}};
+    {
+        rt_options o;
+        rt_options_defaults(&o);
+        std::strcpy(o.ecu_addr, "any");
+        char err[256];
+        rt_server* s = rt_server_create(&o, err, sizeof err);
+        ASSERT_NE(s, nullptr) << err;
+        layouts[0] = *rt_server_layout(s);
+        rt_server_destroy(s);
+    }
     DIR* d = opendir(RT_FUZZ_REGRESSIONS);
     ASSERT_NE(d, nullptr);
     int n = 0;

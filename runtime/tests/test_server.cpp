@@ -9,6 +9,8 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <iterator>
+#include <regex>
 #include <string>
 #include <sys/stat.h>
 #include <memory>
@@ -607,4 +609,14 @@ TEST(Server, StaleRequestIsFlaggedAndCounted) {
     const auto fresh = send(sv, Request(sv.L, 3).bytes(sv.L), nullptr, rt_now() - 0.01);  // within the deadline
     ASSERT_GT(fresh.n, 0u);
     EXPECT_FALSE(fresh.h.flags & (NMPC_REP_STALE | NMPC_REP_DEADLINE));
+}
+
+// docs/protocol.md quotes no stale spec hash: every SPEC_HASH "..." in it is the generated one.
+TEST(Server, ProtocolDocQuotesTheGeneratedSpecHash) {
+    std::ifstream f(std::string(RT_DOCS_DIR) + "/protocol.md");
+    ASSERT_TRUE(f.good());
+    const std::string doc((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    const std::regex re("SPEC_HASH \"([0-9a-fA-F]{16})\"");
+    for (auto it = std::sregex_iterator(doc.begin(), doc.end(), re); it != std::sregex_iterator(); ++it)
+        EXPECT_EQ((*it)[1].str(), rt_server_spec_hash());
 }
