@@ -6,6 +6,7 @@
 #include <ctype.h>
 #include <errno.h>
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -121,12 +122,33 @@ static int copy_str(char *dst, size_t cap, const char *v)
     return 0;
 }
 
+/* real-valued options with a plain range: key, field, range, message */
+static const struct {
+    const char *key;
+    size_t offset;
+    double lo, hi;
+    const char *what;
+} real_options[] = {
+    {"plausibility-margin", offsetof(rt_options, plausibility_margin), 0.0, 100.0, "expected a number in 0..100"},
+    {"max-step", offsetof(rt_options, max_step), 0.0, 1000.0, "expected a number in 0..1000 (0 = off)"},
+    {"session-timeout-ms", offsetof(rt_options, session_timeout_ms), 1.0, 600000.0,
+     "expected milliseconds in 1..600000"},
+};
+
 int rt_options_set(rt_options *o, const char *key, const char *v, char *err, size_t n)
 {
     long long ll;
     double d;
+    size_t i;
     if (!v)
         v = "";
+    for (i = 0; i < sizeof real_options / sizeof real_options[0]; ++i)
+        if (!strcmp(key, real_options[i].key)) {
+            if (parse_double(v, real_options[i].lo, real_options[i].hi, &d))
+                return fail(err, n, key, real_options[i].what, v);
+            *(double *)(void *)((char *)o + real_options[i].offset) = d;
+            return 0;
+        }
     if (!strcmp(key, "bind")) {
         if (copy_str(o->bind_addr, sizeof o->bind_addr, v) || !valid_ipv4(v))
             return fail(err, n, "bind", "expected an IPv4 address", v);
@@ -198,21 +220,9 @@ int rt_options_set(rt_options *o, const char *key, const char *v, char *err, siz
         if (parse_double(v, 0.0, 1.0, &d))
             return fail(err, n, "input-tolerance", "expected a number in 0..1", v);
         o->input_tolerance = d;
-    } else if (!strcmp(key, "plausibility-margin")) {
-        if (parse_double(v, 0.0, 100.0, &d))
-            return fail(err, n, "plausibility-margin", "expected a number in 0..100", v);
-        o->plausibility_margin = d;
-    } else if (!strcmp(key, "max-step")) {
-        if (parse_double(v, 0.0, 1000.0, &d))
-            return fail(err, n, "max-step", "expected a number in 0..1000 (0 = off)", v);
-        o->max_step = d;
     } else if (!strcmp(key, "key")) {
         if (!*v || copy_str(o->key_path, sizeof o->key_path, v))
             return fail(err, n, "key", "expected a file name (at most 511 bytes)", v);
-    } else if (!strcmp(key, "session-timeout-ms")) {
-        if (parse_double(v, 1.0, 600000.0, &d))
-            return fail(err, n, "session-timeout-ms", "expected milliseconds in 1..600000", v);
-        o->session_timeout_ms = d;
     } else if (!strcmp(key, "rt-priority")) {
         if (parse_ll(v, 0, 99, &ll))
             return fail(err, n, "rt-priority", "expected an integer 0..99", v);

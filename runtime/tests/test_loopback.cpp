@@ -434,6 +434,39 @@ TEST(Runtime, RealTimeOptionsFailGracefully) {
 
 namespace {
 
+// Sends valid requests with RESTART of a given session and seq (plausible HCCI values) from 127.0.0.1, an
+// ephemeral port, to the runtime's port.
+struct ForgedSender {
+    int fd = socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in a{};
+    nmpc_layout L{};
+    std::vector<double> y, u, r;
+    explicit ForgedSender(int port) {
+        a.sin_family = AF_INET;
+        a.sin_port = htons(static_cast<uint16_t>(port));
+        inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
+        L.ny = rtloop::NY;
+        L.nu = rtloop::NU;
+        L.n_ref = rtloop::NREF;
+        nmpc_parse_hash(rt_server_spec_hash(), &L.spec_hash);
+        y.assign(L.ny, 3.0);
+        u.assign(L.nu, 0.5);
+        r.assign(static_cast<size_t>(L.n_ref) * L.ny, 3.0);
+        y[1] = r[1] = 6.0;
+        u[2] = 200.0;
+    }
+    void send(uint32_t session, uint32_t seq) {
+        nmpc_header h{};
+        h.session = session;
+        h.seq = seq;
+        h.flags = NMPC_REQ_ENABLE | NMPC_REQ_RESTART;
+        uint8_t b[NMPC_PROTO_MAX_DATAGRAM];
+        const size_t len = nmpc_pack_request(&L, &h, y.data(), u.data(), r.data(), b, sizeof b);
+        sendto(fd, b, len, 0, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    }
+    ~ForgedSender() { close(fd); }
+};
+
 // Sends valid-looking requests (a random new session with RESTART, the runtime's layout) from 127.0.0.1,
 // another port than the ECU's, as fast as one socket can, until stop is set or max_packets are sent.
 struct Flooder {
@@ -443,31 +476,13 @@ struct Flooder {
     std::thread t;
     Flooder(int port, long max_packets) {
         t = std::thread([this, port, max_packets] {
-            const int fd = socket(AF_INET, SOCK_DGRAM, 0);
-            sockaddr_in a{};
-            a.sin_family = AF_INET;
-            a.sin_port = htons(static_cast<uint16_t>(port));
-            inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
-            nmpc_layout L{};
-            L.ny = rtloop::NY;
-            L.nu = rtloop::NU;
-            L.n_ref = rtloop::NREF;
-            nmpc_parse_hash(rt_server_spec_hash(), &L.spec_hash);
-            std::vector<double> y(L.ny, 3.0), u(L.nu, 0.5), r(static_cast<size_t>(L.n_ref) * L.ny, 3.0);
-            nmpc_header h{};
-            h.flags = NMPC_REQ_ENABLE | NMPC_REQ_RESTART;
-            uint8_t b[NMPC_PROTO_MAX_DATAGRAM];
+            ForgedSender fs(port);
             const auto t0 = std::chrono::steady_clock::now();
             long n = 0;
-            for (; n < max_packets && !stop.load(std::memory_order_relaxed); ++n) {
-                h.session = static_cast<uint32_t>(0x5EED0000u + (n >> 6));
-                h.seq = static_cast<uint32_t>(n);
-                const size_t len = nmpc_pack_request(&L, &h, y.data(), u.data(), r.data(), b, sizeof b);
-                sendto(fd, b, len, 0, reinterpret_cast<sockaddr*>(&a), sizeof a);
-            }
+            for (; n < max_packets && !stop.load(std::memory_order_relaxed); ++n)
+                fs.send(static_cast<uint32_t>(0x5EED0000u + (n >> 6)), static_cast<uint32_t>(n));
             seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             sent = n;
-            close(fd);
         });
     }
     void finish() {
@@ -607,28 +622,7 @@ TEST(Faults, EcuRecoversASessionTakenWhileIdle) {
     std::this_thread::sleep_for(std::chrono::milliseconds(1000));
     kill(ecu.pid, SIGSTOP);
     std::this_thread::sleep_for(std::chrono::milliseconds(350));
-    {  // one forged RESTART
-        const int fd = socket(AF_INET, SOCK_DGRAM, 0);
-        sockaddr_in a{};
-        a.sin_family = AF_INET;
-        a.sin_port = htons(static_cast<uint16_t>(rt.port));
-        inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
-        nmpc_layout L{};
-        L.ny = rtloop::NY;
-        L.nu = rtloop::NU;
-        L.n_ref = rtloop::NREF;
-        nmpc_parse_hash(rt_server_spec_hash(), &L.spec_hash);
-        std::vector<double> y(L.ny, 3.0), u(L.nu, 0.5), r(static_cast<size_t>(L.n_ref) * L.ny, 3.0);
-        y[1] = r[1] = 6.0;
-        u[2] = 200.0;
-        nmpc_header h{};
-        h.session = 0xBADu;
-        h.flags = NMPC_REQ_ENABLE | NMPC_REQ_RESTART;
-        uint8_t b[NMPC_PROTO_MAX_DATAGRAM];
-        const size_t len = nmpc_pack_request(&L, &h, y.data(), u.data(), r.data(), b, sizeof b);
-        sendto(fd, b, len, 0, reinterpret_cast<sockaddr*>(&a), sizeof a);
-        close(fd);
-    }
+    ForgedSender(rt.port).send(0xBADu, 0);  // one forged RESTART
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     kill(ecu.pid, SIGCONT);
     ASSERT_EQ(wait_exit(ecu), 0);

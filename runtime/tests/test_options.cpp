@@ -148,3 +148,25 @@ TEST(Options, BadConfigNamesFileLineAndKey) {
     p = parse({"--config", "/nonexistent/x.conf"});
     EXPECT_NE(p.err.find("config: cannot open '/nonexistent/x.conf'"), std::string::npos) << p.err;
 }
+
+TEST(Options, HardeningFlags) {
+    const auto p = parse({"--ecu", "10.0.0.2:4000", "--key", "/etc/nmpc/k", "--session-timeout-ms", "250",
+                          "--plausibility-margin", "0.25", "--max-step", "0"});
+    ASSERT_EQ(p.rc, 0) << p.err;
+    EXPECT_STREQ(p.o.key_path, "/etc/nmpc/k");
+    EXPECT_DOUBLE_EQ(p.o.session_timeout_ms, 250.0);
+    EXPECT_DOUBLE_EQ(p.o.plausibility_margin, 0.25);
+    EXPECT_DOUBLE_EQ(p.o.max_step, 0.0);
+    const auto d = parse({"--ecu", "10.0.0.2"});
+    EXPECT_DOUBLE_EQ(d.o.session_timeout_ms, 500.0);
+    EXPECT_DOUBLE_EQ(d.o.plausibility_margin, 0.5);
+    EXPECT_DOUBLE_EQ(d.o.max_step, 1.0);
+    EXPECT_STREQ(d.o.key_path, "");
+    auto bad = parse({"--ecu", "10.0.0.2", "--session-timeout-ms", "0"});
+    EXPECT_EQ(bad.rc, -1);
+    EXPECT_EQ(bad.err, "--session-timeout-ms: expected milliseconds in 1..600000, got '0'");
+    bad = parse({"--ecu", "10.0.0.2", "--max-step", "-1"});
+    EXPECT_EQ(bad.err, "--max-step: expected a number in 0..1000 (0 = off), got '-1'");
+    bad = parse({"--ecu", "10.0.0.2", "--key", ""});
+    EXPECT_EQ(bad.err, "--key: expected a file name (at most 511 bytes), got ''");
+}
