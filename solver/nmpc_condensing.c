@@ -1,6 +1,9 @@
-/* nmpc_condensing.c - full condensing of the OCP QP, the inequality sides and the OCP solution from the
- * dense unknowns: the part the two dense methods (nmpc_qp_condensed.c: interior point;
- * nmpc_qp_active_set.c: dual active set) share. Part of nmpc_qp.c. */
+/* nmpc_condensing.c - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * Full condensing of the OCP QP, the inequality sides and the OCP solution from the dense unknowns: the
+ * part the two dense methods (nmpc_qp_condensed.c: interior point; nmpc_qp_active_set.c: dual active set)
+ * share. Part of nmpc_qp.c.
+ */
 
 #define NMPC_QP_NCOL(i) (((i) + 1) * NMPC_NU)  /* the rows of stage i depend on du_0..du_i only */
 
@@ -389,6 +392,24 @@ static void rows_transpose_add(const nmpc_qp *qp, const nmpc_real w[NMPC_N * NMP
         out[qp->condensing.simple_col[k]] += qp->condensing.simple_coef[k] * w[qp->condensing.simple_row[k]];
 }
 
+/* out = Hc V + gc - sum_k sign_k lam_k G_r(k)': the dense QP's stationarity residual in V (roww holds the
+ * rows' weights afterwards) */
+static void dense_stationarity(nmpc_qp *qp, nmpc_real out[NMPC_QP_NW])
+{
+    int a, c, k;
+    for (a = 0; a < NMPC_N * NMPC_NG; ++a)
+        qp->condensing.roww[a] = 0;
+    for (k = 0; k < qp->condensing.n_sides; ++k)
+        qp->condensing.roww[qp->condensing.side_row[k]] -= qp->condensing.side_sign[k] * qp->condensing.side_lam[k];
+    for (a = 0; a < NMPC_QP_NW; ++a) {
+        nmpc_real s = qp->condensing.gc[a];
+        for (c = 0; c < NMPC_QP_NW; ++c)
+            s += qp->condensing.Hc[a][c] * qp->condensing.V[c];
+        out[a] = s;
+    }
+    rows_transpose_add(qp, qp->condensing.roww, out);
+}
+
 /* max(m, |x|) without a branch: the signs of residuals are random, and a mispredicted branch per
  * entry cost more than the rest of residuals() (measured) */
 static nmpc_real max_abs(nmpc_real m, nmpc_real x)
@@ -404,14 +425,11 @@ static int cholesky(nmpc_real L[NMPC_QP_NW][NMPC_QP_NW])
     int a, c, e;
     for (c = 0; c < NMPC_QP_NW; ++c) {
         nmpc_real piv = L[c][c], ip;
-        const nmpc_real floor = NMPC_QP_PIVOT_FLOOR * (1 + (piv < 0 ? -piv : piv));
         for (e = 0; e < c; ++e)
             piv -= L[c][e] * L[c][e];
-        if (!(piv - piv == 0))
+        piv = cholesky_pivot(piv, L[c][c]);
+        if (piv < 0)
             return 0;
-        if (!(piv > floor))
-            piv = floor;
-        piv = NMPC_SQRT(piv);
         L[c][c] = piv;
         ip = 1 / piv;
         for (a = c + 1; a < NMPC_QP_NW; ++a) {

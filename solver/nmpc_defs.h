@@ -1,4 +1,7 @@
-/* nmpc_defs.h - the constants of the algorithm sources that are the same for every spec. */
+/* nmpc_defs.h - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * The constants of the algorithm sources that are the same for every spec.
+ */
 #ifndef NMPC_DEFS_H
 #define NMPC_DEFS_H
 

@@ -1,10 +1,13 @@
-/* nmpc_householder.c - L L' + X'X for the nh rows of X: the update of a lower Cholesky factor L by rows of
- * very large weight (sqrt(d) times a constraint row), which added to the matrix would swamp it in
- * rounding. A QR factorisation of [L'; X] with one Householder reflection per column: one square root
- * and one division per column for all rows together. Column k: v = [L_kk + n; X(:,k)],
- * n = |[L_kk; X(:,k)]|, maps [L_kk; X(:,k)] to [-n; 0]; the reflected column of L is negated to keep the
- * diagonal positive. Only columns < ncols are updated (the rest of L is not needed then); X is
- * overwritten. The includer defines NMPC_HH_DIM, the row length of L and X. */
+/* nmpc_householder.c - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * L L' + X'X for the nh rows of X: the update of a lower Cholesky factor L by rows of very large weight
+ * (sqrt(d) times a constraint row), which added to the matrix would swamp it in rounding. A QR
+ * factorisation of [L'; X] with one Householder reflection per column: one square root and one division
+ * per column for all rows together. Column k: v = [L_kk + n; X(:,k)], n = |[L_kk; X(:,k)]|, maps [L_kk;
+ * X(:,k)] to [-n; 0]; the reflected column of L is negated to keep the diagonal positive. Only columns <
+ * ncols are updated (the rest of L is not needed then); X is overwritten. The includer defines
+ * NMPC_HH_DIM, the row length of L and X.
+ */
 static void householder_update(nmpc_real L[][NMPC_HH_DIM], nmpc_real X[][NMPC_HH_DIM], int nh, int ncols)
 {
     int k, a, h;

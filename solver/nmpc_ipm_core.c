@@ -1,6 +1,8 @@
-/* nmpc_ipm_core.c - the primal-dual interior-point iteration (Mehrotra predictor-corrector) that the
- * Riccati and the condensed method share: the stopping rules, mu's target and the centring, Mehrotra's
- * safeguard, the stall test, the best iterate and the infeasibility test, each once.
+/* nmpc_ipm_core.c - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * The primal-dual interior-point iteration (Mehrotra predictor-corrector) that the Riccati and the
+ * condensed method share: the stopping rules, mu's target and the centring, Mehrotra's safeguard, the
+ * stall test, the best iterate and the infeasibility test, each once.
  *
  * The including method file defines, before it includes this file (qp: the QP; m: the number of
  * complementarity pairs):
@@ -17,7 +19,8 @@
  *   int ipm_iterate_arrays(qp, x, b, n) the arrays that make up an iterate (x[v], n[v] entries) and their
  *                                      copies in the best iterate (b[v]); returns their number
  *   void ipm_finish(qp, failed)        the solution fields from the iterate; failed: no NaN may leave
- * and the QP's member best (nmpc_qp_best_iterate). Part of nmpc_qp.c. */
+ * and the QP's member best (nmpc_qp_best_iterate). Part of nmpc_qp.c.
+ */
 
 #define IPM_MAX_ARRAYS 11
 

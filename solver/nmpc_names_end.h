@@ -1,5 +1,7 @@
-/* nmpc_names_end.h - takes back every name nmpc_names.h defined.
- * No include guard: included once per instantiation. */
+/* nmpc_names_end.h - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * Takes back every name nmpc_names.h defined. No include guard: included once per instantiation.
+ */
 #undef NMPC_PREFIXED
 #undef NMPC_PREFIXED_UPPER
 #undef nmpc_real

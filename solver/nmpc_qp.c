@@ -1,13 +1,16 @@
-/* nmpc_qp.c - the QP solver of one instantiation: the Hessian product that every method and the SQP
- * use, and the method NMPC_QP_METHOD selects. Compiled through a generated <name>_qp.c, which includes
- * <name>_qp.h and nmpc_names.h first. */
+/* nmpc_qp.c - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * The QP solver of one instantiation: the parts every method uses (nmpc_qp_common.c), and the method
+ * NMPC_QP_METHOD selects. Compiled through a generated <name>_qp.c, which includes <name>_qp.h and
+ * nmpc_names.h first.
+ */
 #include "nmpc_qp_internal.h"
 
 #if !defined(NMPC_QP_METHOD) || !defined(NMPC_N)
 #error "nmpc_qp.c is compiled through an instantiation (<name>_qp.c), which defines the sizes and names"
 #endif
 
-#include "nmpc_qp_hessian.c"
+#include "nmpc_qp_common.c"
 
 #if NMPC_QP_METHOD == NMPC_QP_RICCATI
 #include "nmpc_qp_riccati.c"

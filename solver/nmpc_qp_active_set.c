@@ -1,5 +1,7 @@
-/* nmpc_qp_active_set.c - full condensing and a dual active-set method for the OCP QP of nmpc_qp.h
- * (NMPC_QP_METHOD == NMPC_QP_ACTIVE_SET). Part of nmpc_qp.c.
+/* nmpc_qp_active_set.c - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * Full condensing and a dual active-set method for the OCP QP of nmpc_qp.h (NMPC_QP_METHOD ==
+ * NMPC_QP_ACTIVE_SET). Part of nmpc_qp.c.
  *
  * Goldfarb and Idnani's dual method:
  *   1. condensing, as for the condensed interior-point method: min 1/2 V'Hc V + gc'V over the dense
@@ -288,7 +290,7 @@ static void free_slack(nmpc_qp *qp, int k)
  *   mu: the mean |multiplier x value| of the sides (complementarity; 0 up to rounding). */
 static void results(nmpc_qp *qp)
 {
-    int a, c, k, l;
+    int a, k, l;
     const int ns = qp->condensing.n_sides, nsoft = qp->condensing.n_soft;
     nmpc_real rd = 0, rp = 0, comp = 0;
     for (k = 0; k < ns; ++k)
@@ -319,17 +321,7 @@ static void results(nmpc_qp *qp)
         rp = max_abs(rp, v < 0 ? v : (nmpc_real)0);
         comp += qp->condensing.side_lam[k] * NMPC_FABS(v);
     }
-    for (a = 0; a < NMPC_N * NMPC_NG; ++a)
-        qp->condensing.roww[a] = 0;
-    for (k = 0; k < ns; ++k)
-        qp->condensing.roww[qp->condensing.side_row[k]] -= qp->condensing.side_sign[k] * qp->condensing.side_lam[k];
-    for (a = 0; a < NMPC_QP_NW; ++a) {
-        nmpc_real s = qp->condensing.gc[a];
-        for (c = 0; c < NMPC_QP_NW; ++c)
-            s += qp->condensing.Hc[a][c] * qp->condensing.V[c];
-        qp->active_set.Jn[a] = s;
-    }
-    rows_transpose_add(qp, qp->condensing.roww, qp->active_set.Jn);
+    dense_stationarity(qp, qp->active_set.Jn);
     for (a = 0; a < NMPC_QP_NW; ++a)
         rd = max_abs(rd, qp->active_set.Jn[a]);
     qp->res_dual = rd;

@@ -1,5 +1,7 @@
-/* nmpc_qp_condensed.c - full condensing and a dense interior point for the OCP QP of nmpc_qp.h
- * (NMPC_QP_METHOD == NMPC_QP_CONDENSED). Part of nmpc_qp.c.
+/* nmpc_qp_condensed.c - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * Full condensing and a dense interior point for the OCP QP of nmpc_qp.h (NMPC_QP_METHOD ==
+ * NMPC_QP_CONDENSED). Part of nmpc_qp.c.
  *
  *   1. condensing, once per QP: the dynamics give every state as an affine function of the inputs,
  *        dz_i = Gam_i U + gam_i,   U = (du_0, .., du_{N-1})  (NMPC_QP_NW = N NU unknowns);
@@ -31,20 +33,10 @@
  * Returns mu = (sum t lam + sum s lams) / m over the m complementarity pairs. */
 static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
 {
-    int k, a, c;
+    int k, a;
     const int ns = qp->condensing.n_sides, nsoft = qp->condensing.n_soft;
     nmpc_real comp = 0, rd = 0, rp = 0;
-    for (a = 0; a < NMPC_N * NMPC_NG; ++a)
-        qp->condensing.roww[a] = 0;
-    for (k = 0; k < ns; ++k)
-        qp->condensing.roww[qp->condensing.side_row[k]] -= qp->condensing.side_sign[k] * qp->condensing.side_lam[k];
-    for (a = 0; a < NMPC_QP_NW; ++a) {
-        nmpc_real s = qp->condensing.gc[a];
-        for (c = 0; c < NMPC_QP_NW; ++c)
-            s += qp->condensing.Hc[a][c] * qp->condensing.V[c];
-        qp->ipm.rV[a] = s;
-    }
-    rows_transpose_add(qp, qp->condensing.roww, qp->ipm.rV);
+    dense_stationarity(qp, qp->ipm.rV);
     rows_times(qp, qp->condensing.V, 1);
     for (k = 0; k < ns; ++k) {
         const nmpc_real ck = qp->condensing.side_sign[k] * qp->condensing.gx[qp->condensing.side_row[k]] - qp->condensing.side_b[k];
@@ -204,10 +196,12 @@ static nmpc_real at_least(nmpc_real x, nmpc_real floor)
     return x > floor ? x : floor;
 }
 
-static void start(nmpc_qp *qp)
+static void ipm_start(nmpc_qp *qp)
 {
     int a, k;
     const nmpc_real floor = NMPC_QP_WARM_FLOOR;
+    condense_vectors(qp);
+    sides(qp);
     for (a = 0; a < NMPC_QP_NW; ++a)
         qp->condensing.V[a] = qp->ipm.dV[a] = 0;
     for (k = 0; k < NMPC_QP_NS; ++k) {
@@ -248,10 +242,12 @@ static void start(nmpc_qp *qp)
 #include "nmpc_householder.c"
 #undef NMPC_HH_DIM
 
-static int factor(nmpc_qp *qp)
+/* the barrier weights of the iterate, and the factorisation of the Newton matrix (nmpc_ipm_core.c) */
+static int ipm_factorize(nmpc_qp *qp)
 {
     int a, c, k, nh = 0;
     nmpc_real (*X)[NMPC_QP_NW] = qp->ipm.Xh; /* the heavy rows (in the struct: N^2-sized, too big for a stack) */
+    weights(qp);
     for (a = 0; a < NMPC_QP_NW; ++a)
         for (c = 0; c <= a; ++c)
             qp->ipm.Lc[a][c] = qp->condensing.Hc[a][c];
@@ -328,19 +324,6 @@ void nmpc_qp_prepare(nmpc_qp *qp)
 }
 
 /* ---- the interior-point core's operations (nmpc_ipm_core.c) ---- */
-
-static void ipm_start(nmpc_qp *qp)
-{
-    condense_vectors(qp);
-    sides(qp);
-    start(qp);
-}
-
-static int ipm_factorize(nmpc_qp *qp)
-{
-    weights(qp);
-    return factor(qp);
-}
 
 static nmpc_real ipm_direction(nmpc_qp *qp)
 {

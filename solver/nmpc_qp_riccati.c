@@ -1,5 +1,7 @@
-/* nmpc_qp_riccati.c - the Riccati-based interior point for the OCP QP of nmpc_qp.h (NMPC_QP_METHOD ==
- * NMPC_QP_RICCATI). Part of nmpc_qp.c.
+/* nmpc_qp_riccati.c - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * The Riccati-based interior point for the OCP QP of nmpc_qp.h (NMPC_QP_METHOD == NMPC_QP_RICCATI). Part
+ * of nmpc_qp.c.
  *
  * Every inequality side gets a slack t >= 0 and a multiplier lam >= 0 (t lam -> 0); a soft row's slack s
  * has its own multiplier lam_s (s lam_s -> 0). Per Newton step:
@@ -73,11 +75,15 @@ static void chol_solve(const nmpc_real L[NMPC_NU][NMPC_NU], nmpc_real x[NMPC_NU]
 #include "nmpc_householder.c"
 #undef NMPC_HH_DIM
 
-static int factor(nmpc_qp *qp)
+static void barrier_weights(nmpc_qp *qp);
+
+/* the barrier weights of the iterate, and the factorisation of the Newton matrix (nmpc_ipm_core.c) */
+static int ipm_factorize(nmpc_qp *qp)
 {
     int i, j, a, c, e, nh;
     nmpc_real BA[NMPC_NZ][NMPC_QP_NM], PBA[NMPC_NZ][NMPC_QP_NM], M[NMPC_QP_NM][NMPC_QP_NM];
     nmpc_real X[NMPC_NG][NMPC_QP_NM]; /* the heavy rows of one stage */
+    barrier_weights(qp);
     for (a = 0; a < NMPC_NZ; ++a)
         for (c = 0; c < NMPC_NZ; ++c)
             qp->riccati.P[NMPC_N][a][c] = qp->Q[NMPC_N][a][c]; /* terminal stage: no rows */
@@ -136,22 +142,17 @@ static int factor(nmpc_qp *qp)
                 for (c = 0; c <= a; ++c)
                     M[a][c] += d * row[a] * row[c];
         }
-        /* Cholesky in place (lower triangle). With barrier weights of 1e12 and more, rounding can leave a
-         * pivot of a (mathematically positive definite) matrix at or below zero: pivots are floored at
-         * NMPC_QP_PIVOT_FLOOR relative to their diagonal entry, a regularisation far below the IPM tolerance. Only a
-         * non-finite pivot is a failure. */
+        /* Cholesky in place (lower triangle), the pivots by cholesky_pivot (nmpc_qp_common.c) */
         for (c = 0; c < (NMPC_QP_NM); ++c) {
             nmpc_real piv = M[c][c];
-            const nmpc_real floor = NMPC_QP_PIVOT_FLOOR * (1 + (M[c][c] < 0 ? -M[c][c] : M[c][c]));
             if (i == 0 && c >= NMPC_NU)
                 break; /* P_0 is not needed */
             for (e = 0; e < c; ++e)
                 piv -= M[c][e] * M[c][e];
-            if (!(piv - piv == 0))
+            piv = cholesky_pivot(piv, M[c][c]);
+            if (piv < 0)
                 return 0;
-            if (!(piv > floor))
-                piv = floor;
-            M[c][c] = NMPC_SQRT(piv);
+            M[c][c] = piv;
             for (a = c + 1; a < NMPC_QP_NM; ++a) {
                 nmpc_real sum = M[a][c];
                 for (e = 0; e < c; ++e)
@@ -583,10 +584,12 @@ static nmpc_real at_least(nmpc_real x, nmpc_real floor)
     return x > floor ? x : floor;
 }
 
-static void start(nmpc_qp *qp)
+static void ipm_start(nmpc_qp *qp)
 {
     int i, j, a;
     const nmpc_real floor = NMPC_QP_WARM_FLOOR;
+    if (qp->hessian_factor)
+        expand_hessian(qp);
     for (i = 0; i <= NMPC_N; ++i)
         for (a = 0; a < NMPC_NZ; ++a)
             qp->dz[i][a] = i == 0 ? qp->dz0[a] : (nmpc_real)0;
@@ -671,19 +674,6 @@ static nmpc_real ipm_lam_max(const nmpc_qp *qp)
 }
 
 /* ---- the interior-point core's operations (nmpc_ipm_core.c) ---- */
-
-static void ipm_start(nmpc_qp *qp)
-{
-    if (qp->hessian_factor)
-        expand_hessian(qp);
-    start(qp);
-}
-
-static int ipm_factorize(nmpc_qp *qp)
-{
-    barrier_weights(qp);
-    return factor(qp);
-}
 
 static nmpc_real ipm_direction(nmpc_qp *qp)
 {

@@ -1,7 +1,9 @@
-/* nmpc_solver.h - nonlinear MPC for one network: a Gauss-Newton SQP (or real-time iteration) over the
- * Delta-u-augmented model, with the QP method of NMPC_QP_METHOD (docs/formulation.md: the problem, the
- * algorithms, the warm start). All memory lives in one caller-owned nmpc_solver (its size:
- * sizeof(nmpc_solver)). No heap, no static mutable data.
+/* nmpc_solver.h - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * Nonlinear MPC for one network: a Gauss-Newton SQP (or real-time iteration) over the Delta-u-augmented
+ * model, with the QP method of NMPC_QP_METHOD (docs/formulation.md: the problem, the algorithms, the warm
+ * start). All memory lives in one caller-owned nmpc_solver (its size: sizeof(nmpc_solver)). No heap, no
+ * static mutable data.
  *
  * Typical cycle (full SQP):
  *   nmpc_solver_init(&s);                                              (once)
@@ -13,8 +15,8 @@
  * RTI: nmpc_solver_prepare() before the measurement, nmpc_solver_feedback() after
  * nmpc_solver_set_initial_state().
  *
- * Body of a generated <name>_solver.h, which includes it between nmpc_names.h and nmpc_names_end.h so
- * that every name carries the spec's prefix; no include guard of its own.
+ * Body of a generated <name>_solver.h, which includes it between nmpc_names.h and nmpc_names_end.h so that
+ * every name carries the spec's prefix; no include guard of its own.
  */
 #include "nmpc_workspace.h"
 

@@ -1,7 +1,10 @@
-/* nmpc_workspace.h - the solver's workspace: the plan and its iterate, the linearisation, the QP, the
- * Jacobian cache and the merit bookkeeping (nmpc_sqp.c). Part of the solver struct so that the caller
- * owns all memory; opaque by convention: read results through nmpc_solver_get_control, _get_plan and
- * _get_stats, not from here. Body of a generated <name>_solver.h, included by nmpc_solver.h. */
+/* nmpc_workspace.h - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * The solver's workspace: the plan and its iterate, the linearisation, the QP, the Jacobian cache and the
+ * merit bookkeeping (nmpc_sqp.c). Part of the solver struct so that the caller owns all memory; opaque by
+ * convention: read results through nmpc_solver_get_control, _get_plan and _get_stats, not from here. Body
+ * of a generated <name>_solver.h, included by nmpc_solver.h.
+ */
 
 typedef struct {
     /* ---- measured initial state and the plan ---- */

@@ -137,6 +137,40 @@ foreach(spec IN LISTS REPO_SPECS)
   endif()
 endforeach()
 
+# The algorithm sources of solver/ without a spec: each QP method in double and float, configured by
+# hand (tests/solver/instance_*.in, a one-state linear model). Their QPs join qp_tests; their SQP runs in
+# solver_source_tests. The C compiles under the strict warnings of the generated code.
+set(SOLVER_INSTANCE_SOURCES "")
+foreach(cfg IN ITEMS "tsr;NMPC_QP_RICCATI;riccati;double;0" "tsc;NMPC_QP_CONDENSED;condensed;double;0"
+                     "tsa;NMPC_QP_ACTIVE_SET;active_set;double;0" "tsrf;NMPC_QP_RICCATI;riccati;float;1"
+                     "tscf;NMPC_QP_CONDENSED;condensed;float;1" "tsaf;NMPC_QP_ACTIVE_SET;active_set;float;1")
+  list(GET cfg 0 NAME)
+  list(GET cfg 1 METHOD)
+  list(GET cfg 2 METHOD_NAME)
+  list(GET cfg 3 REAL)
+  list(GET cfg 4 IS_FLOAT)
+  string(TOUPPER ${NAME} NAME_UPPER)
+  set(dir ${CMAKE_CURRENT_BINARY_DIR}/solver_instances/${NAME})
+  foreach(part config.h qp.h solver.h qp.c solver.c)
+    string(REPLACE "." ";" p "${part}")
+    list(GET p 0 stem)
+    list(GET p 1 ext)
+    configure_file(${CMAKE_CURRENT_SOURCE_DIR}/solver/instance_${stem}.${ext}.in ${dir}/${NAME}_${part} @ONLY)
+  endforeach()
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/solver/instance_adapter.cpp.in ${dir}/${NAME}_adapter.cpp @ONLY)
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/support/qp_adapter.cpp.in ${dir}/${NAME}_qp_adapter.cpp @ONLY)
+  set(csrcs ${dir}/${NAME}_qp.c ${dir}/${NAME}_solver.c)
+  set_source_files_properties(${csrcs} ${dir}/${NAME}_adapter.cpp ${dir}/${NAME}_qp_adapter.cpp PROPERTIES
+    INCLUDE_DIRECTORIES "${dir};${PROJECT_SOURCE_DIR}/solver;${CMAKE_CURRENT_SOURCE_DIR}/support;${CMAKE_CURRENT_SOURCE_DIR}/solver")
+  set_source_files_properties(${csrcs} PROPERTIES COMPILE_OPTIONS "-Wall;-Wextra;-Wpedantic;-Werror")
+  list(APPEND SOLVER_INSTANCE_SOURCES ${csrcs} ${dir}/${NAME}_adapter.cpp)
+  list(APPEND NMPCGEN_TEST_QP_SOURCES ${dir}/${NAME}_qp.c ${dir}/${NAME}_qp_adapter.cpp)
+endforeach()
+add_executable(solver_source_tests solver/test_solver_sources.cpp ${SOLVER_INSTANCE_SOURCES})
+target_include_directories(solver_source_tests PRIVATE solver)
+target_link_libraries(solver_source_tests PRIVATE GTest::gtest_main m)
+gtest_discover_tests(solver_source_tests DISCOVERY_TIMEOUT 60)
+
 add_executable(qp_tests test_qp.cpp ${NMPCGEN_TEST_QP_SOURCES})
 target_include_directories(qp_tests PRIVATE support)
 target_link_libraries(qp_tests PRIVATE Eigen3::Eigen GTest::gtest_main m)
@@ -345,3 +379,10 @@ target_compile_definitions(generator_hardening_tests PRIVATE NMPCGEN_SOURCE_DIR=
                                                               NMPCGEN_BINARY="$<TARGET_FILE:nmpcgen>")
 add_dependencies(generator_hardening_tests nmpcgen)
 gtest_discover_tests(generator_hardening_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+# the generated folder as a user gets it: verbatim algorithm sources, the example, two solvers in one program
+add_test(NAME generated_folder_checks
+  COMMAND ${CMAKE_COMMAND} -DNMPCGEN=$<TARGET_FILE:nmpcgen> -DSOURCE=${PROJECT_SOURCE_DIR}
+          -DSECOND_SPEC=${NMPCGEN_TEST_GEN}/specs/rqrf3.json -DWORK=${CMAKE_CURRENT_BINARY_DIR}/folder_checks
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/generated_folder_checks.cmake)
+set_tests_properties(generated_folder_checks PROPERTIES TIMEOUT 300)

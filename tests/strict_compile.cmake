@@ -1,6 +1,7 @@
-# Generates each spec and compiles every generated .c file with
+# Generates each spec and compiles every file a build compiles (<name>_*.c: the model and the
+# instantiations of the algorithm sources, and the example) with
 #   gcc and clang: -std=c99 -Wall -Wextra -Wpedantic -Werror, and g++ as C++17 with the same warnings;
-# then checks with nm that no object references the heap or stdio.
+# then checks with nm that no object but the example references the heap or stdio.
 # cmake -DNMPCGEN=<nmpcgen> -DSPECS="<a.json;b.json>" -DWORK=<dir> -P strict_compile.cmake
 cmake_minimum_required(VERSION 3.25)
 set(FORBIDDEN malloc calloc realloc free printf fprintf sprintf snprintf puts fopen fwrite fputs putchar
@@ -16,7 +17,7 @@ foreach(spec IN LISTS SPECS)
     math(EXPR failures "${failures}+1")
     continue()
   endif()
-  file(GLOB csources ${dir}/*.c)
+  file(GLOB csources ${dir}/${name}_*.c)
   foreach(src IN LISTS csources)
     get_filename_component(base ${src} NAME_WE)
     foreach(cc IN ITEMS gcc clang g++)
@@ -36,7 +37,7 @@ foreach(spec IN LISTS SPECS)
       execute_process(COMMAND nm -u ${obj} OUTPUT_VARIABLE undefined)
       string(REGEX MATCHALL "[A-Za-z_0-9]+" symbols "${undefined}")
       foreach(sym IN LISTS symbols)
-        if(sym IN_LIST FORBIDDEN)
+        if(sym IN_LIST FORBIDDEN AND NOT base STREQUAL "${name}_example")
           message(SEND_ERROR "${name}: ${base}.c (${cc}) references ${sym}")
           math(EXPR failures "${failures}+1")
         endif()

@@ -5,6 +5,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -137,10 +138,11 @@ TEST(GenerateCommand, AutoPicksTheQpMethodFromTheSizeAndTheSoftPenalties) {
         std::ofstream(in) << spec.dump();
         const CommandResult r = run("generate " + in.string() + " -o " + out.string() + " -q");
         EXPECT_EQ(r.code, 0) << r.output;
-        const std::string h = read(out / "hcci_qp.h"), c = read(out / "hcci_solver.c");
-        const auto p = h.find("#define HCCI_QP_METHOD \"");
-        const std::string method = p == std::string::npos ? "" : h.substr(p + 24, h.find('"', p + 24) - p - 24);
-        const bool limit132 = c.find("s->opt.qp_max_iterations = 132;") != std::string::npos;
+        const std::string h = read(out / "hcci_config.h"), c = read(out / "hcci_solver.c");
+        const std::string key = "#define HCCI_QP_METHOD_NAME \"";
+        const auto p = h.find(key);
+        const std::string method = p == std::string::npos ? "" : h.substr(p + key.size(), h.find('"', p + key.size()) - p - key.size());
+        const bool limit132 = c.find("#define NMPC_DEFAULT_QP_MAX_ITERATIONS 132\n") != std::string::npos;
         return method + (limit132 ? " 132" : "");
     };
     nlohmann::json spec = nlohmann::json::parse(read(kHcci));
@@ -220,8 +222,11 @@ TEST(GenerateCommand, StoresParametersNegligibleAgainstTheirLayerAsZero) {
     EXPECT_NE(dbl.find(note), std::string::npos);
     // every subnormal float of the spec was among them
     EXPECT_EQ(f.find("of the parameters are below the smallest normal"), std::string::npos);
-    char kept[64];
-    std::snprintf(kept, sizeof kept, "%.17g", smallest_kept);
+    char kept[64];  // as the generator prints it: the shortest text that reads back exactly
+    for (int digits = 1; digits <= 17; ++digits) {
+        std::snprintf(kept, sizeof kept, "%.*g", digits, smallest_kept);
+        if (std::strtod(kept, nullptr) == smallest_kept) break;
+    }
     EXPECT_NE(dbl.find(kept), std::string::npos) << kept;
     fs::remove_all(d);
 }
@@ -277,8 +282,11 @@ TEST(GenerateCommand, StoresParametersThatAreSubnormalInThePrecisionAsZero) {
         EXPECT_TRUE(x == 0 || std::abs(x) >= std::numeric_limits<float>::min()) << literal;
     }
     EXPECT_EQ(dbl.find("of the parameters are below the smallest normal"), std::string::npos);
-    char kept[64];
-    std::snprintf(kept, sizeof kept, "%.17g", smallest_kept);
+    char kept[64];  // as the generator prints it: the shortest text that reads back exactly
+    for (int digits = 1; digits <= 17; ++digits) {
+        std::snprintf(kept, sizeof kept, "%.*g", digits, smallest_kept);
+        if (std::strtod(kept, nullptr) == smallest_kept) break;
+    }
     EXPECT_NE(dbl.find(kept), std::string::npos) << kept;
     fs::remove_all(d);
 }

@@ -1,8 +1,11 @@
-/* nmpc_names.h - gives the generic names of the algorithm sources (nmpc_*, NMPC_*) the prefix of one
- * spec. The includer defines NMPC_PREFIXED(x) (e.g. hcci_##x) and NMPC_PREFIXED_UPPER(x) (HCCI_##x):
- * the generic name is an operand of ## there, so no macro of the includer's can change it. nmpc_names_end.h
- * takes every name back, so that the headers of two solvers can be included in one file.
- * No include guard: included once per instantiation. */
+/* nmpc_names.h - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * Gives the generic names of the algorithm sources (nmpc_*, NMPC_*) the prefix of one spec. The includer
+ * defines NMPC_PREFIXED(x) (e.g. hcci_##x) and NMPC_PREFIXED_UPPER(x) (HCCI_##x): the generic name is an
+ * operand of ## there, so no macro of the includer's can change it. nmpc_names_end.h takes every name
+ * back, so that the headers of two solvers can be included in one file. No include guard: included once
+ * per instantiation.
+ */
 
 /* types and functions */
 #define nmpc_real NMPC_PREFIXED(real)

@@ -1,4 +1,6 @@
-/* nmpc_qp.h - the OCP QP of one SQP iteration and its solver (docs/formulation.md, "The QP"):
+/* nmpc_qp.h - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * The OCP QP of one SQP iteration and its solver (docs/formulation.md, "The QP"):
  *   min  sum_i 1/2 [dz;du]' [Q S'; S R] [dz;du] + [q;r]'[dz;du]  + 1/2 dz_N' Q_N dz_N + q_N' dz_N
  *        + sum over soft rows (zl sl + 1/2 Zl sl^2 + zu su + 1/2 Zu su^2)
  *   s.t. dz_0 = dz0,  dz_{i+1} = A_i dz_i + B_i du_i + b_i,
@@ -8,8 +10,8 @@
  * active set (nmpc_qp_active_set.c). The data and the solution are the same for all; each method has
  * its own workspace member.
  *
- * This body is included by a generated <name>_qp.h between nmpc_names.h and nmpc_names_end.h, which
- * give every name below the spec's prefix; it has no include guard of its own. Sizes are compile-time
+ * This body is included by a generated <name>_qp.h between nmpc_names.h and nmpc_names_end.h, which give
+ * every name below the spec's prefix; it has no include guard of its own. Sizes are compile-time
  * constants; all memory is in the struct.
  */
 #include "nmpc_defs.h"

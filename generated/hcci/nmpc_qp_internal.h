@@ -1,5 +1,8 @@
-/* nmpc_qp_internal.h - the rules the QP methods and the SQP share, for the algorithm sources only
- * (not part of the public headers). Needs the instantiation's names (nmpc_names.h). */
+/* nmpc_qp_internal.h - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * The rules the QP methods and the SQP share, for the algorithm sources only (not part of the public
+ * headers). Needs the instantiation's names (nmpc_names.h).
+ */
 #ifndef NMPC_QP_INTERNAL_H
 #define NMPC_QP_INTERNAL_H
 

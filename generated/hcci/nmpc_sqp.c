@@ -1,6 +1,8 @@
-/* nmpc_sqp.c - Gauss-Newton SQP and real-time iteration for the Delta-u-augmented OCP of
- * docs/formulation.md, and the solver API of nmpc_solver.h. Reading order: stage evaluation (model +
- * augmented Jacobians) -> QP assembly -> merit function and line search -> SQP / RTI drivers -> API.
+/* nmpc_sqp.c - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * Gauss-Newton SQP and real-time iteration for the Delta-u-augmented OCP of docs/formulation.md, and the
+ * solver API of nmpc_solver.h. Reading order: stage evaluation (model + augmented Jacobians) -> QP
+ * assembly -> merit function and line search -> SQP / RTI drivers -> API.
  *
  * Compiled through a generated <name>_solver.c, which includes <name>_solver.h and nmpc_names.h and
  * then defines, before it includes this file, the spec's tables:

@@ -1,6 +1,26 @@
-/* nmpc_qp_hessian.c - the product with a stage's Hessian (nmpc_qp.h), in the form the QP holds: from Q, S,
- * R, or with hessian_factor from the factor and its remainder, O(NL (NZ + NU)) instead of O((NZ + NU)^2).
- * Part of nmpc_qp.c. */
+/* nmpc_qp_common.c - part of the nmpcgen solver sources (solver/), copied verbatim by nmpcgen generate.
+ *
+ * What every QP method uses: the product with a stage's Hessian (nmpc_qp.h) and the pivot rule of their
+ * Cholesky factorisations. Part of nmpc_qp.c.
+ */
+
+/* A Cholesky pivot: piv, the diagonal entry less the squares left of it, floored at NMPC_QP_PIVOT_FLOOR
+ * relative to the entry diag: with barrier weights of 1e12 and more, rounding can leave the pivot of a
+ * (mathematically positive definite) matrix at or below zero, and the floor is a regularisation far
+ * below the interior point's tolerance. Returns the factor's diagonal entry, or -1 for a non-finite
+ * pivot (the only failure). */
+static nmpc_real cholesky_pivot(nmpc_real piv, nmpc_real diag)
+{
+    const nmpc_real floor = NMPC_QP_PIVOT_FLOOR * (1 + (diag < 0 ? -diag : diag));
+    if (!(piv - piv == 0))
+        return -1;
+    if (!(piv > floor))
+        piv = floor;
+    return NMPC_SQRT(piv);
+}
+
+/* The product with a stage's Hessian in the form the QP holds: from Q, S, R, or with hessian_factor from
+ * the factor and its remainder, O(NL (NZ + NU)) instead of O((NZ + NU)^2). */
 void nmpc_qp_hessian_times(const nmpc_qp *qp, int i, const nmpc_real dz[NMPC_NZ],
                                const nmpc_real du[NMPC_NU], nmpc_real hz[NMPC_NZ], nmpc_real hu[NMPC_NU])
 {
