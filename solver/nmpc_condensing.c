@@ -9,15 +9,14 @@
 
 /* ---- 1. condensing ----
  * Gam_0 = 0;  Gam_{i+1} = A_i Gam_i + [0 .. B_i .. 0]: the states' dependence on U. The matrices
- * (condense_matrices, from A, B, C, D and the Hessian: Q, S, R or the factor, qp.h) and the vectors
+ * (condense_matrices, from A, B, C, D and the Hessian: Q, S, R or the factor, nmpc_qp.h) and the vectors
  * (condense_vectors, from dz0, b, q, r) are separate, so that real-time iterations condense the
  * matrices before the measurement and only the vectors after it (nmpc_qp_prepare /
  * nmpc_qp_solve_prepared).
  * Stage cost in U (E_i U = du_i):  Hc += Gam'Q Gam + E'S Gam + Gam'S'E + E'R E;  the terminal stage alike.
  * Rows: G_i = C_i Gam_i + D_i E_i. Gam_i has n_i = i NU nonzero columns, the others are kept 0: every
  * inner loop runs along a whole row of NMPC_QP_NW entries, a fixed trip count the compiler
- * vectorises (measured: 40 % faster than loops over the n_i nonzero columns, although it multiplies
- * zeros). Hc is exact in its lower triangle and mirrored at the end. */
+ * vectorises, although it multiplies zeros. Hc is exact in its lower triangle and mirrored at the end. */
 /* The unknowns from U to V = M U (v_i = du_0 + .. + du_i): U = M^-1 V with du_k = v_k - v_{k-1}, so
  *   Hc <- M^-T Hc M^-1,  G <- G M^-1:  column block k becomes (block k) - (block k+1), and for Hc the
  * row blocks likewise (ascending k reads block k+1 before it changes). Exact in the zeros: an input
@@ -85,10 +84,9 @@ static void row_kinds(nmpc_qp *qp)
 /* out = M Gam over the nonzero entries of M only (M: A, C, and Q or the Hessian factor Lz). The
  * Jacobians of the du augmentation have many exact zeros (the previous-input rows of A, the input rows
  * of C, a terminal Q without state weights), so the product runs over the nonzero entries of each row,
- * whole rows of NMPC_QP_NW entries of Gam. A row without a zero (for HCCI: Lz, the state rows of
- * A) takes the plain loop: counting the zeros vectorises, listing them does not, and the list cost a
- * third of the product (measured). (m is not const: C99 does not convert a pointer to arrays to one to
- * const arrays.) */
+ * whole rows of NMPC_QP_NW entries of Gam. A row without a zero takes the plain loop: counting the
+ * zeros vectorises, listing them does not. (m is not const: C99 does not convert a pointer to arrays
+ * to one to const arrays.) */
 static void sparse_times_gam(nmpc_real m[][NMPC_NZ], int rows, nmpc_real gam[NMPC_NZ][NMPC_QP_NW], nmpc_real out[][NMPC_QP_NW])
 {
     int a, e, k, c, n;
@@ -157,8 +155,7 @@ static void stage_cost(nmpc_qp *qp, int i)
 
 /* The same from the factor (hessian_factor): K = Lz Gam_i + Lu E_i has NL rows where Q Gam has NZ,
  *   Hc += K'K + Gam' diag(Qd) Gam + (the rows of du_i) Sd Gam + Rd.
- * For HCCI's Gauss-Newton Hessian NL = 4 output residuals against NZ = 13 states: the products with Q
- * and S were a third of the condensing's instructions (docs/performance.md). A row of the factor that
+ * A Gauss-Newton Hessian has NL = NY output rows, usually far fewer than NZ. A row of the factor that
  * is zero (stage N without a terminal cost) and zero entries of Qd and Sd are skipped. */
 static void stage_cost_factored(nmpc_qp *qp, int i)
 {
@@ -410,8 +407,7 @@ static void dense_stationarity(nmpc_qp *qp, nmpc_real out[NMPC_QP_NW])
     rows_transpose_add(qp, qp->condensing.roww, out);
 }
 
-/* max(m, |x|) without a branch: the signs of residuals are random, and a mispredicted branch per
- * entry cost more than the rest of residuals() (measured) */
+/* max(m, |x|) without a branch: the signs of residuals are random, and a branch per entry mispredicts */
 static nmpc_real max_abs(nmpc_real m, nmpc_real x)
 {
     x = NMPC_FABS(x);
@@ -419,7 +415,7 @@ static nmpc_real max_abs(nmpc_real m, nmpc_real x)
 }
 
 /* Cholesky factorisation L L' of the symmetric matrix in L's lower triangle, in place; pivots are floored
- * at NMPC_QP_PIVOT_FLOOR times their diagonal entry, as in qp.c. Returns 0 on a non-finite pivot. */
+ * at NMPC_QP_PIVOT_FLOOR times their diagonal entry (cholesky_pivot). Returns 0 on a non-finite pivot. */
 static int cholesky(nmpc_real L[NMPC_QP_NW][NMPC_QP_NW])
 {
     int a, c, e;

@@ -118,7 +118,7 @@ static int ipm_factorize(nmpc_qp *qp)
         /* barrier terms of the rows: (d_lg + d_ug) [D C]'[D C]. Rows with d <= NMPC_QP_DSPLIT are added
          * here; heavier ones (active rows near the solution, d up to 1e12) would swamp M in rounding
          * (in float all of M's other digits), so they are kept as rows sqrt(d) [D C] of X and enter
-         * the factor below by an orthogonal update, as in the condensed method (qp_condensed.c) */
+         * the factor below by an orthogonal update, as in the condensed method (nmpc_qp_condensed.c) */
         nh = 0;
         for (j = 0; j < NMPC_NG; ++j) {
             const nmpc_real d = qp->riccati.d_lg[i][j] + qp->riccati.d_ug[i][j];
@@ -578,7 +578,7 @@ static void ipm_take_step(nmpc_qp *qp, nmpc_real alpha)
  * previous solve's, or the caller's), the soft slacks' multipliers those that make their stationarity
  * hold (lam_s = Z s + z - lam), and t the margin plus s; every one floored at NMPC_QP_WARM_FLOOR,
  * so the start is strictly interior whatever those fields hold (a NaN fails the comparison and takes
- * the floor too). The same start as the condensed method's (qp_condensed.c). */
+ * the floor too). The same start as the condensed method's (nmpc_qp_condensed.c). */
 static nmpc_real at_least(nmpc_real x, nmpc_real floor)
 {
     return x > floor ? x : floor;

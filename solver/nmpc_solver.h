@@ -7,7 +7,7 @@
  *
  * Typical cycle (full SQP):
  *   nmpc_solver_init(&s);                                              (once)
- *   nmpc_model_observe(&model, u_applied, y_measured);                 (the observer, each cycle)
+ *   nmpc_model_observe(&model, u_applied, y_measured, y_predicted);    (the observer, each cycle)
  *   nmpc_solver_set_initial_state(&s, model.x, y_measured, u_applied);
  *   nmpc_solver_set_reference_all(&s, y_ref);
  *   status = nmpc_solver_solve(&s);

@@ -12,7 +12,7 @@
  *      dense rank-one term. In the cumulative V an input row (u_i = up_0 + v_i) is simple, in U only a
  *      rate row (du_i) is: prepare takes the choice with more simple rows, from G's zeros, so any QP
  *      data is solved correctly (ties: U, whose Hessian is the better conditioned);
- *   2. Mehrotra predictor-corrector on that dense QP, the same as the Riccati path (qp.c) row for row:
+ *   2. Mehrotra predictor-corrector on that dense QP, the same as the Riccati path (nmpc_qp_riccati.c) row for row:
  *      every inequality side gets a slack t >= 0 and a multiplier lam >= 0, a soft row's slack s its own
  *      multiplier; t, lam and s are eliminated row by row, which adds d G_r'G_r to Hc and h G_r to the
  *      gradient; the Newton system  (Hc + G' diag(d) G) dV = -rhs  has one Cholesky factorisation per
@@ -20,7 +20,7 @@
  *   3. at the end the states follow from the dynamics and the dynamics multipliers pi from the adjoint
  *      recursion, so the solution has every field of the Riccati path.
  * Cost: condensing O(N^2 NZ^2 NU + N^3 NU^2 NZ), each iteration O(N^3 NU^2 NG) for the rows and
- * O(N^3 NU^3) for the factorisation: the method for short horizons (docs/performance.md).
+ * O(N^3 NU^3) for the factorisation: the method for short horizons (docs/performance.md, "The QP method").
  * Derivation: docs/formulation.md.
  */
 
@@ -59,7 +59,7 @@ static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
     return qp->mu;
 }
 
-/* ---- 3. elimination of the inequality variables (the formulas of qp.c, per side) ----
+/* ---- 3. elimination of the inequality variables (the formulas of nmpc_qp_riccati.c, per side) ----
  * With a = sign G_r (the side's row), dd = lam / t:
  *   dt = a'dV + ds + rp,  dlam = -(rc + lam dt) / t,  ds = -(dd a'dV + e) / den (soft; 0 for hard),
  *   den = Z + dd + lams/s,  e = rs + rc/t + dd rp + rcs/s.
@@ -116,7 +116,7 @@ static void eliminate(nmpc_qp *qp)
 /* Recover the inequality variables from dV and return the largest step in (0, 1] that keeps t, lam,
  * s, lams positive: alpha = min(1, tau x / -dx over dx < 0) = 1 / max(1, max -dx / (tau x)). With the
  * reciprocals of x from weights() this is a multiply and a max per variable, without branches (the
- * signs of dx are random; a branch per variable was the most expensive part of the iteration). */
+ * signs of dx are random: a branch per variable mispredicts). */
 static nmpc_real recover(nmpc_qp *qp)
 {
     int k;
@@ -237,7 +237,7 @@ static void ipm_start(nmpc_qp *qp)
  * rounding error (1e-16 of d G_r'G_r) swamps Hc itself and the factorisation breaks down; so only rows
  * with d <= NMPC_QP_DSPLIT are added explicitly, and each heavier row enters as a rank-one update of
  * the Cholesky factor by orthogonal transformations (L L' + x x', x = sqrt(d) G_r'), which is backward
- * stable in x: the square-root form of the Riccati path (qp.c), here for the few active rows. */
+ * stable in x: the square-root form of the Riccati path (nmpc_qp_riccati.c), here for the few active rows. */
 #define NMPC_HH_DIM NMPC_QP_NW
 #include "nmpc_householder.c"
 #undef NMPC_HH_DIM
@@ -267,7 +267,7 @@ static int ipm_factorize(nmpc_qp *qp)
     if (!cholesky(qp->ipm.Lc))
         return 0;
     /* the heavy rows: L L' + X'X, X = the rows sqrt(d) G_r (one Householder reflection per column for
-     * all of them: a Givens rotation per row and column was a chain of latencies that dominated) */
+     * all of them, not a chain of Givens rotations per row and column) */
     for (k = 0; k < qp->condensing.n_dense; ++k) {
         const int r = qp->condensing.dense_row[k];
         const nmpc_real d = qp->ipm.rowd[r], *g = qp->condensing.G[r / NMPC_NG][r % NMPC_NG];

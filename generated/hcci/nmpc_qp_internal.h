@@ -18,7 +18,7 @@
 /* The interior points' corrector never aims mu below this fraction of its target: driving t lam
  * further to 0 only makes the barrier weights lam/t explode and the dual residual stall at the
  * rounding level. float aims at half, double at a tenth, which holds its solutions within nmpcgen
- * verify's 1e-5 of the reference (docs/performance.md, "Interior points"). */
+ * verify's 1e-5 of the reference (docs/performance.md, "Design choices"). */
 #if NMPC_REAL_IS_FLOAT
 #define NMPC_QP_MU_AIM ((nmpc_real)1 / 2)
 #else

@@ -411,11 +411,10 @@ static void build_qp(nmpc_solver *s)
                 r[k] = s->work.wr_t[k] * (s->work.y[i][k] - s->y_ref[i][k]);
         }
 #endif
-        /* Gauss-Newton Hessian H = 2 J'J + rho I as the QP's factor and remainder (qp.h, hessian_factor):
-         * the output rows L = sqrt(2) J_y, the remainder rho I plus the input and rate rows' entries
-         * (below). Forming H itself took 16 x 16 x 4 products per stage that the condensed methods then
-         * no longer read (docs/performance.md). Gradient g = 2 J'r. Without a terminal cost, stage N has
-         * no output rows (L = 0, r = 0): H = rho I, g = 0. */
+        /* Gauss-Newton Hessian H = 2 J'J + rho I as the QP's factor and remainder (nmpc_qp.h,
+         * hessian_factor): the output rows L = sqrt(2) J_y, the remainder rho I plus the input and rate
+         * rows' entries (below); H itself is never formed here. Gradient g = 2 J'r. Without a terminal
+         * cost, stage N has no output rows (L = 0, r = 0): H = rho I, g = 0. */
         for (k = 0; k < NMPC_NY; ++k) {
             const nmpc_real wl = i < NMPC_N ? s->work.wl_y[k] : s->work.wl_t[k];
             for (c = 0; c < NMPC_NZ; ++c)
@@ -733,12 +732,11 @@ static int solve_qp_at_iterate(nmpc_solver *s, int it)
     t1 = NMPC_CLOCK_SECONDS();
     s->stats.time_linearize += t1 - t0;
     /* SQP iterations after the first: the previous QP's multipliers and soft slacks are a good start
-     * for this one, which is linearised at the iterate that QP's step led to (docs/performance.md) */
+     * for this one, which is linearised at the iterate that QP's step led to */
     s->work.qp.warm_start = s->opt.qp_warm_start && it > 0;
 #if NMPC_QP_METHOD != NMPC_QP_ACTIVE_SET
     /* the interior points' first QP of a solve: the last solve's last QP, one cycle earlier, if it was
-     * solved (15-22 % fewer iterations over the HCCI SQP loops, the same statuses and controls). The
-     * active set's first QP starts cold (its hot start is for nearby QPs of one solve). */
+     * solved. The active set's first QP starts cold (its hot start is for nearby QPs of one solve). */
     if (it == 0)
         s->work.qp.warm_start = s->opt.qp_warm_start && s->work.qp_solved;
 #endif
@@ -994,9 +992,8 @@ int nmpc_solver_feedback(nmpc_solver *s)
         s->work.qp.dz0[a] = s->work.z0[a] - s->work.z0_lin[a];
 #if NMPC_QP_METHOD != NMPC_QP_ACTIVE_SET
     /* the interior points start from the last QP's multipliers and soft slacks: this QP is the last
-     * feedback's one cycle later, and the start took 29-30 % fewer iterations in the HCCI RTI loops with
-     * the same controls (docs/performance.md). The active set starts cold: its hot start from the last
-     * active set took more changes in RTI. */
+     * feedback's one cycle later (docs/formulation.md, "Warm start and shift"). The active set starts
+     * cold: its hot start from the last active set takes more changes in RTI. */
     s->work.qp.warm_start = s->opt.qp_warm_start && s->work.qp_solved;
 #endif
     qs = nmpc_qp_solve_prepared(&s->work.qp);
