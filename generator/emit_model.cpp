@@ -30,37 +30,40 @@ std::string render_text(const std::string& file, const std::string& text, const 
 // as the mustache spec has them.
 constexpr char kStandaloneMark = '\x01';
 
-std::string mark_standalone_closes(const std::string& text) {
-    std::string out;
-    size_t pos = 0;
-    while (pos < text.size()) {
+// f(line, whether a newline ends it) for each line of text
+template <class F>
+void for_each_line(const std::string& text, F f) {
+    for (size_t pos = 0; pos < text.size();) {
         size_t eol = text.find('\n', pos);
-        if (eol == std::string::npos) eol = text.size();
-        const std::string line = text.substr(pos, eol - pos);
-        const size_t first = line.find_first_not_of(' ');
-        out += line;
-        if (first != std::string::npos && line.compare(first, 3, "{{/") == 0 && line.find("}}") + 2 == line.size() &&
-            line.find("{{", first + 2) == std::string::npos)
-            out += kStandaloneMark;
-        if (eol < text.size()) out += '\n';
+        const bool newline = eol != std::string::npos;
+        if (!newline) eol = text.size();
+        f(text.substr(pos, eol - pos), newline);
         pos = eol + 1;
     }
+}
+
+std::string mark_standalone_closes(const std::string& text) {
+    std::string out;
+    for_each_line(text, [&out](const std::string& line, bool newline) {
+        const size_t first = line.find_first_not_of(' ');
+        const bool close = first != std::string::npos && line.compare(first, 3, "{{/") == 0 &&
+                           line.find("}}") + 2 == line.size() && line.find("{{", first + 2) == std::string::npos;
+        out += line;
+        if (close) out += kStandaloneMark;
+        if (newline) out += '\n';
+    });
     return out;
 }
 
 std::string drop_marked_lines(const std::string& text) {
     std::string out;
-    size_t pos = 0;
-    while (pos < text.size()) {
-        size_t eol = text.find('\n', pos);
-        const bool last = eol == std::string::npos;
-        if (last) eol = text.size();
-        std::string line = text.substr(pos, eol - pos);
+    for_each_line(text, [&out](std::string line, bool newline) {
         const bool marked = line.find(kStandaloneMark) != std::string::npos;
         line.erase(std::remove(line.begin(), line.end(), kStandaloneMark), line.end());
-        if (!(marked && line.find_first_not_of(' ') == std::string::npos)) out += line + (last ? "" : "\n");
-        pos = eol + 1;
-    }
+        if (marked && line.find_first_not_of(' ') == std::string::npos) return;
+        out += line;
+        if (newline) out += '\n';
+    });
     return out;
 }
 
@@ -95,7 +98,8 @@ std::string text_number(double v) {
     return buf;
 }
 
-// templates/<file> as a partial of the model (marked as above), without its final newline: the line of the partial tag ends it
+// templates/<file> as a partial of the model (marked as above), without its final newline: the line of
+// the partial tag ends it
 data partial_of(const std::string& file) {
     return data{kainjow::mustache::partial{[file]() {
         std::string t = mark_standalone_closes(template_text(file));

@@ -17,7 +17,8 @@ struct EmitInfo {
     std::string spec_hash;  // 16 hex digits, FNV-1a of the canonical spec
 };
 
-// Renders the mustache templates; numeric tables and the per-layer kernels come from the IR.
+// Renders model.c/model.h.mustache (the layer kernels as partials) from facts of the IR: sizes, tables,
+// flags and buffer names; all C text is in the templates.
 void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out);
 
 // Renders templates/<template_file> without HTML escaping (the output is C, not HTML);
