@@ -2,10 +2,8 @@
  * Do not edit: regenerate with `nmpcgen generate`.
  *
  * Network: 5 -> dense 16 relu -> dense 16 relu -> dense 32 relu -> LSTM 4 -> dense 32 relu -> dense 16 relu -> dense 4 linear (2260 parameters).
- * 324 of the parameters are below 2^-64 of their layer's largest parameter and are stored as 0
- * (weights of dead units: their products are subnormal in float, and on x86 every multiply with a
- * subnormal operand takes a microcode assist; against the layer's largest term they are far below
- * double's resolution).
+ * 324 of the parameters are below 2^-64 of their layer's largest parameter and are stored as 0: against
+ * the layer's largest term they are far below double's resolution (docs/performance.md, "Design choices").
  * Each layer is one block below: its sizes as constants, its weights as const tables, a forward kernel
  * and a forward kernel with the Jacobian (chain rule, derived by hand). Jacobian columns are ordered
  * [v (NV) | x (NX)]; a layer carries only the columns its activations can depend on (HCCI_Lk_COLS),
@@ -13,8 +11,7 @@
  * (a_i, d a_i / d columns) from layer to layer, the value in front, so that one loop forms both. The v
  * columns are those of the normalised inputs (B and D are scaled at the end): a dense first layer starts
  * from the identity and forms no product. The Jacobian kernels are static inline: each is called once,
- * but next to the Jacobian cache's two paths gcc 12 stopped inlining them on its own, which made the
- * step with Jacobians 1.1x slower (interleaved timing).
+ * and compilers do not always inline them unasked.
  * Re-seeding: after layer 3 only dense layers follow, and its output h is narrower than the
  * columns it carries. Its rows (h, dh/d[v|x]) are kept aside (Jh), the layers after it propagate d/dh
  * (HCCI_RESEED_W columns) and dy/d[v|x] = (dy/dh)(dh/d[v|x]) is formed once at the end.
@@ -23,7 +20,6 @@
 #include <stddef.h>
 
 #include "hcci_model.h"
-
 
 #define HCCI_EXP exp
 #define HCCI_LOG1P log1p
@@ -47,11 +43,11 @@ static hcci_real hcci_sigmoid(hcci_real s)
 {
     return (hcci_real)1 / ((hcci_real)1 + HCCI_EXP(-s));
 }
-/* tanh(s) = 2 sigmoid(2 s) - 1, through exp: libm's tanh took 2.4x the time of exp here (glibc 2.36,
- * 9.5 against 4.0 ns in throughput), and 8 of the 20 exp/tanh of an HCCI step are tanh. The absolute
- * error is at most 1.5 ulp of 1 (measured on [-25, 25]); near 0, where tanh(s) ~ s, the relative error
- * grows as 1e-16 / |s| (measured: 2e-13 at |s| = 1e-3, 1.3e-7 at 1e-9), far below what the sums it enters
- * resolve. The value stays in [-1, 1], is +-1 at +-inf and NaN at NaN. */
+
+/* tanh(s) = 2 sigmoid(2 s) - 1, through exp, which is cheaper than libm's tanh (docs/performance.md,
+ * "Design choices"). Absolute error at most 1.5 ulp of 1; near 0, where tanh(s) ~ s, the relative error
+ * grows as 1e-16 / |s|, far below what the sums it enters resolve. The value stays in [-1, 1], is +-1 at
+ * +-inf and NaN at NaN. */
 static hcci_real hcci_tanh(hcci_real s)
 {
     return (hcci_real)2 / ((hcci_real)1 + HCCI_EXP(-2 * s)) - 1;
@@ -62,25 +58,20 @@ static hcci_real hcci_act_linear(hcci_real s, hcci_real *d)
     *d = 1;
     return s;
 }
-/* derivative taken as 0 at s = 0, as in PyTorch; 0 * s lets a NaN through, as in PyTorch (the layers
- * after a ReLU skip the exact zeros it puts out, never a NaN), with the same compare as d (s <= 0 ? 0 : s
- * took 1.3x the instructions of model_step_jac) */
+
+/* derivative taken as 0 at s = 0, and 0 * s lets a NaN through, both as in PyTorch (the layers after a
+ * ReLU skip the exact zeros it puts out, never a NaN); the same compare as d's, which compiles to fewer
+ * instructions (docs/performance.md, "Design choices") */
 static hcci_real hcci_act_relu(hcci_real s, hcci_real *d)
 {
     *d = s > 0 ? (hcci_real)1 : (hcci_real)0;
     return s > 0 ? s : (hcci_real)0 * s;
 }
 
-
-
-
-
-
 /* The rows of T (n rows of t entries: a layer's inputs, each its value and with t > 1 its Jacobian row)
  * whose value is not 0, into live; returns their count. The inputs are the outputs of a ReLU layer, and a
  * ReLU output is 0 only where the unit is off, its derivative 0 and so its Jacobian row 0 * (finite sums):
- * a row is all zero exactly when its value is. Testing whole rows took 4 % of the instructions of a cycle
- * at an IMEP reference step (many Jacobian-cache misses); the value alone, 2.3 % fewer in all. A NaN
+ * a row is all zero exactly when its value is, so only the value is tested. A NaN
  * value (the ReLU passes NaN and turns -inf into NaN) is never 0, so it is never skipped. Branch-free:
  * which units are off changes from call to call. */
 static int hcci_nonzero_rows(const hcci_real *T, int n, int t, int live[])
@@ -94,8 +85,7 @@ static int hcci_nonzero_rows(const hcci_real *T, int n, int t, int live[])
 }
 
 /* Adds the on/off state of n ReLU outputs (on: a > 0, which is s > 0) to a cache key from bit *bit on:
- * the bits of one key word are gathered in a local word and stored once (a read-modify-write of the key
- * per unit took twice the instructions) */
+ * the bits of one key word are gathered in a local word and stored once */
 static void hcci_relu_key(const hcci_real *a, int n, unsigned long key[], int *bit)
 {
     int j = 0;
@@ -176,8 +166,7 @@ static const hcci_real hcci_l0_weight_t[HCCI_L0_IN][HCCI_L0_OUT] = {
     0.24463778734207153, 0.2087937742471695, 0.10726246237754822, -0.5808343887329102
     }
 };
-/* and by output, for the Jacobian kernel, whose rows of T_out are rows of W (read along W' they took 1.04x
- * the time of the whole step with Jacobians, interleaved timing) */
+/* and by output, for the Jacobian kernel, whose rows of T_out are rows of W */
 static const hcci_real hcci_l0_weight[HCCI_L0_OUT][HCCI_L0_IN] = {
     {
         0.1355402171611786, -0.19244171679019928, 0.2669580280780792, -0.15677510201931,
@@ -251,14 +240,12 @@ static const hcci_real hcci_l0_bias[HCCI_L0_OUT] = {
     -0.29160189628601074, 0.11604020744562149, -0.15408089756965637, -0.3121793270111084
 };
 
-/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
- * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
- * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order. */
+/* out = act(W in + b), OB outputs at a time along a row of W', as OB independent sums (docs/performance.md,
+ * "Design choices"); each output's sum runs over the inputs in order. */
 static void hcci_l0_forward(const hcci_real in[HCCI_L0_IN], hcci_real out[HCCI_L0_OUT])
 {
     enum { OB = 8 };
     int i, j, o;
-
     for (i = 0; i < HCCI_L0_OUT; i += OB) {
         hcci_real acc[OB];
         for (o = 0; o < OB; ++o)
@@ -294,8 +281,6 @@ static inline void hcci_l0_forward_jac(const hcci_real in[HCCI_L0_IN],
             T_out[i * T + 1 + j] = d * hcci_l0_weight[i][j];
     }
 }
-
-
 
 /* ---- Layer 1: dense 16 -> 16, relu ---- */
 #define HCCI_L1_IN 16
@@ -401,7 +386,6 @@ static const hcci_real hcci_l1_weight_t[HCCI_L1_IN][HCCI_L1_OUT] = {
     0.361369252204895, -0.19832800328731537, 0.2343621402978897, 0.022787993773818016
     }
 };
-
 static const hcci_real hcci_l1_bias[HCCI_L1_OUT] = {
     -0.4318416118621826, 0.2363613098859787, 0.2608555853366852, -0.3807828426361084,
     -0.16096079349517822, -0.15885241329669952, 0.4262612462043762, -0.48513317108154297,
@@ -409,11 +393,9 @@ static const hcci_real hcci_l1_bias[HCCI_L1_OUT] = {
     0.2475358098745346, 0.3083575963973999, -0.31371739506721497, 0.2697117030620575
 };
 
-/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
- * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
- * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order.
- * Inputs that are exactly 0 are skipped (the previous layer is a ReLU: a quarter to a half of its units
- * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped. */
+/* out = act(W in + b), OB outputs at a time along a row of W', as OB independent sums (docs/performance.md,
+ * "Design choices"); each output's sum runs over the inputs in order. Inputs that are exactly
+ * 0 are skipped (the previous layer is a ReLU): they add nothing, and a NaN is never 0. */
 static void hcci_l1_forward(const hcci_real in[HCCI_L1_IN], hcci_real out[HCCI_L1_OUT])
 {
     enum { OB = 8 };
@@ -438,24 +420,19 @@ static void hcci_l1_forward(const hcci_real in[HCCI_L1_IN], hcci_real out[HCCI_L
     }
 }
 
-
 /* and with the Jacobian: row k of T_in is (in_k, d in_k / d columns), T_out likewise:
  * T_out = (act(W in + b), diag(act'(W in + b)) W J_in). The value is column 0 of acc = (b, 0) + W T_in,
  * so that each weight meets one run of COLS + 1 identical multiply-adds, which compilers vectorise, and
- * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
- * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
- * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
+ * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). */
 /* The sums run only over the inputs in `live`, those whose value in T_in is not 0: the previous layer is
- * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
- * a quarter to a half of them on the HCCI loop. A NaN value is never skipped. */
-
+ * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing.
+ * A NaN value is never skipped. */
 static inline void hcci_l1_forward_jac(const hcci_real T_in[HCCI_L1_IN * (HCCI_L1_COLS + 1)],
                                    hcci_real T_out[HCCI_L1_OUT * (HCCI_L1_COLS + 1)])
 {
     enum { T = HCCI_L1_COLS + 1, RB = 2 };
     int live[HCCI_L1_IN], i, q, r, c;
     const int nl = hcci_nonzero_rows(T_in, HCCI_L1_IN, T, live);
-
     for (i = 0; i < HCCI_L1_OUT; i += RB) {
         hcci_real acc[RB][T];
         for (r = 0; r < RB; ++r) {
@@ -469,7 +446,6 @@ static inline void hcci_l1_forward_jac(const hcci_real T_in[HCCI_L1_IN * (HCCI_L
                 for (c = 0; c < T; ++c)
                     acc[r][c] += w * T_in[live[q] * T + c];
             }
-
         for (r = 0; r < RB; ++r) {
             const hcci_real s = acc[r][0];
             hcci_real d;
@@ -479,7 +455,6 @@ static inline void hcci_l1_forward_jac(const hcci_real T_in[HCCI_L1_IN * (HCCI_L
         }
     }
 }
-
 
 /* ---- Layer 2: dense 16 -> 32, relu ---- */
 #define HCCI_L2_IN 16
@@ -649,7 +624,6 @@ static const hcci_real hcci_l2_weight_t[HCCI_L2_IN][HCCI_L2_OUT] = {
     0.18378892540931702, 0.16968652606010437, -0.31782492995262146, 0.2688334286212921
     }
 };
-
 static const hcci_real hcci_l2_bias[HCCI_L2_OUT] = {
     0.31772130727767944, 0.08873648196458817, 0.01144892442971468, -4.365227068838873e-15,
     0.36103421449661255, -0.1808033436536789, 0.0, 0.05933637171983719,
@@ -661,11 +635,9 @@ static const hcci_real hcci_l2_bias[HCCI_L2_OUT] = {
     -0.33084529638290405, 0.10344194620847702, -0.043709732592105865, 0.10428780317306519
 };
 
-/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
- * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
- * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order.
- * Inputs that are exactly 0 are skipped (the previous layer is a ReLU: a quarter to a half of its units
- * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped. */
+/* out = act(W in + b), OB outputs at a time along a row of W', as OB independent sums (docs/performance.md,
+ * "Design choices"); each output's sum runs over the inputs in order. Inputs that are exactly
+ * 0 are skipped (the previous layer is a ReLU): they add nothing, and a NaN is never 0. */
 static void hcci_l2_forward(const hcci_real in[HCCI_L2_IN], hcci_real out[HCCI_L2_OUT])
 {
     enum { OB = 8 };
@@ -690,24 +662,19 @@ static void hcci_l2_forward(const hcci_real in[HCCI_L2_IN], hcci_real out[HCCI_L
     }
 }
 
-
 /* and with the Jacobian: row k of T_in is (in_k, d in_k / d columns), T_out likewise:
  * T_out = (act(W in + b), diag(act'(W in + b)) W J_in). The value is column 0 of acc = (b, 0) + W T_in,
  * so that each weight meets one run of COLS + 1 identical multiply-adds, which compilers vectorise, and
- * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
- * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
- * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
+ * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). */
 /* The sums run only over the inputs in `live`, those whose value in T_in is not 0: the previous layer is
- * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
- * a quarter to a half of them on the HCCI loop. A NaN value is never skipped. */
-
+ * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing.
+ * A NaN value is never skipped. */
 static inline void hcci_l2_forward_jac(const hcci_real T_in[HCCI_L2_IN * (HCCI_L2_COLS + 1)],
                                    hcci_real T_out[HCCI_L2_OUT * (HCCI_L2_COLS + 1)])
 {
     enum { T = HCCI_L2_COLS + 1, RB = 2 };
     int live[HCCI_L2_IN], i, q, r, c;
     const int nl = hcci_nonzero_rows(T_in, HCCI_L2_IN, T, live);
-
     for (i = 0; i < HCCI_L2_OUT; i += RB) {
         hcci_real acc[RB][T];
         for (r = 0; r < RB; ++r) {
@@ -721,7 +688,6 @@ static inline void hcci_l2_forward_jac(const hcci_real T_in[HCCI_L2_IN * (HCCI_L
                 for (c = 0; c < T; ++c)
                     acc[r][c] += w * T_in[live[q] * T + c];
             }
-
         for (r = 0; r < RB; ++r) {
             const hcci_real s = acc[r][0];
             hcci_real d;
@@ -731,7 +697,6 @@ static inline void hcci_l2_forward_jac(const hcci_real T_in[HCCI_L2_IN * (HCCI_L
         }
     }
 }
-
 
 /* ---- Layer 3: LSTM, 32 inputs -> 4 units ----
  * Gate blocks stored as input, forget, cell, output (the spec's order was input, forget, cell, output):
@@ -1057,7 +1022,6 @@ static inline void hcci_l3_gate_rows(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_
     /* only the inputs whose value in T_in is not 0, as in the dense layers (the previous layer is a ReLU) */
     int live[HCCI_L3_IN], r, q, k, l;
     const int nl = hcci_nonzero_rows(T_in, HCCI_L3_IN, TI, live);
-
     for (r = 0; r < 4 * H; r += RB) { /* RB gate rows at a time, as in the dense layers */
         hcci_real acc[RB][TI];
         for (q = 0; q < RB; ++q) {
@@ -1071,7 +1035,6 @@ static inline void hcci_l3_gate_rows(const hcci_real T_in[HCCI_L3_IN * (HCCI_L3_
                 for (k = 0; k < TI; ++k)
                     acc[q][k] += w * T_in[live[l] * TI + k];
             }
-
         for (q = 0; q < RB; ++q)
             for (k = 0; k < TI; ++k)
                 zt[r + q][k] = acc[q][k];
@@ -1148,11 +1111,8 @@ static inline void hcci_l3_cell_jac(hcci_real zt[4 * HCCI_L3_H][HCCI_L3_COLS_IN 
         T_out[j * TO] = x_next[rh];
         for (k = 0; k < CO; ++k)
             T_out[j * TO + 1 + k] = dh[k];
-
     }
 }
-
-
 
 /* ---- Layer 4: dense 4 -> 32, relu ---- */
 #define HCCI_L4_IN 4
@@ -1202,8 +1162,7 @@ static const hcci_real hcci_l4_weight_t[HCCI_L4_IN][HCCI_L4_OUT] = {
     -0.33966878056526184, 0.27911627292633057, -0.8011417388916016, -0.38903287053108215
     }
 };
-/* and by output, for the Jacobian kernel, whose rows of T_out are rows of W (read along W' they took 1.04x
- * the time of the whole step with Jacobians, interleaved timing) */
+/* and by output, for the Jacobian kernel, whose rows of T_out are rows of W */
 static const hcci_real hcci_l4_weight[HCCI_L4_OUT][HCCI_L4_IN] = {
     {
         0.3233322203159332, -0.28448766469955444, 0.5357741117477417, -0.2480284720659256
@@ -1313,14 +1272,12 @@ static const hcci_real hcci_l4_bias[HCCI_L4_OUT] = {
     0.5957841873168945, 0.0948149636387825, -0.5171790719032288, -0.14992687106132507
 };
 
-/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
- * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
- * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order. */
+/* out = act(W in + b), OB outputs at a time along a row of W', as OB independent sums (docs/performance.md,
+ * "Design choices"); each output's sum runs over the inputs in order. */
 static void hcci_l4_forward(const hcci_real in[HCCI_L4_IN], hcci_real out[HCCI_L4_OUT])
 {
     enum { OB = 8 };
     int i, j, o;
-
     for (i = 0; i < HCCI_L4_OUT; i += OB) {
         hcci_real acc[OB];
         for (o = 0; o < OB; ++o)
@@ -1356,8 +1313,6 @@ static inline void hcci_l4_forward_jac(const hcci_real in[HCCI_L4_IN],
             T_out[i * T + 1 + j] = d * hcci_l4_weight[i][j];
     }
 }
-
-
 
 /* ---- Layer 5: dense 32 -> 16, relu ---- */
 #define HCCI_L5_IN 32
@@ -1559,7 +1514,6 @@ static const hcci_real hcci_l5_weight_t[HCCI_L5_IN][HCCI_L5_OUT] = {
     0.10685313493013382, -0.12567242980003357, 0.0, 0.0
     }
 };
-
 static const hcci_real hcci_l5_bias[HCCI_L5_OUT] = {
     0.06101861223578453, -0.0005207349895499647, 0.2779872715473175, 0.25958123803138733,
     0.13395507633686066, 0.02918328158557415, 0.23121272027492523, 0.20579330623149872,
@@ -1567,11 +1521,9 @@ static const hcci_real hcci_l5_bias[HCCI_L5_OUT] = {
     0.2253476083278656, 0.23975242674350739, 0.0, -6.871042320361641e-20
 };
 
-/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
- * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
- * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order.
- * Inputs that are exactly 0 are skipped (the previous layer is a ReLU: a quarter to a half of its units
- * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped. */
+/* out = act(W in + b), OB outputs at a time along a row of W', as OB independent sums (docs/performance.md,
+ * "Design choices"); each output's sum runs over the inputs in order. Inputs that are exactly
+ * 0 are skipped (the previous layer is a ReLU): they add nothing, and a NaN is never 0. */
 static void hcci_l5_forward(const hcci_real in[HCCI_L5_IN], hcci_real out[HCCI_L5_OUT])
 {
     enum { OB = 8 };
@@ -1596,24 +1548,19 @@ static void hcci_l5_forward(const hcci_real in[HCCI_L5_IN], hcci_real out[HCCI_L
     }
 }
 
-
 /* and with the Jacobian: row k of T_in is (in_k, d in_k / d columns), T_out likewise:
  * T_out = (act(W in + b), diag(act'(W in + b)) W J_in). The value is column 0 of acc = (b, 0) + W T_in,
  * so that each weight meets one run of COLS + 1 identical multiply-adds, which compilers vectorise, and
- * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
- * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
- * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
+ * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). */
 /* The sums run only over the inputs in `live`, those whose value in T_in is not 0: the previous layer is
- * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
- * a quarter to a half of them on the HCCI loop. A NaN value is never skipped. */
-
+ * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing.
+ * A NaN value is never skipped. */
 static inline void hcci_l5_forward_jac(const hcci_real T_in[HCCI_L5_IN * (HCCI_L5_COLS + 1)],
                                    hcci_real T_out[HCCI_L5_OUT * (HCCI_L5_COLS + 1)])
 {
     enum { T = HCCI_L5_COLS + 1, RB = 2 };
     int live[HCCI_L5_IN], i, q, r, c;
     const int nl = hcci_nonzero_rows(T_in, HCCI_L5_IN, T, live);
-
     for (i = 0; i < HCCI_L5_OUT; i += RB) {
         hcci_real acc[RB][T];
         for (r = 0; r < RB; ++r) {
@@ -1627,7 +1574,6 @@ static inline void hcci_l5_forward_jac(const hcci_real T_in[HCCI_L5_IN * (HCCI_L
                 for (c = 0; c < T; ++c)
                     acc[r][c] += w * T_in[live[q] * T + c];
             }
-
         for (r = 0; r < RB; ++r) {
             const hcci_real s = acc[r][0];
             hcci_real d;
@@ -1637,7 +1583,6 @@ static inline void hcci_l5_forward_jac(const hcci_real T_in[HCCI_L5_IN * (HCCI_L
         }
     }
 }
-
 
 /* ---- Layer 6: dense 16 -> 4, linear ---- */
 #define HCCI_L6_IN 16
@@ -1695,16 +1640,13 @@ static const hcci_real hcci_l6_weight_t[HCCI_L6_IN][HCCI_L6_OUT] = {
         -1.1685153026596055e-15, 8.063466907515249e-07, -1.9442994414475834e-07, -3.152646513626678e-06
     }
 };
-
 static const hcci_real hcci_l6_bias[HCCI_L6_OUT] = {
     0.1527443528175354, 0.050776407122612, 0.16851194202899933, -0.03934647515416145
 };
 
-/* out = act(W in + b), OB outputs at a time along a row of W': OB independent sums (gcc 12 -O3 keeps them
- * scalar; against the pairs of rows of W before, with one dependency chain each, the forward pass took
- * 0.81-0.89x the time, interleaved timing), each output's sum over the inputs in order.
- * Inputs that are exactly 0 are skipped (the previous layer is a ReLU: a quarter to a half of its units
- * are off on the HCCI loop); they add nothing, and a NaN is never 0, so it is never skipped. */
+/* out = act(W in + b), OB outputs at a time along a row of W', as OB independent sums (docs/performance.md,
+ * "Design choices"); each output's sum runs over the inputs in order. Inputs that are exactly
+ * 0 are skipped (the previous layer is a ReLU): they add nothing, and a NaN is never 0. */
 static void hcci_l6_forward(const hcci_real in[HCCI_L6_IN], hcci_real out[HCCI_L6_OUT])
 {
     enum { OB = 4 };
@@ -1729,24 +1671,19 @@ static void hcci_l6_forward(const hcci_real in[HCCI_L6_IN], hcci_real out[HCCI_L
     }
 }
 
-
 /* and with the Jacobian: row k of T_in is (in_k, d in_k / d columns), T_out likewise:
  * T_out = (act(W in + b), diag(act'(W in + b)) W J_in). The value is column 0 of acc = (b, 0) + W T_in,
  * so that each weight meets one run of COLS + 1 identical multiply-adds, which compilers vectorise, and
- * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). Measured with
- * gcc 12 -O3: a separate scalar sum for the value makes gcc vectorise the j loop instead, with shuffles,
- * 1.4-1.7x slower; one row at a time is 1.1-1.2x slower at IN = 16..32. */
+ * RB rows are summed at a time (one row's sum over IN inputs is a single dependency chain). */
 /* The sums run only over the inputs in `live`, those whose value in T_in is not 0: the previous layer is
- * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing,
- * a quarter to a half of them on the HCCI loop. A NaN value is never skipped. */
-
+ * a ReLU, and the rows of its units that are off are exact zeros (value and Jacobian) that add nothing.
+ * A NaN value is never skipped. */
 static inline void hcci_l6_forward_jac(const hcci_real T_in[HCCI_L6_IN * (HCCI_L6_COLS + 1)],
                                    hcci_real T_out[HCCI_L6_OUT * (HCCI_L6_COLS + 1)])
 {
     enum { T = HCCI_L6_COLS + 1, RB = 2 };
     int live[HCCI_L6_IN], i, q, r, c;
     const int nl = hcci_nonzero_rows(T_in, HCCI_L6_IN, T, live);
-
     for (i = 0; i < HCCI_L6_OUT; i += RB) {
         hcci_real acc[RB][T];
         for (r = 0; r < RB; ++r) {
@@ -1760,7 +1697,6 @@ static inline void hcci_l6_forward_jac(const hcci_real T_in[HCCI_L6_IN * (HCCI_L
                 for (c = 0; c < T; ++c)
                     acc[r][c] += w * T_in[live[q] * T + c];
             }
-
         for (r = 0; r < RB; ++r) {
             const hcci_real s = acc[r][0];
             hcci_real d;
@@ -1770,7 +1706,6 @@ static inline void hcci_l6_forward_jac(const hcci_real T_in[HCCI_L6_IN * (HCCI_L
         }
     }
 }
-
 
 /* ---- Model functions ---- */
 
@@ -1846,10 +1781,8 @@ static int hcci_step_jac_through_cache(hcci_jac_cache *cache, const hcci_real x[
     hcci_real yn[HCCI_NY], dyh[HCCI_NY][HCCI_RESEED_W]; /* y_n and dy_n/dh */
     int k;
     int i, c;
-
     for (i = 0; i < HCCI_NV; ++i)
         seed[i] = (v[i] - hcci_input_offset[i]) * hcci_input_inv_scale[i];
-
     {
         /* The lead block, layers 0..2: dense ReLU/linear layers from the identity. Their Jacobian, and with it the
          * Jacobian of layer 3's gate pre-activations in the v columns (Wi J_in), depend only on which of
@@ -1893,8 +1826,6 @@ static int hcci_step_jac_through_cache(hcci_jac_cache *cache, const hcci_real x[
         }
         hcci_l3_cell_jac(zt, x, x_next, Jh, A, B);
     }
-
-
     {
         /* The trail block, layers 4..6: dense ReLU/linear layers from the identity on h. dy_n/dh depends only on
          * which of their 48 ReLU units are on; cached as in the lead block. */
@@ -1942,7 +1873,6 @@ static int hcci_step_jac_through_cache(hcci_jac_cache *cache, const hcci_real x[
             }
         }
     }
-
     /* output scaling and the chain rule: [D C] = diag(scale) (dy/dh) (dh/d[v|x]); columns dh/d[v|x] does not
      * carry are 0 */
     for (i = 0; i < HCCI_NY; ++i) {

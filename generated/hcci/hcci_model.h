@@ -75,7 +75,6 @@ void hcci_model_step_jac(const hcci_real x[HCCI_NX], const hcci_real v[HCCI_NV],
  * results are the same numbers as step_jac's, hit or miss (docs/performance.md, "The Jacobian cache").
  * Lead block: layers 0..2 (64 ReLU units); cached: the gate Jacobian of layer 3 in v.
  * Trail block: layers 4..6 (48 ReLU units); cached: dy_n/dh.
-
  * The cache depends only on the network's weights, so it never goes stale. */
 #define HCCI_JAC_CACHE_ENTRIES 4 /* per block */
 #define HCCI_JAC_CACHE_BLOCKS 2 /* piecewise-linear blocks cached (lookups per step_jac_cached) */
@@ -101,9 +100,9 @@ void hcci_model_step_jac_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX
 
 /* step_jac_cached where the cache holds every block's pattern (returns 1: the same numbers as step_jac);
  * where it does not, only x_next and y, the same numbers as step's, with A..D left unspecified and
- * nothing stored (returns 0). For a speculative step whose Jacobians are needed only if it is kept: the
- * SQP's first line-search trial, rejected after a reference step with new patterns everywhere. Each
- * lookup counts; a step evaluated again after a 0 counts its misses twice. NULL cache: step_jac, 1. */
+ * nothing stored (returns 0). For a speculative step whose Jacobians are needed only if it is kept (the
+ * SQP's full-step trial). Each lookup counts; a step evaluated again after a 0 counts its misses twice.
+ * NULL cache: step_jac, 1. */
 int hcci_model_step_jac_if_cached(hcci_jac_cache *cache, const hcci_real x[HCCI_NX],
                                       const hcci_real v[HCCI_NV], hcci_real x_next[HCCI_NX],
                                       hcci_real y[HCCI_NY], hcci_real A[HCCI_NX][HCCI_NX],
