@@ -266,10 +266,10 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out) {
     std::vector<double> inv_scale;
     for (double s : ir.input_scale) inv_scale.push_back(1.0 / s);
     data scaling;
-    scaling.set("input_offset", c_list(ir.input_offset, p));
-    scaling.set("input_inv_scale", c_list(inv_scale, p));
-    scaling.set("output_offset", c_list(ir.output_offset, p));
-    scaling.set("output_scale", c_list(ir.output_scale, p));
+    scaling.set("input_offset", c_csv(ir.input_offset, p));
+    scaling.set("input_inv_scale", c_csv(inv_scale, p));
+    scaling.set("output_offset", c_csv(ir.output_offset, p));
+    scaling.set("output_scale", c_csv(ir.output_scale, p));
     d.set("scaling", scaling);
     d.set("signals", signals_data(ir));
 
