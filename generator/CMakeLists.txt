@@ -23,6 +23,7 @@ add_library(nmpcgen_core STATIC
   ocp_ir.cpp
   emit_solver.cpp
   reference_model.cpp
+  reference_qp.cpp
   reference_solver.cpp
   ${EMBEDDED})
 target_include_directories(nmpcgen_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
