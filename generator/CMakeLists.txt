@@ -1,4 +1,5 @@
-# The generator: parse -> validate -> model IR -> emit, plus the Eigen reference model.
+# The generator: parse -> validate -> model IR -> emit (nmpcgen_generation), the reference solvers
+# (nmpcgen_reference) and the CLI (nmpcgen).
 file(GLOB NMPCGEN_TEMPLATES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/templates/*.mustache)
 file(GLOB NMPCGEN_ALGORITHM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/solver/*.c ${PROJECT_SOURCE_DIR}/solver/*.h)
 set(EMBEDDED ${CMAKE_CURRENT_BINARY_DIR}/templates_embedded.cpp)
@@ -12,7 +13,9 @@ add_custom_command(
   COMMENT "Embedding templates/*.mustache and solver/* into the generator"
   VERBATIM)
 
-add_library(nmpcgen_core STATIC
+# Generation: spec -> validated spec -> IRs -> C sources. The dense reference model is part of it:
+# loading a spec checks its test vectors against that model (Eigen's dense, header-only part).
+add_library(nmpcgen_generation STATIC
   spec_parse.cpp
   spec_validate.cpp
   model_ir.cpp
@@ -23,21 +26,25 @@ add_library(nmpcgen_core STATIC
   ocp_ir.cpp
   emit_solver.cpp
   reference_model.cpp
-  reference_qp.cpp
-  reference_solver.cpp
   ${EMBEDDED})
-target_include_directories(nmpcgen_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(nmpcgen_core PUBLIC nlohmann_json::nlohmann_json Eigen3::Eigen)
-target_compile_options(nmpcgen_core PRIVATE -Wall -Wextra)
+target_include_directories(nmpcgen_generation PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(nmpcgen_generation PUBLIC nlohmann_json::nlohmann_json Eigen3::Eigen)
+target_compile_options(nmpcgen_generation PRIVATE -Wall -Wextra)
 
-# The reference solver factors its KKT systems with SuiteSparse UMFPACK (through Eigen's UmfPackSupport).
+# Reference: the reference QP solver and the reference NMPC, used by `nmpcgen verify` and the tests.
+# Only this library needs Eigen's sparse solvers and SuiteSparse UMFPACK (the KKT factorisation).
+add_library(nmpcgen_reference STATIC
+  reference_qp.cpp
+  reference_solver.cpp)
+target_link_libraries(nmpcgen_reference PUBLIC nmpcgen_generation)
+target_compile_options(nmpcgen_reference PRIVATE -Wall -Wextra)
 find_path(UMFPACK_INCLUDE_DIR umfpack.h PATH_SUFFIXES suitesparse REQUIRED)
 find_library(UMFPACK_LIB umfpack REQUIRED)
 find_library(AMD_LIB amd REQUIRED)
 find_library(SUITESPARSECONFIG_LIB suitesparseconfig REQUIRED)
-target_include_directories(nmpcgen_core PRIVATE ${UMFPACK_INCLUDE_DIR})
-target_link_libraries(nmpcgen_core PUBLIC ${UMFPACK_LIB} ${AMD_LIB} ${SUITESPARSECONFIG_LIB})
+target_include_directories(nmpcgen_reference PRIVATE ${UMFPACK_INCLUDE_DIR})
+target_link_libraries(nmpcgen_reference PRIVATE ${UMFPACK_LIB} ${AMD_LIB} ${SUITESPARSECONFIG_LIB})
 
 add_executable(nmpcgen main.cpp verify.cpp)
-target_link_libraries(nmpcgen PRIVATE nmpcgen_core CLI11::CLI11)
+target_link_libraries(nmpcgen PRIVATE nmpcgen_generation nmpcgen_reference CLI11::CLI11)
 target_compile_options(nmpcgen PRIVATE -Wall -Wextra)

@@ -148,12 +148,12 @@ add_executable(model_tests
   test_observer.cpp
   ${NMPCGEN_TEST_MODEL_SOURCES})
 target_include_directories(model_tests PRIVATE support)
-target_link_libraries(model_tests PRIVATE nmpcgen_core GTest::gtest_main m)
+target_link_libraries(model_tests PRIVATE nmpcgen_generation GTest::gtest_main m)
 target_compile_definitions(model_tests PRIVATE NMPCGEN_TORCH_SPEC="${TORCH_SPEC}")
 gtest_discover_tests(model_tests DISCOVERY_TIMEOUT 60)
 
 add_executable(spec_tests test_spec_validation.cpp test_generator_output.cpp)
-target_link_libraries(spec_tests PRIVATE nmpcgen_core GTest::gtest_main)
+target_link_libraries(spec_tests PRIVATE nmpcgen_generation GTest::gtest_main)
 target_compile_definitions(spec_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                NMPCGEN_BINARY="$<TARGET_FILE:nmpcgen>")
 gtest_discover_tests(spec_tests DISCOVERY_TIMEOUT 60)
@@ -191,7 +191,7 @@ add_custom_command(OUTPUT ${HCCI_TEST_SPEC}
 add_custom_target(hcci_test_spec DEPENDS ${HCCI_TEST_SPEC})
 add_executable(reference_solver_tests test_reference_solver.cpp test_merit_line_search.cpp)
 add_dependencies(reference_solver_tests hcci_test_spec)
-target_link_libraries(reference_solver_tests PRIVATE nmpcgen_core GTest::gtest_main)
+target_link_libraries(reference_solver_tests PRIVATE nmpcgen_reference GTest::gtest_main)
 target_compile_definitions(reference_solver_tests PRIVATE NMPCGEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}" NMPCGEN_HCCI_TEST_SPEC="${HCCI_TEST_SPEC}")
 gtest_discover_tests(reference_solver_tests DISCOVERY_TIMEOUT 60)
 
