@@ -30,13 +30,11 @@
 
 /* ---- Scaling (part of the model) ---- */
 /* v_n = (v - offset) / scale, stored as (offset, 1/scale) */
-static const hcci_real hcci_input_offset[HCCI_NV] = {     3.21468239063152, 6.899248529385189, 0.8983371210338252, 0.513267968651016,
-    196.79883621422888 };
-static const hcci_real hcci_input_inv_scale[HCCI_NV] = {     0.9222714838327883, 0.20530298389147483, 3.854202719435677, 3.7732570937258516,
-    0.03685043035236775 };
+static const hcci_real hcci_input_offset[HCCI_NV] = { 3.21468239063152, 6.899248529385189, 0.8983371210338252, 0.513267968651016, 196.79883621422888 };
+static const hcci_real hcci_input_inv_scale[HCCI_NV] = { 0.9222714838327883, 0.20530298389147483, 3.854202719435677, 3.7732570937258516, 0.03685043035236775 };
 /* y = offset + scale * y_n */
-static const hcci_real hcci_output_offset[HCCI_NY] = {     3.214683690202553, 6.899356947637103, 49.91003113178564, 2.9193903618165127 };
-static const hcci_real hcci_output_scale[HCCI_NY] = {     1.0842777424379542, 4.870762125492973, 207.6244983129158, 1.8360452557521352 };
+static const hcci_real hcci_output_offset[HCCI_NY] = { 3.214683690202553, 6.899356947637103, 49.91003113178564, 2.9193903618165127 };
+static const hcci_real hcci_output_scale[HCCI_NY] = { 1.0842777424379542, 4.870762125492973, 207.6244983129158, 1.8360452557521352 };
 
 /* ---- Activations: value, and derivative through *d ---- */
 static hcci_real hcci_sigmoid(hcci_real s)

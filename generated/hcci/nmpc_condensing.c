@@ -494,7 +494,6 @@ static void finish(nmpc_qp *qp, int sanitize)
     }
 }
 
-
 int nmpc_qp_solve(nmpc_qp *qp)
 {
     nmpc_qp_prepare(qp);

@@ -317,7 +317,6 @@ static nmpc_real ipm_lam_max(const nmpc_qp *qp)
     return m;
 }
 
-
 void nmpc_qp_prepare(nmpc_qp *qp)
 {
     condense_matrices(qp);
