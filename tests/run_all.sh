@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every test of nmpcgen, as CI runs it: installs the Debian packages it needs, builds in build/ (Release),
 # runs the CTest suite (unit, generated-code, HCCI example, runtime loopback and fault tests, bounded
-# fuzzing), then the sanitizer build and the aarch64 build under qemu when their scripts exist.
+# fuzzing), then the sanitizer build, the aarch64 build under qemu and the embedded targets (targets/: Cortex-M
+# under qemu-system-arm, big-endian PowerPC under qemu-ppc) when their scripts exist.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 .ci/install-deps
@@ -15,4 +16,9 @@ fi
 if [ -x runtime/run_aarch64_tests.sh ]; then
   runtime/run_aarch64_tests.sh
 fi
+for script in targets/run_cortex_m_tests.sh targets/run_powerpc_tests.sh; do
+  if [ -x "$script" ]; then
+    "$script"
+  fi
+done
 echo "run_all: every test passed"
