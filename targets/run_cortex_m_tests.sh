@@ -34,34 +34,9 @@ done
 case $CYCLES in ''|*[!0-9]*) fail "CYCLES must be a positive integer, not \"$CYCLES\"" ;; esac
 mkdir -p "$W"
 . "$ROOT/runtime/host_generator.sh"
-C=$ROOT/targets/common
 
 # ---- 1. generated folders and the x86-64 recordings (float and double) ----
-python3 - "$ROOT/specs/hcci.json" "$W/hcci_float.json" <<'PY'
-import json, sys
-spec = json.load(open(sys.argv[1]))
-spec["precision"] = "float"
-spec["mpc"]["solver"]["qp"].pop("tolerance", None)  # 1e-8 is below float's reach (docs/spec.md)
-json.dump(spec, open(sys.argv[2], "w"), indent=1)
-PY
-HOSTCC=(cc -O2 -std=c99 -ffp-contract=off -Wall -Wextra -Wpedantic -Werror -Wdouble-promotion)
-"${HOSTCC[@]}" "$C/loop_compare.c" -lm -o "$W/loop_compare"
-for prec in float double; do
-  spec=$ROOT/specs/hcci.json
-  [ $prec = float ] && spec=$W/hcci_float.json
-  rm -rf "$W/gen-$prec"
-  "$GEN" generate "$spec" -o "$W/gen-$prec" -q
-  g=$W/gen-$prec
-  "${HOSTCC[@]}" -I"$g" -I"$C" "$C/loop_record.c" "$g/hcci_model.c" "$g/hcci_qp.c" "$g/hcci_solver.c" -lm \
-      -o "$W/loop_record-$prec"
-  "$W/loop_record-$prec" "$CYCLES" "$W/replay_data-$prec.c" > "$W/loop-$prec.txt"
-  "${HOSTCC[@]}" -I"$g" -I"$C" "$C/replay.c" "$C/replay_hosted.c" "$W/replay_data-$prec.c" "$g/hcci_model.c" \
-      "$g/hcci_qp.c" "$g/hcci_solver.c" -lm -o "$W/replay-x86-$prec"
-  "$W/replay-x86-$prec" > "$W/x86-$prec.txt" || fail "x86-64 $prec replay: a cycle returned NAN_DETECTED"
-  cmp -s <(grep '^cycle' "$W/loop-$prec.txt") <(grep '^cycle' "$W/x86-$prec.txt") ||
-    fail "the x86-64 $prec replay does not reproduce the recorded loop"
-  say "x86-64 $prec: $CYCLES cycles recorded, replay identical; $(grep '^summary' "$W/x86-$prec.txt")"
-done
+. "$ROOT/targets/common/record.sh"
 
 # ---- 2.-4. the images ----
 run_image() { # name cpu board precision tolerance
@@ -96,11 +71,7 @@ run_image() { # name cpu board precision tolerance
   [ $(( $2 * 40 - $1 )) -le 800 ] && [ $(( $1 - $2 * 40 )) -le 800 ] ||
     fail "$name: calibration: $1 instructions read as $2 ticks, not 40 instructions per tick"
   say "$name: $(grep '^summary' "$out")"
-  "$W/loop_compare" "$W/x86-$prec.txt" "$out" "$tol" "$tol" || fail "$name: controls differ from the x86-64 $prec build"
-  local st_ref st_tgt
-  st_ref=$(grep '^cycle' "$W/x86-$prec.txt" | awk '{print $4}' | tr '\n' ' ')
-  st_tgt=$(grep '^cycle' "$out" | awk '{print $4}' | tr '\n' ' ')
-  [ "$st_ref" = "$st_tgt" ] || fail "$name: statuses differ from the x86-64 $prec build"
+  compare_replay "$name" "$prec" "$tol" "$out"
   # footprint: the solver's three objects, the structs in the image, the stack
   local text rodata data bss solver model stack_bound stack_used stack_size
   read -r text rodata data bss < <(arm-none-eabi-size -A $objs | awk '
