@@ -60,11 +60,10 @@ cmp "$W/proto-x86.txt" "$W/proto-ppc.txt" || fail "datagrams built on PowerPC di
 say "protocol: $(grep -c '^[a-z].* [0-9]*:$' "$W/proto-x86.txt") datagrams (requests and replies, f64 and f32) and their tags" \
     "byte-identical on big- and little-endian, unpacked to the same values"
 
-# ---- 3. the runtime cross-builds (a 32-bit target's -Wformat-truncation false positive in rt_options.c
-#         is not an error here: docs/targets.md) ----
+# ---- 3. the runtime cross-builds ----
 cmake -S "$ROOT/runtime" -B "$W/runtime-ppc" -DCMAKE_TOOLCHAIN_FILE="$ROOT/targets/powerpc/toolchain-powerpc.cmake" \
       -DCMAKE_BUILD_TYPE=Release -DNMPCGEN_GENERATED_DIR="$W/gen-double" -DNMPCGEN_BUILD_TESTS=OFF \
-      -DNMPCGEN_FP_CONTRACT_OFF=ON -DCMAKE_C_FLAGS=-Wno-format-truncation >/dev/null
+      -DNMPCGEN_FP_CONTRACT_OFF=ON >/dev/null
 cmake --build "$W/runtime-ppc" -j"$JOBS" --target nmpc_runtime_hcci nmpc_ecu_sim >/dev/null || fail "runtime cross build"
 file "$W/runtime-ppc/nmpc_runtime_hcci" | grep -q "MSB.*PowerPC" || fail "the runtime is not a big-endian binary"
 say "runtime and ECU simulator cross-built for PowerPC"

@@ -15,7 +15,8 @@
  * and the default options NMPC_DEFAULT_<OPTION> (the fields of nmpc_options, upper case, and
  * NMPC_DEFAULT_TERMINAL_WEIGHT). Phase timers: NMPC_CLOCK_SECONDS() (any monotonic clock returning
  * seconds as a double) or NMPC_POSIX_CLOCK (clock_gettime, with _POSIX_C_SOURCE defined before any
- * system header); without either, all times are 0.
+ * system header); without either, all times are 0 and no timer code is compiled (NMPC_TIMED), so a float
+ * build has no double arithmetic.
  */
 #include <stddef.h>
 
@@ -35,14 +36,16 @@ static double clock_seconds(void)
 }
 #define NMPC_CLOCK_SECONDS() clock_seconds()
 #endif
-#ifndef NMPC_CLOCK_SECONDS
-#define NMPC_CLOCK_SECONDS() 0.0
+#ifdef NMPC_CLOCK_SECONDS
+#define NMPC_TIMED(...) __VA_ARGS__
+#else
+#define NMPC_TIMED(...) /* no clock: the times stay at reset_stats' 0 */
 #endif
 
 #define NMPC_IU (NMPC_NX + NMPC_NF) /* offset of up in z */
 
 /* unit roundoff of nmpc_real: the line search's limit of resolution is 1000 of it, relative to phi */
-static const nmpc_real real_epsilon = sizeof(nmpc_real) == sizeof(float) ? 1.1920929e-7 : 2.220446049250313e-16;
+static const nmpc_real real_epsilon = sizeof(nmpc_real) == sizeof(float) ? (nmpc_real)1.1920929e-7 : (nmpc_real)2.220446049250313e-16;
 
 static int is_finite(nmpc_real x)
 {
@@ -717,7 +720,7 @@ static void reset_stats(nmpc_solver *s)
  * solve; returns the solver status of the QP and accounts its statistics */
 static int solve_qp_at_iterate(nmpc_solver *s, int it)
 {
-    double t0 = NMPC_CLOCK_SECONDS(), t1;
+    NMPC_TIMED(double t0 = NMPC_CLOCK_SECONDS(), t1;)
     int st;
     if (!s->work.lin_valid) {
         if (s->opt.line_search || it == 0) {
@@ -729,8 +732,7 @@ static int solve_qp_at_iterate(nmpc_solver *s, int it)
         s->work.lin_valid = 1;
     }
     build_qp(s);
-    t1 = NMPC_CLOCK_SECONDS();
-    s->stats.time_linearize += t1 - t0;
+    NMPC_TIMED(t1 = NMPC_CLOCK_SECONDS(); s->stats.time_linearize += t1 - t0;)
     /* SQP iterations after the first: the previous QP's multipliers and soft slacks are a good start
      * for this one, which is linearised at the iterate that QP's step led to */
     s->work.qp.warm_start = s->opt.qp_warm_start && it > 0;
@@ -741,7 +743,7 @@ static int solve_qp_at_iterate(nmpc_solver *s, int it)
         s->work.qp.warm_start = s->opt.qp_warm_start && s->work.qp_solved;
 #endif
     st = nmpc_qp_solve(&s->work.qp);
-    s->stats.time_qp += NMPC_CLOCK_SECONDS() - t1;
+    NMPC_TIMED(s->stats.time_qp += NMPC_CLOCK_SECONDS() - t1;)
     s->stats.qp_status = st;
     s->stats.qp_iterations += s->work.qp.iterations;
     if (s->work.qp.iterations > s->stats.qp_iterations_max)
@@ -878,7 +880,7 @@ static void plan_next_state(const nmpc_solver *s, nmpc_real z1[NMPC_NZ])
 int nmpc_solver_solve(nmpc_solver *s)
 {
     nmpc_real fallback[NMPC_N][NMPC_NU];
-    const double t_start = NMPC_CLOCK_SECONDS();
+    NMPC_TIMED(const double t_start = NMPC_CLOCK_SECONDS();)
     int it, i, j, a, simulated = 0, status = NMPC_MAXITER;
     if (s->opt.rti) {
         nmpc_solver_prepare(s);
@@ -923,9 +925,9 @@ int nmpc_solver_solve(nmpc_solver *s)
             continue;
         }
         {
-            const double t_ls = NMPC_CLOCK_SECONDS();
+            NMPC_TIMED(const double t_ls = NMPC_CLOCK_SECONDS();)
             const int stepped = line_search(s, it + 1 == s->opt.max_sqp_iterations, &status);
-            s->stats.time_line_search += NMPC_CLOCK_SECONDS() - t_ls;
+            NMPC_TIMED(s->stats.time_line_search += NMPC_CLOCK_SECONDS() - t_ls;)
             if (!stepped)
                 break;
         }
@@ -945,13 +947,13 @@ int nmpc_solver_solve(nmpc_solver *s)
     }
     status = finish(s, status, (const nmpc_real (*)[NMPC_NU])fallback,
                              simulated ? NMPC_TRAJ_SIMULATED : NMPC_TRAJ_STALE);
-    s->stats.time_total = NMPC_CLOCK_SECONDS() - t_start;
+    NMPC_TIMED(s->stats.time_total = NMPC_CLOCK_SECONDS() - t_start;)
     return status;
 }
 
 int nmpc_solver_prepare(nmpc_solver *s)
 {
-    const double t0 = NMPC_CLOCK_SECONDS();
+    NMPC_TIMED(const double t0 = NMPC_CLOCK_SECONDS();)
     int a;
     reset_stats(s);
     residual_weights(s);
@@ -971,7 +973,7 @@ int nmpc_solver_prepare(nmpc_solver *s)
     nmpc_qp_prepare(&s->work.qp); /* the condensed method condenses the matrices here, before the measurement */
     s->stats.defect = 0;
     s->work.lin_valid = 0; /* the iterate of solve() is not this one */
-    s->stats.time_linearize = NMPC_CLOCK_SECONDS() - t0;
+    NMPC_TIMED(s->stats.time_linearize = NMPC_CLOCK_SECONDS() - t0;)
     s->work.prepared = 1;
     s->stats.status = NMPC_READY;
     return NMPC_READY;
@@ -980,11 +982,11 @@ int nmpc_solver_prepare(nmpc_solver *s)
 int nmpc_solver_feedback(nmpc_solver *s)
 {
     nmpc_real fallback[NMPC_N][NMPC_NU];
-    double t0, t1;
+    NMPC_TIMED(double t0; double t1;)
     int i, j, a, status, qs;
     if (!s->work.prepared)
         nmpc_solver_prepare(s);
-    t0 = NMPC_CLOCK_SECONDS();
+    NMPC_TIMED(t0 = NMPC_CLOCK_SECONDS();)
     for (i = 0; i < NMPC_N; ++i)
         for (j = 0; j < NMPC_NU; ++j)
             fallback[i][j] = s->work.u[i][j];
@@ -997,8 +999,7 @@ int nmpc_solver_feedback(nmpc_solver *s)
     s->work.qp.warm_start = s->opt.qp_warm_start && s->work.qp_solved;
 #endif
     qs = nmpc_qp_solve_prepared(&s->work.qp);
-    t1 = NMPC_CLOCK_SECONDS();
-    s->stats.time_qp = t1 - t0;
+    NMPC_TIMED(t1 = NMPC_CLOCK_SECONDS(); s->stats.time_qp = t1 - t0;)
     s->stats.qp_status = qs;
     s->stats.qp_iterations = s->stats.qp_iterations_max = s->work.qp.iterations;
     s->stats.sqp_iterations = 1;
@@ -1017,8 +1018,8 @@ int nmpc_solver_feedback(nmpc_solver *s)
     status = finish(s, status, (const nmpc_real (*)[NMPC_NU])fallback,
                              status == NMPC_SUCCESS ? NMPC_TRAJ_LINEAR : NMPC_TRAJ_STALE);
     s->work.prepared = 0;
-    s->stats.time_feedback = NMPC_CLOCK_SECONDS() - t0;
-    s->stats.time_total = s->stats.time_linearize + s->stats.time_feedback;
+    NMPC_TIMED(s->stats.time_feedback = NMPC_CLOCK_SECONDS() - t0;
+               s->stats.time_total = s->stats.time_linearize + s->stats.time_feedback;)
     return status;
 }
 

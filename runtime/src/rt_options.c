@@ -63,8 +63,9 @@ void rt_options_defaults(rt_options *o)
 
 static int fail(char *err, size_t n, const char *key, const char *what, const char *value)
 {
-    if (err && n)
-        snprintf(err, n, "%s: %s, got '%s'", key, what, value ? value : "");
+    /* a message longer than err is cut: its start names the key */
+    if (err && n && snprintf(err, n, "%s: %s, got '%s'", key, what, value ? value : "") >= (int)n)
+        err[n - 1] = '\0';
     return -1;
 }
 
