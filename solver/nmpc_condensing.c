@@ -420,10 +420,8 @@ static int cholesky(nmpc_real L[NMPC_QP_NW][NMPC_QP_NW])
 {
     int a, c, e;
     for (c = 0; c < NMPC_QP_NW; ++c) {
-        nmpc_real piv = L[c][c], ip;
-        for (e = 0; e < c; ++e)
-            piv -= L[c][e] * L[c][e];
-        piv = cholesky_pivot(piv, L[c][c]);
+        nmpc_real ip;
+        const nmpc_real piv = cholesky_pivot(L[c], c);
         if (piv < 0)
             return 0;
         L[c][c] = piv;

@@ -144,12 +144,10 @@ static int ipm_factorize(nmpc_qp *qp)
         }
         /* Cholesky in place (lower triangle), the pivots by cholesky_pivot (nmpc_qp_common.c) */
         for (c = 0; c < (NMPC_QP_NM); ++c) {
-            nmpc_real piv = M[c][c];
+            nmpc_real piv;
             if (i == 0 && c >= NMPC_NU)
                 break; /* P_0 is not needed */
-            for (e = 0; e < c; ++e)
-                piv -= M[c][e] * M[c][e];
-            piv = cholesky_pivot(piv, M[c][c]);
+            piv = cholesky_pivot(M[c], c);
             if (piv < 0)
                 return 0;
             M[c][c] = piv;

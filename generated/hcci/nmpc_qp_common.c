@@ -4,14 +4,19 @@
  * Cholesky factorisations. Part of nmpc_qp.c.
  */
 
-/* A Cholesky pivot: piv, the diagonal entry less the squares left of it, floored at NMPC_QP_PIVOT_FLOOR
- * relative to the entry diag: with barrier weights of 1e12 and more, rounding can leave the pivot of a
- * (mathematically positive definite) matrix at or below zero, and the floor is a regularisation far
- * below the interior point's tolerance. Returns the factor's diagonal entry, or -1 for a non-finite
- * pivot (the only failure). */
-static nmpc_real cholesky_pivot(nmpc_real piv, nmpc_real diag)
+/* The Cholesky pivot of row c of a factor in progress (row[0..c-1]: the factor's entries, row[c]: the
+ * matrix's diagonal entry): row[c] less the squares left of it, floored at NMPC_QP_PIVOT_FLOOR relative
+ * to row[c]. With barrier weights of 1e12 and more, rounding can leave the pivot of a (mathematically
+ * positive definite) matrix at or below zero, and the floor is a regularisation far below the interior
+ * point's tolerance. Returns the factor's diagonal entry, or -1 for a non-finite pivot (the only
+ * failure). */
+static nmpc_real cholesky_pivot(const nmpc_real *row, int c)
 {
-    const nmpc_real floor = NMPC_QP_PIVOT_FLOOR * (1 + (diag < 0 ? -diag : diag));
+    const nmpc_real diag = row[c], floor = NMPC_QP_PIVOT_FLOOR * (1 + (diag < 0 ? -diag : diag));
+    nmpc_real piv = diag;
+    int e;
+    for (e = 0; e < c; ++e)
+        piv -= row[e] * row[e];
     if (!(piv - piv == 0))
         return -1;
     if (!(piv > floor))
