@@ -213,6 +213,11 @@ add_test(NAME specs_match_json_schema
 add_test(NAME torch_importer
   COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_torch_importer.py $<TARGET_FILE:nmpcgen>)
 
+# The ONNX importer: torch.onnx.export of the HCCI shape (and of every activation, 2 stacked LSTMs) gives the
+# torch importer's network and outputs; hand-built tf2onnx/MATLAB layouts match numpy; malformed models refused.
+add_test(NAME onnx_importer
+  COMMAND ${PYTHON3_DEBIAN} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_onnx_importer.py $<TARGET_FILE:nmpcgen>)
+
 # The reference NMPC solver (Eigen + AutoDiff + SuiteSparse): its QPs satisfy their KKT conditions, and
 # its SQP converges on the HCCI spec to a point that satisfies the NLP's KKT conditions.
 # The reference solver's tests pin their numbers on a fixed network: the paper's HCCI structure with the
