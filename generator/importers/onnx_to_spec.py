@@ -10,8 +10,9 @@ The graph is read along its one data path, from its one input to its one output:
   LSTM           the ONNX operator, forward direction, default activations, no peepholes (P), no clip,
                  no sequence_lens, zero (or absent) initial states, `layout` 0 or 1; its gate order
                  i-o-f-c is written as the spec's gate_order and its two bias halves are summed;
-  plumbing       Identity, and Squeeze/Unsqueeze/Reshape/Flatten that keep the feature axis (the
-                 sequence stays the same rows in the same order).
+  plumbing       Identity, and Squeeze/Unsqueeze/Reshape/Flatten/Transpose that keep the feature axis
+                 last and the sequence the same rows in the same order (batch 1: they move size-1 axes,
+                 as the Transposes around a batch-first LSTM do).
 Side computations of constants (Constant, Shape, Gather, Concat, Expand, ... as torch.onnx.export writes
 them for the LSTM's zero initial state) are evaluated. Every shape must be static.
 
@@ -168,6 +169,8 @@ def _eval_node(node, vals):
     if op == "Flatten":
         ax = int(a.get("axis", 1)) % max(x.ndim, 1)
         return [np.reshape(x, (int(np.prod(x.shape[:ax])), -1))]
+    if op == "Transpose":
+        return [np.transpose(x, a.get("perm"))]
     if op == "Cast":
         return [x.astype(np.float64) if np.issubdtype(x.dtype, np.floating) else x]
     raise ImportError_(f"{_node_label(node)}: unsupported operator {op}")
@@ -205,10 +208,10 @@ def evaluate(model, inputs, partial=False):
 # Reading the graph into the spec's network layers.
 
 DATA_OPS = {"MatMul", "Add", "Gemm", "LSTM", "Relu", "Tanh", "Sigmoid", "HardSigmoid", "Elu", "Softplus",
-            "Identity", "Squeeze", "Unsqueeze", "Reshape", "Flatten"}
+            "Identity", "Squeeze", "Unsqueeze", "Reshape", "Flatten", "Transpose"}
 CONST_OPS = {"Constant", "Shape", "Gather", "Unsqueeze", "Squeeze", "Concat", "Expand", "ConstantOfShape",
              "Reshape", "Flatten", "Cast", "Identity"}
-RESHAPES = {"Squeeze", "Unsqueeze", "Reshape", "Flatten", "Identity"}
+RESHAPES = {"Squeeze", "Unsqueeze", "Reshape", "Flatten", "Identity", "Transpose"}
 ACTIVATION_OPS = {"Relu", "Tanh", "Sigmoid", "HardSigmoid", "Elu", "Softplus"}
 
 
@@ -379,6 +382,12 @@ def read_network(model):
             last_dense_open = False
         elif op in RESHAPES:
             s_in, s_out = value(t).shape, value(out).shape
+            if op == "Transpose":
+                perm = list(a.get("perm", range(len(s_in) - 1, -1, -1)))
+                moved = [p for p in perm if s_in[p] != 1]
+                if not perm or perm[-1] != len(s_in) - 1 or moved != sorted(moved):
+                    raise ImportError_(f"{_node_label(node)}: permutation {perm} of a {list(s_in)} tensor moves "
+                                       f"the feature axis or reorders the sequence; only axes of size 1 may move")
             if not s_out or s_out[-1] != width or int(np.prod(s_out[:-1])) != rows:
                 raise ImportError_(f"{_node_label(node)}: reshapes {list(s_in)} to {list(s_out)}; only axes of "
                                    f"size 1 may change (the feature axis and the sequence must stay)")

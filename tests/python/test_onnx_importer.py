@@ -160,6 +160,30 @@ if spec_hs is not None:
     if act != {"type": "hard_sigmoid", "slope": float(np.float32(1 / 6)), "offset": 0.5}:
         fail(f"hardsigmoid: activation {act}")
 
+# A batch-first LSTM: torch writes Transposes around the ONNX LSTM. torch_to_spec feeds (T, 1, NV), which
+# a batch_first module misreads, so the reference here is torch's own forward pass on (1, T, NV).
+torch.manual_seed(6)
+bf = [torch.nn.Linear(3, 5), torch.nn.Tanh(), torch.nn.LSTM(5, 4, batch_first=True), torch.nn.Linear(4, 2)]
+bf = [m.double() for m in bf]
+bf_path = os.path.join(tmp, "batch_first.onnx")
+torch.onnx.export(Chain(bf), torch.zeros(1, 20, 3, dtype=torch.float64), bf_path, input_names=["v"],
+                  output_names=["y"])
+if not any(n.op_type == "Transpose" for n in onnx.load(bf_path).graph.node):
+    fail("batch_first: torch wrote no Transpose (the test no longer covers it)")
+rc, err, out, _ = run_importer(bf_path, MINI_SIDE, "batch_first")
+if rc != 0:
+    fail(f"batch_first: importer failed: {err.strip()}")
+else:
+    tv = json.load(open(out))["test_vectors"][0]
+    vn = (np.asarray(tv["inputs"]) - MINI_SIDE["input_scaling"]["offset"]) / MINI_SIDE["input_scaling"]["scale"]
+    with torch.no_grad():
+        yn = Chain(bf)(torch.as_tensor(vn)[None]).squeeze(0).numpy()
+    y = np.asarray(MINI_SIDE["output_scaling"]["offset"]) + np.asarray(MINI_SIDE["output_scaling"]["scale"]) * yn
+    d = maxdiff(tv["outputs"], y)
+    if d > 1e-12:
+        fail(f"batch_first: outputs differ from torch's by {d:g}")
+    check_with_nmpcgen(out, "batch_first")
+
 # ----------------------------------------------------------------------------------------------- (b)
 rng = np.random.default_rng(11)
 
@@ -317,13 +341,18 @@ def replace_lstm(**attrs):
     return edit
 
 
-def insert_transpose(ns):
-    ns[2] = helper.make_node("Transpose", ["a1"], ["t1"], name="dense/Transpose", perm=[0, 1, 2])
-    return ns
+def insert_node(op, **attrs):
+    def edit(ns):
+        ns[2] = helper.make_node(op, ["a1"], ["t1"], name=f"dense/{op}", **attrs)
+        return ns
+    return edit
 
 
-refused(tf_variant(insert_transpose), 'node "dense/Transpose" (Transpose): unsupported operator Transpose',
+refused(tf_variant(insert_node("LeakyRelu")), 'node "dense/LeakyRelu" (LeakyRelu): unsupported operator LeakyRelu',
         "unsupported_op")
+refused(tf_variant(insert_node("Transpose", perm=[0, 2, 1])), 'node "dense/Transpose" (Transpose): permutation '
+        "[0, 2, 1] of a [1, 25, 8] tensor moves the feature axis or reorders the sequence; only axes of size 1 "
+        "may move", "transpose_features")
 refused(tf_variant(dim_param="T"), 'graph input "v": dimension "T" is not static (dynamic shapes are not '
         "supported; export with a fixed input shape)", "dynamic_shape")
 bad_inits = [i if i.name != "W" else init("W", np.zeros((1, 4 * H, 7))) for i in tf_inits]
