@@ -325,6 +325,9 @@ def read_network(model):
     while node is not None:
         op = node.op_type
         a = _attrs(node)
+        if op not in DATA_OPS:
+            raise ImportError_(f"{_node_label(node)}: {op} is supported only in constant side computations, "
+                               f"not on the network's data path")
         data_in = [k for k, n in enumerate(node.input) if n in data]
         if data_in != [0] and not (op == "Add" and data_in in ([0], [1])):
             raise ImportError_(f"{_node_label(node)}: the network data must be its first input, and its only "
@@ -363,8 +366,8 @@ def read_network(model):
                 other = 1 - [k for k, n in enumerate(nxt.input) if n in data][0]
                 c = const(nxt, other, "bias")
                 if c is None or c.ndim == 0 or any(s != 1 for s in c.shape[:-1]) or c.shape[-1] != width:
-                    raise ImportError_(f"{_node_label(nxt)}: the bias has shape {list(c.shape)}, expected "
-                                       f"[{width}]")
+                    raise ImportError_(f"{_node_label(nxt)}: the bias has shape "
+                                       f"{None if c is None else list(c.shape)}, expected [{width}]")
                 layers[-1]["bias"] = c.reshape(-1).copy()
                 out = nxt.output[0]
                 nxt = next_node(out)

@@ -350,6 +350,8 @@ def insert_node(op, **attrs):
 
 refused(tf_variant(insert_node("LeakyRelu")), 'node "dense/LeakyRelu" (LeakyRelu): unsupported operator LeakyRelu',
         "unsupported_op")
+refused(tf_variant(insert_node("Cast", to=TensorProto.DOUBLE)), 'node "dense/Cast" (Cast): Cast is supported '
+        "only in constant side computations, not on the network's data path", "const_op_on_data_path")
 refused(tf_variant(insert_node("Transpose", perm=[0, 2, 1])), 'node "dense/Transpose" (Transpose): permutation '
         "[0, 2, 1] of a [1, 25, 8] tensor moves the feature axis or reorders the sequence; only axes of size 1 "
         "may move", "transpose_features")
