@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Turn an ONNX model (dense layers around one or more LSTMs) into an nmpcgen spec.
 
-    onnx_to_spec.py model.onnx --signals signals.json -o spec.json
+    onnx_to_spec.py model.onnx [--signals signals.json] -o spec.json
 
 The graph is read along its one data path, from its one input to its one output:
   dense layers   Gemm (transA 0, transB 0 or 1, alpha, beta) or MatMul with an `in x out` weight
@@ -16,7 +16,8 @@ The graph is read along its one data path, from its one input to its one output:
 Side computations of constants (Constant, Shape, Gather, Concat, Expand, ... as torch.onnx.export writes
 them for the LSTM's zero initial state) are evaluated. Every shape must be static.
 
-The side file (JSON) gives what the graph does not know: "name", "inputs", "outputs", "network_inputs",
+The side file (JSON; or the same object as a JSON string in the model's metadata_props
+"nmpcgen_signals", whose fields the side file overrides) gives what the graph does not know: "name", "inputs", "outputs", "network_inputs",
 "input_scaling", "output_scaling" (as torch_to_spec.export_spec takes them), and optionally
 "description", "precision", "mpc", "tolerance" (default 1e-9) and "test_inputs" (rows of physical network
 inputs, as many as the graph's sequence length; without it, seeded random rows inside the signals'
@@ -510,8 +511,31 @@ def _default_test_inputs(side, rows, seed):
     return np.stack(cols, axis=1)
 
 
-def onnx_to_spec(model_or_path, side):
-    """A spec dict from an ONNX model (path or ModelProto) and the side file's dict."""
+METADATA_KEY = "nmpcgen_signals"
+
+
+def _metadata_side(model):
+    """The side-file fields the model carries in metadata_props["nmpcgen_signals"] (a JSON object), or {}."""
+    for p in model.metadata_props:
+        if p.key == METADATA_KEY:
+            try:
+                side = json.loads(p.value)
+            except ValueError as e:
+                raise ImportError_(f'metadata_props "{METADATA_KEY}": not valid JSON: {e}') from None
+            if not isinstance(side, dict):
+                raise ImportError_(f'metadata_props "{METADATA_KEY}": not a JSON object')
+            return side
+    return {}
+
+
+def onnx_to_spec(model_or_path, side=None):
+    """A spec dict from an ONNX model (path or ModelProto) and the side file's dict. Fields missing from
+    the side file are taken from the model's metadata_props "nmpcgen_signals" when present."""
+    model = _load(model_or_path)
+    side = {**_metadata_side(model), **(side or {})}
+    if not side:
+        raise ImportError_(f'no signals: give a side file (--signals SIGNALS.json) or metadata_props '
+                           f'"{METADATA_KEY}" in the model')
     for k in SIDE_REQUIRED:
         if k not in side:
             raise ImportError_(f'signals: "{k}" is missing')
@@ -519,7 +543,6 @@ def onnx_to_spec(model_or_path, side):
         if k not in SIDE_REQUIRED + SIDE_OPTIONAL:
             raise ImportError_(f'signals: unknown field "{k}"')
     _check_side(side)
-    model = _load(model_or_path)
     layers, gin, shape, gout = read_network(model)
     nv = len(side["network_inputs"])
     if shape[-1] != nv:
@@ -558,18 +581,21 @@ def onnx_to_spec(model_or_path, side):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("model", help="the ONNX model")
-    ap.add_argument("--signals", required=True, metavar="SIGNALS.json",
-                    help="side file: name, signals, network inputs, scaling (see above)")
+    ap.add_argument("--signals", metavar="SIGNALS.json",
+                    help="side file: name, signals, network inputs, scaling (see above); its fields "
+                         "override those of the model's metadata_props \"nmpcgen_signals\"")
     ap.add_argument("-o", "--output", required=True, metavar="SPEC.json", help="the spec to write")
     a = ap.parse_args(argv)
     try:
-        try:
-            with open(a.signals) as f:
-                side = json.load(f)
-        except (OSError, ValueError) as e:
-            raise ImportError_(f'cannot read signals file "{a.signals}": {e}') from None
-        if not isinstance(side, dict):
-            raise ImportError_(f'signals file "{a.signals}": not a JSON object')
+        side = {}
+        if a.signals is not None:
+            try:
+                with open(a.signals) as f:
+                    side = json.load(f)
+            except (OSError, ValueError) as e:
+                raise ImportError_(f'cannot read signals file "{a.signals}": {e}') from None
+            if not isinstance(side, dict):
+                raise ImportError_(f'signals file "{a.signals}": not a JSON object')
         spec = onnx_to_spec(a.model, side)
     except ImportError_ as e:
         print(f"onnx_to_spec: {a.model}: {e}", file=sys.stderr)

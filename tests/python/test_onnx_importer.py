@@ -309,6 +309,23 @@ def ml_ref(vn):
 
 check_graph(ml_model, MINI_SIDE, ml_ref, "matlab_layout")
 
+# The side file's fields in metadata_props: no --signals needed; a side file overrides single fields.
+meta_model = make_model(tf_nodes, tf_inits, [1, T, 3], [1, T, 2])
+helper.set_model_props(meta_model, {"nmpcgen_signals": json.dumps(MINI_SIDE)})
+mp = os.path.join(tmp, "metadata.onnx")
+onnx.save(meta_model, mp)
+for tag, extra in (("metadata", []), ("metadata_override", ["--signals", os.path.join(tmp, "name.json")])):
+    json.dump({"name": "renamed"}, open(os.path.join(tmp, "name.json"), "w"))
+    op = os.path.join(tmp, f"{tag}.spec.json")
+    r = subprocess.run([sys.executable, onnx_to_spec.__file__, mp, "-o", op] + extra, capture_output=True, text=True)
+    if r.returncode != 0:
+        fail(f"{tag}: importer failed: {r.stderr.strip()}")
+        continue
+    spec = json.load(open(op))
+    if spec["name"] != ("mini" if tag == "metadata" else "renamed") or spec["inputs"] != MINI_SIDE["inputs"]:
+        fail(f"{tag}: name {spec['name']}, inputs {spec['inputs']}")
+    check_with_nmpcgen(op, tag)
+
 # ----------------------------------------------------------------------------------------------- (c)
 
 
