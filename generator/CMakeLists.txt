@@ -2,15 +2,17 @@
 # (nmpcgen_reference) and the CLI (nmpcgen).
 file(GLOB NMPCGEN_TEMPLATES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/templates/*.mustache)
 file(GLOB NMPCGEN_ALGORITHM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/solver/*.c ${PROJECT_SOURCE_DIR}/solver/*.h)
+file(GLOB NMPCGEN_BINDING_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/bindings/nmpc_*)
 set(EMBEDDED ${CMAKE_CURRENT_BINARY_DIR}/templates_embedded.cpp)
 string(REPLACE ";" "|" NMPCGEN_TEMPLATE_ARG "${NMPCGEN_TEMPLATES}")  # ";" would split the command
 string(REPLACE ";" "|" NMPCGEN_SOURCE_ARG "${NMPCGEN_ALGORITHM_SOURCES}")
+string(REPLACE ";" "|" NMPCGEN_BINDING_ARG "${NMPCGEN_BINDING_SOURCES}")
 add_custom_command(
   OUTPUT ${EMBEDDED}
-  COMMAND ${CMAKE_COMMAND} -DOUT=${EMBEDDED} "-DFILES=${NMPCGEN_TEMPLATE_ARG}" "-DSOURCES=${NMPCGEN_SOURCE_ARG}"
+  COMMAND ${CMAKE_COMMAND} -DOUT=${EMBEDDED} "-DFILES=${NMPCGEN_TEMPLATE_ARG}" "-DSOURCES=${NMPCGEN_SOURCE_ARG}" "-DBINDINGS=${NMPCGEN_BINDING_ARG}"
           -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_templates.cmake
-  DEPENDS ${NMPCGEN_TEMPLATES} ${NMPCGEN_ALGORITHM_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_templates.cmake
-  COMMENT "Embedding templates/*.mustache and solver/* into the generator"
+  DEPENDS ${NMPCGEN_TEMPLATES} ${NMPCGEN_ALGORITHM_SOURCES} ${NMPCGEN_BINDING_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_templates.cmake
+  COMMENT "Embedding templates/*.mustache, solver/* and bindings/* into the generator"
   VERBATIM)
 
 # Generation: spec -> validated spec -> IRs -> C sources. The dense reference model is part of it:

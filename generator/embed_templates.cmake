@@ -1,6 +1,6 @@
 # Writes a C++ source holding every template and every algorithm source as a string, so the generator
 # needs no files at run time.
-# Usage: cmake -DOUT=<file.cpp> -DFILES="<a|b|...>" -DSOURCES="<a|b|...>" -P embed_templates.cmake
+# Usage: cmake -DOUT=<file.cpp> -DFILES="<a|b|...>" -DSOURCES="<a|b|...>" -DBINDINGS="<a|b|...>" -P embed_templates.cmake
 
 # the literal pieces of one file's text (some compilers limit the length of one string literal)
 function(text_literal file out_var)
@@ -29,10 +29,12 @@ endfunction()
 
 map_body("${FILES}" templates)
 map_body("${SOURCES}" sources)
+map_body("${BINDINGS}" bindings)
 set(body "#include \"templates.hpp\"\n#include <stdexcept>\nnamespace nmpcgen {\n")
 string(APPEND body "const std::string& template_text(const std::string& file) {\n    static const std::map<std::string, std::string> texts = {\n${templates}    };\n")
 string(APPEND body "    auto it = texts.find(file);\n    if (it == texts.end()) throw std::out_of_range(\"no template named \" + file);\n    return it->second;\n}\n")
 string(APPEND body "const std::map<std::string, std::string>& algorithm_sources() {\n    static const std::map<std::string, std::string> texts = {\n${sources}    };\n    return texts;\n}\n")
+string(APPEND body "const std::map<std::string, std::string>& binding_sources() {\n    static const std::map<std::string, std::string> texts = {\n${bindings}    };\n    return texts;\n}\n")
 string(APPEND body "}  // namespace nmpcgen\n")
 file(WRITE "${OUT}.tmp" "${body}")
 file(COPY_FILE "${OUT}.tmp" "${OUT}" ONLY_IF_DIFFERENT)

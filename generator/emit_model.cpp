@@ -76,6 +76,8 @@ std::string render_model_template(const std::string& file, const data& d) {
 
 std::string render_template(const std::string& file, const data& d) { return render_text(file, template_text(file), d); }
 
+std::string render_template_standalone(const std::string& file, const data& d) { return render_model_template(file, d); }
+
 data common_data(const ModelIR& ir, const EmitInfo& info) {
     data d;
     d.set("name", ir.name);

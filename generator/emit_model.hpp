@@ -25,6 +25,10 @@ void emit_model(const ModelIR& ir, const EmitInfo& info, FileSet& out);
 // throws std::runtime_error when the template does not parse.
 std::string render_template(const std::string& template_file, const kainjow::mustache::data& data);
 
+// The same with the lines of standalone section tags dropped (as the mustache spec has them), so that a
+// false flag leaves no blank line.
+std::string render_template_standalone(const std::string& template_file, const kainjow::mustache::data& data);
+
 // Fields every template uses: name, NAME, generator_version, spec_hash, real.
 kainjow::mustache::data common_data(const ModelIR& ir, const EmitInfo& info);
 

@@ -1,5 +1,7 @@
 #include "emit_solver.hpp"
 
+#include <cctype>
+
 #include "c_format.hpp"
 #include "templates.hpp"
 
@@ -130,9 +132,11 @@ data options_of(const OcpIR& o, Precision p) {
 
 }  // namespace
 
-void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet& out) {
+void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, const BindingOptions& bindings, FileSet& out) {
     const Precision p = m.precision;
     data d = common_data(m, info);
+    d.set("python", bindings.python);
+    d.set("mex", bindings.mex);
     d.set("dims", dims_of(o));
     d.set("qp", qp_of(o));
     d.set("rows", rows_of(o));
@@ -144,8 +148,45 @@ void emit_solver(const ModelIR& m, const OcpIR& o, const EmitInfo& info, FileSet
     out[m.name + "_solver.h"] = render_template("solver.h.mustache", d);
     out[m.name + "_solver.c"] = render_template("solver.c.mustache", d);
     out[m.name + "_example.c"] = render_template("example.c.mustache", d);
-    out["README.md"] = render_template("README.md.mustache", d);
+    out["README.md"] = render_template_standalone("README.md.mustache", d);
     for (const auto& [file, text] : algorithm_sources()) out[file] = text;
+}
+
+namespace {
+
+// "a", "b", "c": the initialiser of a C string array
+std::string string_list(const std::vector<std::string>& names) {
+    std::string s;
+    for (size_t i = 0; i < names.size(); ++i) s += (i ? ", \"" : "\"") + names[i] + "\"";
+    return s;
+}
+
+}  // namespace
+
+void emit_bindings(const ModelIR& m, const OcpIR& o, const EmitInfo& info, const BindingOptions& opt, FileSet& out) {
+    if (!opt.python && !opt.mex) return;
+    std::vector<std::string> inputs, outputs, rows;
+    for (const Signal& s : m.inputs) inputs.push_back(s.name);
+    for (const Signal& s : m.outputs) outputs.push_back(s.name);
+    for (const OcpRow& r : o.rows) {
+        std::string n = r.name;  // the macro suffix, lower case: "y_imep", "du_nvo"
+        for (char& c : n) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+        rows.push_back(n);
+    }
+    data d = common_data(m, info);
+    data b;
+    b.set("input_names", string_list(inputs));
+    b.set("output_names", string_list(outputs));
+    b.set("row_names", string_list(rows));
+    d.set("binding", b);
+    if (opt.python) {
+        out[m.name + "_python.cpp"] = render_template("python.cpp.mustache", d);
+        out["nmpc_python.cpp"] = binding_sources().at("nmpc_python.cpp");
+    }
+    if (opt.mex) {
+        out[m.name + "_mex.c"] = render_template("mex.c.mustache", d);
+        out["nmpc_mex.c"] = binding_sources().at("nmpc_mex.c");
+    }
 }
 
 std::vector<std::string> compiled_sources(const std::string& name, bool has_solver) {

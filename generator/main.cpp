@@ -40,6 +40,10 @@ int run(int argc, char** argv) {
     gen->add_option("spec", spec_path, "spec file (JSON, format version 1)")->required();
     gen->add_option("-o,--output", out_dir, "output folder (created or replaced; must hold only nmpcgen output)")->required();
     gen->add_flag("-q,--quiet", quiet, "print nothing on success");
+    BindingOptions bindings;
+    gen->add_flag("--python", bindings.python,
+                  "also write the Python module <name>_nmpc (pybind11; the folder's CMakeLists.txt builds it)");
+    gen->add_flag("--mex", bindings.mex, "also write the MEX function <name>_nmpc for Octave and MATLAB (<name>_mex.c)");
 
     auto* check = app.add_subcommand("check", "Validate SPEC (fields, shapes, names, embedded test vectors) and "
                                               "print every error; writes nothing.");
@@ -88,9 +92,14 @@ int run(int argc, char** argv) {
         std::cout << spec_path << ": OK (" << spec->name << ", spec hash " << spec->hash << ")\n";
         return 0;
     }
+    if (!spec->mpc && (bindings.python || bindings.mex)) {
+        diag.error(bindings.python ? "--python" : "--mex", "the bindings wrap the solver, and this spec has no \"mpc\" section");
+        print_errors(spec_path, diag);
+        return 1;
+    }
     FileSet files;
     try {
-        files = generate_files(*spec);
+        files = generate_files(*spec, bindings);
     } catch (const std::bad_alloc&) {
         throw;
     } catch (const std::exception& e) {

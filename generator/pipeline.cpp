@@ -44,12 +44,16 @@ std::optional<Spec> load_spec_text(const std::string& text, Diagnostics& d) {
     return finish_loading(parse_spec(text, d), d);
 }
 
-FileSet generate_files(const Spec& spec) {
+FileSet generate_files(const Spec& spec, const BindingOptions& bindings) {
     const ModelIR ir = build_model_ir(spec);
     EmitInfo info{kGeneratorVersion, spec.hash};
     FileSet files;
     emit_model(ir, info, files);
-    if (spec.mpc) emit_solver(ir, build_ocp_ir(spec, ir), info, files);
+    if (spec.mpc) {
+        const OcpIR ocp = build_ocp_ir(spec, ir);
+        emit_solver(ir, ocp, info, bindings, files);
+        emit_bindings(ir, ocp, info, bindings, files);
+    }
     kainjow::mustache::data d = common_data(ir, info);
     kainjow::mustache::data sources{kainjow::mustache::data::type::list};
     for (const std::string& file : compiled_sources(ir.name, spec.mpc.has_value())) {
@@ -59,7 +63,9 @@ FileSet generate_files(const Spec& spec) {
     }
     d.set("sources", sources);
     d.set("example", spec.mpc.has_value());
-    files["CMakeLists.txt"] = render_template("CMakeLists.txt.mustache", d);
+    d.set("python", spec.mpc && bindings.python);
+    d.set("mex", spec.mpc && bindings.mex);
+    files["CMakeLists.txt"] = render_template_standalone("CMakeLists.txt.mustache", d);
     return files;
 }
 

@@ -6,6 +6,7 @@
 
 #include "diagnostics.hpp"
 #include "emit_model.hpp"
+#include "emit_solver.hpp"
 #include "spec.hpp"
 
 namespace nmpcgen {
@@ -16,7 +17,7 @@ extern const char* const kGeneratorVersion;
 std::optional<Spec> load_spec(const std::string& path, Diagnostics& diag);
 std::optional<Spec> load_spec_text(const std::string& json_text, Diagnostics& diag);
 
-// Every file of the generated folder, in memory.
-FileSet generate_files(const Spec& validated_spec);
+// Every file of the generated folder, in memory; with bindings (only for a spec with an mpc section).
+FileSet generate_files(const Spec& validated_spec, const BindingOptions& bindings = {});
 
 }  // namespace nmpcgen

@@ -1,4 +1,4 @@
-// The C templates of templates/ and the algorithm sources of solver/, compiled into the generator
+// The C templates of templates/ and the algorithm and binding sources of solver/ and bindings/, compiled into the generator
 // binary so it runs from anywhere.
 #pragma once
 
@@ -12,5 +12,8 @@ const std::string& template_text(const std::string& file);
 
 // Every file of solver/ by its name: copied verbatim into each generated folder with a solver.
 const std::map<std::string, std::string>& algorithm_sources();
+
+// Every file of bindings/ by its name: copied verbatim into a folder generated with --python or --mex.
+const std::map<std::string, std::string>& binding_sources();
 
 }  // namespace nmpcgen

@@ -611,8 +611,10 @@ std::string cycles_csv(const Result& res) {
     for (const auto& name : res.spec.state_names) f << "," << name;
     f << ",status,sqp_iterations,qp_iterations,solve_us,feedback_us,misfire\n";
     char buf[64];
+    // 17 significant digits read back as the same double: a replay (the Python binding's test) compares
+    // the controls bit for bit
     auto num = [&](double x) {
-        std::snprintf(buf, sizeof buf, ",%.10g", x);
+        std::snprintf(buf, sizeof buf, ",%.17g", x);
         f << buf;
     };
     for (const CycleRecord& r : res.cycles) {
