@@ -39,6 +39,11 @@ if(NMPCGEN_BUILD_EXAMPLES AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/examples/hcci/p
   endif()
 endif()
 
+# The Python and Octave bindings' tests: they use the HCCI closed loop and the plant's Python module
+if(NMPCGEN_BUILD_TESTS AND TARGET hcci_closed_loop AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tests/bindings/CMakeLists.txt)
+  add_subdirectory(tests/bindings)
+endif()
+
 # UDP runtime for the ARM board and its ECU simulator (built for specs/hcci.json)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/runtime/CMakeLists.txt)
   add_subdirectory(runtime)

@@ -38,9 +38,10 @@ static void mex_init(void)
 
 static void mex_fail(const char *id, const char *text)
 {
-    char ident[96], msg[400];
+    char ident[96], msg[600];
     sprintf(ident, "%.40s:%.40s", NMPC_MEX_NAME, id);
-    sprintf(msg, "%.40s('%.47s'): %.300s", NMPC_MEX_NAME, mex_command, text);
+    /* Octave puts "<name>: " before the message, MATLAB names the function in its "Error using" line */
+    sprintf(msg, "'%.47s': %.500s", mex_command, text);
     mexErrMsgIdAndTxt(ident, "%s", msg);
 }
 

@@ -27,7 +27,8 @@
 #error "nmpc_python.cpp is compiled through a generated <name>_python.cpp, which defines the names"
 #endif
 
-namespace nmpc_binding {
+// internal linkage: pybind11's types are hidden, and a visible struct may not hold them
+namespace {
 
 namespace py = pybind11;
 using real = nmpc_real;
@@ -96,11 +97,8 @@ struct Plan {
     py::array_t<real> u, y, x;
 };
 
-}  // namespace nmpc_binding
-
-inline void nmpc_python_define(pybind11::module_& m) {
-    namespace py = pybind11;
-    using namespace nmpc_binding;
+// The module's contents (called from the generated PYBIND11_MODULE)
+void nmpc_python_define(pybind11::module_& m) {
 
     m.attr("N") = NMPC_N;
     m.attr("NX") = NMPC_NX;
@@ -320,3 +318,5 @@ inline void nmpc_python_define(pybind11::module_& m) {
                     py::arg("x"), py::arg("v"),
                     "One cycle with the exact Jacobians: (x_next, y, A = dx_next/dx, B = dx_next/dv, C = dy/dx, D = dy/dv)");
 }
+
+}  // namespace

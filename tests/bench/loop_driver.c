@@ -8,7 +8,9 @@
  * Usage: loop_driver CYCLES [RTI [QP_TOLERANCE [QP_WARM_START]]]; prints one line of totals, and with
  * LOOP_DRIVER_TRACE=1 in the environment one line every 25 cycles. The totals include how well the loop
  * holds its reference: the RMS of the plant's IMEP error over the settled cycles (10 to 49 after each
- * reference step; the noise alone leaves 0.005 bar there) and the cycles with the fuel at a bound. */
+ * reference step; the noise alone leaves 0.005 bar there) and the cycles with the fuel at a bound.
+ * LOOP_DRIVER_CONTROLS=FILE writes every cycle's control (17 significant digits) and status to FILE, one
+ * line each: the reference of the Octave MEX test (tests/bindings/test_octave_mex.m). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -25,6 +27,11 @@ int main(int argc, char **argv) {
     unsigned noise = getenv("LOOP_DRIVER_SEED") ? (unsigned)strtoul(getenv("LOOP_DRIVER_SEED"), NULL, 10) : 1u;
     if (getenv("LOOP_DRIVER_IMEP") && sscanf(getenv("LOOP_DRIVER_IMEP"), "%lf %lf", &imep_low, &imep_high) != 2) {
         fprintf(stderr, "loop_driver: LOOP_DRIVER_IMEP must be two numbers, \"LOW HIGH\" (bar)\n");
+        return 2;
+    }
+    FILE *controls = getenv("LOOP_DRIVER_CONTROLS") ? fopen(getenv("LOOP_DRIVER_CONTROLS"), "w") : NULL;
+    if (getenv("LOOP_DRIVER_CONTROLS") && !controls) {
+        fprintf(stderr, "loop_driver: cannot write LOOP_DRIVER_CONTROLS=%s\n", getenv("LOOP_DRIVER_CONTROLS"));
         return 2;
     }
     hcci_solver_init(s);
@@ -62,6 +69,10 @@ int main(int argc, char **argv) {
         nsucc += s->stats.status == 0;
         if (s->stats.qp_iterations_max > itmax) itmax = s->stats.qp_iterations_max;
         hcci_solver_get_control(s, u);
+        if (controls) {
+            for (i = 0; i < HCCI_NU; ++i) fprintf(controls, "%.17g ", (double)u[i]);
+            fprintf(controls, "%d\n", st);
+        }
         fuel_at_bound += u[0] <= (hcci_real)0.001 || u[0] >= (hcci_real)1.499;
         if (trace && k % 25 == 0)
             printf("cycle %d: y %.3f %.3f status %d qp status %d qp iterations %d u %.3f %.3f %.1f\n", k, (double)y[0], (double)y[1],
@@ -73,5 +84,5 @@ int main(int argc, char **argv) {
            st, qpit, itmax, nsucc, cycles, (double)u[0], (double)u[1], (double)u[2],
            n_settled ? sqrt(imep_se / n_settled) : 0.0, fuel_at_bound);
     free(s);
-    return 0;
+    return controls && fclose(controls) != 0 ? 2 : 0;
 }

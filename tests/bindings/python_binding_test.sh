@@ -1,0 +1,28 @@
+#!/bin/sh
+# The Python binding test (CTest python_binding_closed_loop): generates specs/hcci.json with --python,
+# builds the module through the generated CMakeLists.txt (Release, as the C closed loop it is compared
+# with), checks that the binding sources compile under -Wall -Wextra -Wpedantic -Werror with g++ and
+# clang++, and runs tests/bindings/test_python_binding.py.
+#   python_binding_test.sh NMPCGEN SOURCE_DIR WORK_DIR PLANT_MODULE_DIR HCCI_CLOSED_LOOP C_COMPILER CXX_COMPILER
+# Without pybind11 (then the plant module is not built: PLANT_MODULE_DIR is "") it exits 77 (CTest:
+# skipped), unless CI is set: then the missing tool is a failure.
+set -eu
+nmpcgen=$1 src=$2 work=$3 plant=$4 closed_loop=$5 cc=$6 cxx=$7
+python=/usr/bin/python3
+if [ -z "$plant" ] || ! [ -x "$python" ]; then
+    echo "python_binding_test: pybind11 (pybind11-dev, python3-pybind11) or $python not installed at configure time"
+    case ${CI:-} in "" | false | 0) exit 77 ;; *) echo "python_binding_test: CI is set, so this is a failure"; exit 1 ;; esac
+fi
+rm -rf "$work"
+mkdir -p "$work"
+"$nmpcgen" generate "$src/specs/hcci.json" -o "$work/gen" --python -q
+for compiler in g++ clang++; do
+    if command -v "$compiler" >/dev/null 2>&1; then
+        "$compiler" -std=c++11 -Wall -Wextra -Wpedantic -Werror -fsyntax-only \
+            -I"$($python -c 'import sysconfig; print(sysconfig.get_paths()["include"])')" "$work/gen/hcci_python.cpp"
+    fi
+done
+cmake -S "$work/gen" -B "$work/build" -DCMAKE_BUILD_TYPE=Release -DPython3_EXECUTABLE=$python \
+    -DCMAKE_C_COMPILER="$cc" -DCMAKE_CXX_COMPILER="$cxx" >"$work/cmake.log" 2>&1 || { cat "$work/cmake.log"; exit 1; }
+cmake --build "$work/build" --target hcci_python >>"$work/cmake.log" 2>&1 || { cat "$work/cmake.log"; exit 1; }
+exec "$python" "$src/tests/bindings/test_python_binding.py" "$work/build" "$plant" "$closed_loop" "$work/run"
