@@ -22,3 +22,14 @@ set_tests_properties(octave_mex_closed_loop PROPERTIES SKIP_RETURN_CODE 77 TIMEO
 add_test(NAME generate_bindings_need_mpc
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/bindings_need_mpc.sh $<TARGET_FILE:nmpcgen> ${PROJECT_SOURCE_DIR} ${BINDINGS_WORK}/no_mpc)
 set_tests_properties(generate_bindings_need_mpc PROPERTIES PASS_REGULAR_EXPRESSION "PASS")
+
+# The example script (examples/hcci/python_closed_loop.py) with the module the test above built: 200
+# cycles on the plant, the figure written, settled IMEP RMSE below 0.2 bar (0.056 measured)
+set_tests_properties(python_binding_closed_loop PROPERTIES FIXTURES_SETUP python_module)
+if(TARGET hcci_plant_python)
+  add_test(NAME python_example_closed_loop
+    COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/examples/hcci/python_closed_loop.py --build ${PROJECT_BINARY_DIR}
+            --out ${BINDINGS_WORK}/example --module-dir ${BINDINGS_WORK}/python/build)
+  set_tests_properties(python_example_closed_loop PROPERTIES FIXTURES_REQUIRED python_module TIMEOUT 120
+                       PASS_REGULAR_EXPRESSION "settled IMEP RMSE 0\\.[01][0-9][0-9] bar")
+endif()
