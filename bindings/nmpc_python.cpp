@@ -76,6 +76,9 @@ int index_of(const py::object& i, const std::vector<std::string>& names, const c
         for (const auto& k : names) valid += (valid.empty() ? "" : ", ") + k;
         throw py::value_error(std::string(what) + ": unknown name '" + n + "'; valid: " + valid);
     }
+    if (!py::isinstance<py::int_>(i))
+        throw py::type_error(std::string(what) + ": expected an index (int) or a name (str), got " +
+                             std::string(py::str(i.get_type().attr("__name__"))));
     const long k = i.cast<long>();
     if (k < 0 || k >= static_cast<long>(names.size()))
         throw py::value_error(std::string(what) + ": index " + std::to_string(k) + " outside 0.." +
@@ -188,6 +191,8 @@ void nmpc_python_define(pybind11::module_& m) {
         .def("set_reference",
              [](Solver& s, const arg_array& y_ref, py::object stage) {
                  if (!stage.is_none()) {
+                     if (!py::isinstance<py::int_>(stage))
+                         throw py::type_error("stage: expected an int, got " + std::string(py::str(stage.get_type().attr("__name__"))));
                      const long k = stage.cast<long>();
                      if (k < 0 || k > NMPC_N)
                          throw py::value_error("stage: " + std::to_string(k) + " outside 0.." + std::to_string(NMPC_N));

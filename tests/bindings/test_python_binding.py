@@ -136,6 +136,12 @@ def check_api(h):
     expect_value_error(lambda: m.warmup(np.zeros(3), np.zeros((1, 4))), "u: expected shape (n, 3), got (3,)")
     expect_value_error(lambda: m.warmup(np.zeros((2, 3)), np.zeros((1, 4))), "y: expected shape (2, 4), got (1, 4)")
 
+    try:
+        s.set_output_weight(1.5, 1.0)
+        raise AssertionError("no TypeError for a float index")
+    except TypeError as e:
+        assert str(e) == "output: expected an index (int) or a name (str), got float", str(e)
+
     # views: writes go into the solver, setters show in the views
     s.set_output_weight("ca50", 0.25)
     assert s.w_y[1] == 0.25
