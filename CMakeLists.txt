@@ -20,6 +20,7 @@ find_package(CLI11 REQUIRED)
 
 add_subdirectory(generator)
 include(generator/nmpcgen_solver.cmake)
+add_subdirectory(packaging)
 
 if(NMPCGEN_BUILD_TESTS)
   enable_testing()

@@ -48,3 +48,5 @@ target_link_libraries(nmpcgen_reference PRIVATE ${UMFPACK_LIB} ${AMD_LIB} ${SUIT
 add_executable(nmpcgen main.cpp verify.cpp)
 target_link_libraries(nmpcgen PRIVATE nmpcgen_generation nmpcgen_reference CLI11::CLI11)
 target_compile_options(nmpcgen PRIVATE -Wall -Wextra)
+# the name nmpcgen_add_solver() uses, as in an installed package (find_package(nmpcgen))
+add_executable(nmpcgen::nmpcgen ALIAS nmpcgen)

@@ -391,3 +391,11 @@ add_test(NAME generated_folder_checks
           -DSECOND_SPEC=${NMPCGEN_TEST_GEN}/specs/rqrf3.json -DWORK=${CMAKE_CURRENT_BINARY_DIR}/folder_checks
           -P ${CMAKE_CURRENT_SOURCE_DIR}/generated_folder_checks.cmake)
 set_tests_properties(generated_folder_checks PROPERTIES TIMEOUT 300)
+
+# The Debian package (cpack), unpacked into a scratch root: its files and Depends, the unpacked nmpcgen and
+# importers, and a user project with find_package(nmpcgen) + nmpcgen_add_solver (tests/install/).
+add_test(NAME package_deb_install
+  COMMAND ${CMAKE_COMMAND} -DBUILD=${PROJECT_BINARY_DIR} -DSOURCE=${PROJECT_SOURCE_DIR} -DNMPCGEN=$<TARGET_FILE:nmpcgen>
+          -DVERSION=${PROJECT_VERSION} -DPYTHON=${PYTHON3_DEBIAN} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/install/package_checks.cmake)
+set_tests_properties(package_deb_install PROPERTIES TIMEOUT 300)
