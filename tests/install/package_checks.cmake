@@ -5,7 +5,8 @@
 #  2. dpkg-deb -x unpacks it into a scratch root (the system is not touched): exactly the expected files,
 #     the algorithm sources byte-identical to solver/, and no installed file names the source or build tree;
 #  3. the unpacked nmpcgen reports the project's version and generates for the installed specs/hcci.json
-#     the same folder as the build tree's nmpcgen; the generated example compiles and runs; the installed
+#     the same folder as the build tree's nmpcgen, also with the source and build trees hidden (where the
+#     kernel permits a mount namespace); the generated example compiles and runs; the installed
 #     torch importer writes a spec the installed nmpcgen accepts;
 #  4. a user project (tests/install/user_project) finds the package with find_package(nmpcgen) through
 #     CMAKE_PREFIX_PATH, builds the solver with nmpcgen_add_solver(... SPEC) (NAME read from the spec) and
@@ -215,6 +216,27 @@ foreach(f IN LISTS a)
     message(FATAL_ERROR "${f} of the installed nmpcgen differs from the build tree's")
   endif()
 endforeach()
+# With the source and build trees hidden (an empty tmpfs over them, in a user and mount namespace of its
+# own, when the kernel permits one): the unpacked nmpcgen still writes the same folder.
+execute_process(COMMAND unshare -rm true RESULT_VARIABLE userns OUTPUT_QUIET ERROR_QUIET)
+if(userns EQUAL 0 AND IS_DIRECTORY /mnt)
+  set(hide "mount --bind '${WORK}' /mnt && mount -t tmpfs none '${SOURCE}'")
+  string(FIND "${BUILD}/" "${SOURCE}/" inside)
+  if(NOT inside EQUAL 0)
+    string(APPEND hide " && mount -t tmpfs none '${BUILD}'")
+  endif()
+  run("installed nmpcgen with the trees hidden" unshare -rm sh -c "${hide} && test ! -e '${SOURCE}/CMakeLists.txt' && test ! -e '${NMPCGEN}' && env -i PATH=/usr/bin:/bin /mnt/root/usr/bin/nmpcgen generate /mnt/root/usr/share/nmpcgen/specs/hcci.json -o /mnt/hidden -q")
+  foreach(f IN LISTS a)
+    file(SHA256 ${WORK}/hidden/${f} ha)
+    file(SHA256 ${WORK}/hcci/${f} hb)
+    if(NOT ha STREQUAL hb)
+      message(FATAL_ERROR "with the trees hidden, the installed nmpcgen wrote another ${f}")
+    endif()
+  endforeach()
+  message(STATUS "with ${SOURCE} and ${BUILD} hidden, the unpacked nmpcgen wrote the same folder")
+else()
+  message(STATUS "no unprivileged mount namespace here: the trees stay visible (the grep for their paths above stands)")
+endif()
 run("cc (generated example)" ${clean} cc -std=c99 -O1 -I${WORK}/hcci -o ${WORK}/hcci_example ${WORK}/hcci/hcci_example.c
     ${WORK}/hcci/hcci_model.c ${WORK}/hcci/hcci_qp.c ${WORK}/hcci/hcci_solver.c -lm)
 run("hcci_example" ${WORK}/hcci_example)
