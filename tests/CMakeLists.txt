@@ -396,6 +396,7 @@ set_tests_properties(generated_folder_checks PROPERTIES TIMEOUT 300)
 # importers, and a user project with find_package(nmpcgen) + nmpcgen_add_solver (tests/install/).
 add_test(NAME package_deb_install
   COMMAND ${CMAKE_COMMAND} -DBUILD=${PROJECT_BINARY_DIR} -DSOURCE=${PROJECT_SOURCE_DIR} -DNMPCGEN=$<TARGET_FILE:nmpcgen>
-          -DVERSION=${PROJECT_VERSION} -DPYTHON=${PYTHON3_DEBIAN} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package
+          -DVERSION=${PROJECT_VERSION} -DPYTHON=${PYTHON3_DEBIAN} -DLIBDIR=${CMAKE_INSTALL_LIBDIR}
+          -DBUILD_TYPE=${CMAKE_BUILD_TYPE} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package
           -P ${CMAKE_CURRENT_SOURCE_DIR}/install/package_checks.cmake)
 set_tests_properties(package_deb_install PROPERTIES TIMEOUT 300)

@@ -13,9 +13,10 @@
 #     runs it; a rebuild without change regenerates nothing, touching the spec regenerates, editing it
 #     regenerates what the installed nmpcgen writes for the edited spec;
 #  5. nmpcgen_add_solver refuses at configure time, naming the problem: a missing spec, a spec without
-#     "name", a NAME other than the spec's, a spec without "mpc", a project without C.
+#     "name" or not JSON, a NAME other than the spec's, a spec without "mpc", a project without C; and
+#     find_package refuses another minor version.
 # cmake -DBUILD=<build tree> -DSOURCE=<repo> -DNMPCGEN=<build tree's nmpcgen> -DVERSION=<x.y.z> -DPYTHON=<python3>
-#       -DWORK=<dir> -P package_checks.cmake
+#       -DLIBDIR=<CMAKE_INSTALL_LIBDIR> -DBUILD_TYPE=<CMAKE_BUILD_TYPE> -DWORK=<dir> -P package_checks.cmake
 cmake_minimum_required(VERSION 3.25)
 file(REMOVE_RECURSE ${WORK})
 file(MAKE_DIRECTORY ${WORK})
@@ -78,8 +79,9 @@ set(prefix ${root}/usr)
 file(GLOB_RECURSE installed LIST_DIRECTORIES false RELATIVE ${root} ${root}/*)
 list(SORT installed)
 set(expected usr/bin/nmpcgen)
-foreach(f nmpcgenConfig.cmake nmpcgenConfigVersion.cmake nmpcgenTargets.cmake nmpcgenTargets-release.cmake nmpcgen_solver.cmake)
-  list(APPEND expected usr/lib/cmake/nmpcgen/${f})
+string(TOLOWER "${BUILD_TYPE}" config)
+foreach(f nmpcgenConfig.cmake nmpcgenConfigVersion.cmake nmpcgenTargets.cmake nmpcgenTargets-${config}.cmake nmpcgen_solver.cmake)
+  list(APPEND expected usr/${LIBDIR}/cmake/nmpcgen/${f})
 endforeach()
 file(GLOB importers RELATIVE ${SOURCE}/generator/importers ${SOURCE}/generator/importers/*.py)
 foreach(f IN LISTS importers)
@@ -110,6 +112,12 @@ foreach(f IN LISTS algorithm)
     message(FATAL_ERROR "the installed solver/${f} differs from the source")
   endif()
 endforeach()
+# one nmpcgen_add_solver for the build tree and the package
+file(SHA256 ${prefix}/${LIBDIR}/cmake/nmpcgen/nmpcgen_solver.cmake a)
+file(SHA256 ${SOURCE}/generator/nmpcgen_solver.cmake b)
+if(NOT a STREQUAL b)
+  message(FATAL_ERROR "the installed nmpcgen_solver.cmake differs from generator/nmpcgen_solver.cmake")
+endif()
 foreach(f IN LISTS importers)
   file(READ ${prefix}/share/nmpcgen/importers/${f} text LIMIT 20)
   execute_process(COMMAND test -x ${prefix}/share/nmpcgen/importers/${f} RESULT_VARIABLE rc)
@@ -321,4 +329,5 @@ refused(not_json "nmpcgen_add_solver\\(controller\\): SPEC ${WORK}/not_json.json
 refused(name_differs "NAME engine differs from the \"name\" of SPEC ${user_spec}, \"hcci\"" -DSPEC=${user_spec} -DSOLVER_NAME=engine)
 refused(no_mpc "SPEC ${WORK}/no_mpc.json has no \"mpc\" section" -DSPEC=${WORK}/no_mpc.json)
 refused(no_c "the generated solver is C: enable the language C" -DSPEC=${user_spec} -DUSER_LANGUAGES=CXX)
+refused(other_minor "compatible with requested version \"0.2\"" -DSPEC=${user_spec} -DNMPCGEN_WANTED=0.2)
 message(STATUS "package_checks: all passed")
