@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every test of nmpcgen, as CI runs it: installs the Debian packages it needs, builds in build/ (Release),
 # runs the CTest suite (unit, generated-code, HCCI example, runtime loopback and fault tests, bounded
-# fuzzing), then the sanitizer build, the aarch64 build under qemu and the embedded targets (targets/: Cortex-M
+# fuzzing, the Debian package and find_package(nmpcgen) against it), then the sanitizer build, the aarch64 build under qemu and the embedded targets (targets/: Cortex-M
 # under qemu-system-arm, big-endian PowerPC under qemu-ppc) when their scripts exist.
 set -euo pipefail
 cd "$(dirname "$0")/.."
