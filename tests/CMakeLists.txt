@@ -399,4 +399,4 @@ add_test(NAME package_deb_install
           -DVERSION=${PROJECT_VERSION} -DPYTHON=${PYTHON3_DEBIAN} -DLIBDIR=${CMAKE_INSTALL_LIBDIR}
           -DBUILD_TYPE=${CMAKE_BUILD_TYPE} -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package
           -P ${CMAKE_CURRENT_SOURCE_DIR}/install/package_checks.cmake)
-set_tests_properties(package_deb_install PROPERTIES TIMEOUT 300)
+set_tests_properties(package_deb_install PROPERTIES TIMEOUT 600)

@@ -261,7 +261,9 @@ set(user ${WORK}/user)
 set(user_spec ${WORK}/user_spec.json)
 file(COPY_FILE ${spec} ${user_spec})
 set(project ${SOURCE}/tests/install/user_project)
-run("user project configure" ${CMAKE_COMMAND} -S ${project} -B ${user} -DCMAKE_BUILD_TYPE=Release
+# Debug: the quickest compile of the generated code, and a configuration the package has no location
+# for (it has Release), which CMake maps to the one it has.
+run("user project configure" ${CMAKE_COMMAND} -S ${project} -B ${user} -DCMAKE_BUILD_TYPE=Debug
     -DCMAKE_PREFIX_PATH=${prefix} -DSPEC=${user_spec})
 if(NOT run_out MATCHES "nmpcgen generator: ${tool}\n")
   message(FATAL_ERROR "the user project does not use the unpacked generator ${tool}:\n${run_out}")
