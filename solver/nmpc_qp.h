@@ -60,6 +60,8 @@ typedef struct {
     nmpc_real Rm[NMPC_N + 1][NMPC_QP_NM][NMPC_QP_NM];
     int qn_ok;
     nmpc_real iRd[NMPC_N][NMPC_QP_NM];
+    nmpc_real P[NMPC_N + 1][NMPC_NZ][NMPC_NZ]; /* P_i = Rzz'Rzz, symmetric (the LQ solve's products) */
+    nmpc_real BAt[NMPC_N][NMPC_QP_NM][NMPC_NZ]; /* [B A]' (once per solve): A dz + B du along its rows */
     nmpc_real gz[NMPC_N + 1][NMPC_NZ], gu[NMPC_N][NMPC_NU]; /* LQ gradients of one solve */
     nmpc_real rd_z0[NMPC_N + 1][NMPC_NZ], rd_u0[NMPC_N][NMPC_NU]; /* dual residuals without the dynamics' multipliers */
     nmpc_real p[NMPC_N + 1][NMPC_NZ], l[NMPC_N][NMPC_NU];

@@ -124,41 +124,43 @@ static int cholesky_upper(nmpc_real M[NMPC_QP_NM][NMPC_QP_NM], int k0, int ncols
 
 static void barrier_weights(nmpc_qp *qp);
 
-/* M += f x' on rows 0..ncols-1 of M (f = w x_a for row a), the columns c0..NM-1 of each: c0 = 0 for
- * the first NMPC_RIC_HALF rows, NMPC_RIC_HALF for the others, so that every inner loop runs a fixed
- * length along a contiguous row (the columns left of the diagonal are summed too and never read: the
- * factor is the upper triangle). Zeros of x are skipped (an input's bounds have two entries). */
+/* M += w x x' for the rank updates below: rows 0..ncols-1 of M, the columns c0..NM-1 of each, c0 = 0
+ * for the first NMPC_RIC_HALF rows and NMPC_RIC_HALF for the others, so that every inner loop runs a
+ * fixed length along a contiguous row (the columns left of the diagonal are summed too and never read:
+ * the factor is the upper triangle). Zeros of x are skipped (an input's bounds have two entries). A
+ * macro on the local arrays of ipm_factorize: a function's pointers would have to be assumed to
+ * overlap, and its loops kept scalar. */
 #define NMPC_RIC_HALF ((NMPC_QP_NM / 2) & ~1)
-static void rank1_upper(nmpc_real M[NMPC_QP_NM][NMPC_QP_NM], nmpc_real w, const nmpc_real x[NMPC_QP_NM], int ncols)
-{
-    int a, c;
-    for (a = 0; a < ncols && a < NMPC_RIC_HALF; ++a) {
-        const nmpc_real f = w * x[a];
-        if (f == 0)
-            continue;
-        for (c = 0; c < NMPC_QP_NM; ++c)
-            M[a][c] += f * x[c];
-    }
-    for (a = NMPC_RIC_HALF; a < ncols; ++a) {
-        const nmpc_real f = w * x[a];
-        if (f == 0)
-            continue;
-        for (c = NMPC_RIC_HALF; c < NMPC_QP_NM; ++c)
-            M[a][c] += f * x[c];
-    }
-}
+#define NMPC_RIC_RANK1(M, w, x, ncols)                                       \
+    do {                                                                     \
+        int ra_, rc_;                                                        \
+        for (ra_ = 0; ra_ < (ncols) && ra_ < NMPC_RIC_HALF; ++ra_) {         \
+            const nmpc_real rf_ = (w) * (x)[ra_];                            \
+            if (rf_ == 0)                                                    \
+                continue;                                                    \
+            for (rc_ = 0; rc_ < NMPC_QP_NM; ++rc_)                           \
+                (M)[ra_][rc_] += rf_ * (x)[rc_];                             \
+        }                                                                    \
+        for (ra_ = NMPC_RIC_HALF; ra_ < (ncols); ++ra_) {                    \
+            const nmpc_real rf_ = (w) * (x)[ra_];                            \
+            if (rf_ == 0)                                                    \
+                continue;                                                    \
+            for (rc_ = NMPC_RIC_HALF; rc_ < NMPC_QP_NM; ++rc_)               \
+                (M)[ra_][rc_] += rf_ * (x)[rc_];                             \
+        }                                                                    \
+    } while (0)
 
-/* the barrier weights of the iterate, and the factorisation of the Newton matrix (nmpc_ipm_core.c) */
+/* the barrier weights of the iterate, and the factorisation of the Newton matrix (nmpc_ipm_core.c).
+ * Each stage is built and factored in local arrays and then stored. */
 static int ipm_factorize(nmpc_qp *qp)
 {
     int i, j, a, c, e, nh, nl;
-    nmpc_real BA[NMPC_NZ][NMPC_QP_NM], U[NMPC_NZ][NMPC_QP_NM];
+    nmpc_real BA[NMPC_NZ][NMPC_QP_NM], U[NMPC_NZ][NMPC_QP_NM], M[NMPC_QP_NM][NMPC_QP_NM], P[NMPC_NZ][NMPC_NZ];
     nmpc_real X[NMPC_NG][NMPC_QP_NM], Xl[NMPC_NG][NMPC_QP_NM], dl[NMPC_NG]; /* a stage's heavy and light rows */
     if (!qp->riccati.qn_ok)
         return 0;
     barrier_weights(qp);
     for (i = NMPC_N - 1; i >= 0; --i) {
-        nmpc_real(*M)[NMPC_QP_NM] = qp->riccati.Rm[i];
         const nmpc_real(*Rn)[NMPC_QP_NM] = (const nmpc_real(*)[NMPC_QP_NM])qp->riccati.Rm[i + 1];
         const int ncols = i == 0 ? NMPC_NU : NMPC_QP_NM; /* P_0 is not needed */
         for (a = 0; a < NMPC_NZ; ++a) {
@@ -167,8 +169,8 @@ static int ipm_factorize(nmpc_qp *qp)
             for (c = 0; c < NMPC_NZ; ++c)
                 BA[a][NMPC_NU + c] = qp->A[i][a][c];
         }
-        /* U = Rzz [B A], Rzz the factor of P_{i+1} (upper); the loops ordered so that the inner one runs
-         * along a row of U and of [B A] and no sum is reassociated */
+        /* U = Rzz [B A], Rzz the factor of P_{i+1} (upper, zero below its diagonal); the loops ordered
+         * so that the inner one runs along a row of U and of [B A] and no sum is reassociated */
         for (e = 0; e < NMPC_NZ; ++e)
             for (c = 0; c < NMPC_QP_NM; ++c)
                 U[e][c] = 0;
@@ -178,7 +180,7 @@ static int ipm_factorize(nmpc_qp *qp)
                 for (c = 0; c < NMPC_QP_NM; ++c)
                     U[e][c] += f * BA[a][c];
             }
-        /* M = H, ordered [u; z] (all of it: rank1_upper sums whole rows) */
+        /* M = H, ordered [u; z] (all of it: the rank updates sum whole rows) */
         for (a = 0; a < NMPC_NU; ++a) {
             for (c = 0; c < NMPC_NU; ++c)
                 M[a][c] = qp->R[i][a][c];
@@ -218,41 +220,71 @@ static int ipm_factorize(nmpc_qp *qp)
         }
         /* M += U'U + the light rows */
         for (e = 0; e < NMPC_NZ; ++e)
-            rank1_upper(M, 1, U[e], ncols);
+            NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], ncols);
         for (e = 0; e < nl; ++e)
-            rank1_upper(M, dl[e], Xl[e], ncols);
+            NMPC_RIC_RANK1(M, dl[e], Xl[e], ncols);
         if (!cholesky_upper(M, 0, ncols))
             return 0;
         /* the heavy rows: R'R + X'X (at stage 0 only the input rows are needed) */
         householder_update_upper(M, X, nh, ncols);
-        for (c = 0; c < ncols; ++c)
+        for (c = 0; c < ncols; ++c) {
             qp->riccati.iRd[i][c] = 1 / M[c][c];
+            for (a = 0; a < c; ++a)
+                M[c][a] = 0; /* the products with R run whole rows */
+        }
+        for (a = 0; a < ncols; ++a)
+            for (c = 0; c < NMPC_QP_NM; ++c)
+                qp->riccati.Rm[i][a][c] = M[a][c];
+        if (i == 0)
+            continue;
+        /* P_i = Rzz'Rzz, by rows of Rzz */
+        for (a = 0; a < NMPC_NZ; ++a)
+            for (c = 0; c < NMPC_NZ; ++c)
+                P[a][c] = 0;
+        for (e = 0; e < NMPC_NZ; ++e)
+            for (a = e; a < NMPC_NZ; ++a) {
+                const nmpc_real f = M[NMPC_NU + e][NMPC_NU + a];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    P[a][c] += f * M[NMPC_NU + e][NMPC_NU + c];
+            }
+        for (a = 0; a < NMPC_NZ; ++a)
+            for (c = 0; c < NMPC_NZ; ++c)
+                qp->riccati.P[i][a][c] = P[a][c];
     }
     return 1;
 }
 
-/* y = P x from P's factor Rzz (the trailing block of R): Rzz'(Rzz x) */
-static void p_times(const nmpc_real R[NMPC_QP_NM][NMPC_QP_NM], const nmpc_real x[NMPC_NZ], nmpc_real y[NMPC_NZ])
+/* y = P x + r along the rows of P (symmetric) */
+static void p_times(const nmpc_real P[NMPC_NZ][NMPC_NZ], const nmpc_real x[NMPC_NZ], const nmpc_real r[NMPC_NZ], nmpc_real y[NMPC_NZ])
 {
     int a, c;
-    nmpc_real t[NMPC_NZ];
-    for (a = 0; a < NMPC_NZ; ++a) {
-        nmpc_real s = 0;
-        for (c = a; c < NMPC_NZ; ++c)
-            s += R[NMPC_NU + a][NMPC_NU + c] * x[c];
-        t[a] = s;
-        y[a] = 0;
-    }
     for (a = 0; a < NMPC_NZ; ++a)
-        for (c = a; c < NMPC_NZ; ++c)
-            y[c] += R[NMPC_NU + a][NMPC_NU + c] * t[a];
+        y[a] = r[a];
+    for (c = 0; c < NMPC_NZ; ++c)
+        for (a = 0; a < NMPC_NZ; ++a)
+            y[a] += P[c][a] * x[c];
+}
+
+/* y = A dz + B du + r along the rows of [B A]' */
+static void dynamics_times(const nmpc_real BAt[NMPC_QP_NM][NMPC_NZ], const nmpc_real du[NMPC_NU], const nmpc_real dz[NMPC_NZ],
+                           const nmpc_real r[NMPC_NZ], nmpc_real y[NMPC_NZ])
+{
+    int a, c;
+    for (a = 0; a < NMPC_NZ; ++a)
+        y[a] = r[a];
+    for (c = 0; c < NMPC_NU; ++c)
+        for (a = 0; a < NMPC_NZ; ++a)
+            y[a] += BAt[c][a] * du[c];
+    for (c = 0; c < NMPC_NZ; ++c)
+        for (a = 0; a < NMPC_NZ; ++a)
+            y[a] += BAt[NMPC_NU + c][a] * dz[c];
 }
 
 /* Solve with the current factorisation for gradients (gz, gu) and dynamics offsets r_dyn:
  * backward  p_N = gz_N;  w = P_{i+1} r_dyn + p_{i+1},  [g_u; g_z] = [gu; gz] + [B A]'w,
  *           l = Ruu^{-T} g_u,  p_i = g_z - Ruz' l
  * forward   ddz_0 = 0,  ddu = -Ruu^{-1} (l + Ruz ddz),  ddz_{i+1} = A ddz + B ddu + r_dyn,
- *           pi_i = P_{i+1} ddz_{i+1} + p_{i+1}. */
+ *           (pi_i = P_{i+1} ddz_{i+1} + p_{i+1} in ipm_take_step). */
 static void lq_solve(nmpc_qp *qp)
 {
     int i, a, c;
@@ -262,9 +294,7 @@ static void lq_solve(nmpc_qp *qp)
         const nmpc_real(*R)[NMPC_QP_NM] = (const nmpc_real(*)[NMPC_QP_NM])qp->riccati.Rm[i];
         nmpc_real w[NMPC_NZ], gu[NMPC_NU], gz[NMPC_NZ];
         nmpc_real *l = qp->riccati.l[i];
-        p_times((const nmpc_real(*)[NMPC_QP_NM])qp->riccati.Rm[i + 1], qp->riccati.r_dyn[i], w);
-        for (a = 0; a < NMPC_NZ; ++a)
-            w[a] += qp->riccati.p[i + 1][a];
+        p_times((const nmpc_real(*)[NMPC_NZ])qp->riccati.P[i + 1], qp->riccati.r_dyn[i], qp->riccati.p[i + 1], w);
         for (c = 0; c < NMPC_NU; ++c)
             gu[c] = qp->riccati.gu[i][c];
         for (c = 0; c < NMPC_NZ; ++c)
@@ -304,17 +334,7 @@ static void lq_solve(nmpc_qp *qp)
                 s += R[a][c] * du[c];
             du[a] = -s * qp->riccati.iRd[i][a];
         }
-        for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real s = qp->riccati.r_dyn[i][a];
-            for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->A[i][a][c] * dz[c];
-            for (c = 0; c < NMPC_NU; ++c)
-                s += qp->B[i][a][c] * du[c];
-            qp->riccati.ddz[i + 1][a] = s;
-        }
-        p_times((const nmpc_real(*)[NMPC_QP_NM])qp->riccati.Rm[i + 1], qp->riccati.ddz[i + 1], qp->riccati.pi_new[i]);
-        for (a = 0; a < NMPC_NZ; ++a)
-            qp->riccati.pi_new[i][a] += qp->riccati.p[i + 1][a];
+        dynamics_times((const nmpc_real(*)[NMPC_NZ])qp->riccati.BAt[i], du, dz, qp->riccati.r_dyn[i], qp->riccati.ddz[i + 1]);
     }
 }
 
@@ -408,14 +428,13 @@ static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
             qp->riccati.rd_u[i][a] = s[a];
             rd = max_abs(rd, s[a]);
         }
-        for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real s = qp->b[i][a] - qp->dz[i + 1][a];
-            for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->A[i][a][c] * qp->dz[i][c];
-            for (c = 0; c < NMPC_NU; ++c)
-                s += qp->B[i][a][c] * qp->du[i][c];
-            qp->riccati.r_dyn[i][a] = s;
-            rdyn = max_abs(rdyn, s);
+        {
+            nmpc_real bz[NMPC_NZ];
+            for (a = 0; a < NMPC_NZ; ++a)
+                bz[a] = qp->b[i][a] - qp->dz[i + 1][a];
+            dynamics_times((const nmpc_real(*)[NMPC_NZ])qp->riccati.BAt[i], qp->du[i], qp->dz[i], bz, qp->riccati.r_dyn[i]);
+            for (a = 0; a < NMPC_NZ; ++a)
+                rdyn = max_abs(rdyn, qp->riccati.r_dyn[i][a]);
         }
         for (j = 0; j < NMPC_NG; ++j) {
             const nmpc_real v = row(qp, i, j, qp->dz[i], qp->du[i]);
@@ -639,6 +658,8 @@ static void ipm_take_step(nmpc_qp *qp, nmpc_real alpha)
     for (i = 0; i < NMPC_N; ++i) {
         for (a = 0; a < NMPC_NU; ++a)
             qp->du[i][a] += alpha * qp->riccati.ddu[i][a];
+        /* the direction's multipliers pi_i = P_{i+1} ddz_{i+1} + p_{i+1}, for the direction taken only */
+        p_times((const nmpc_real(*)[NMPC_NZ])qp->riccati.P[i + 1], qp->riccati.ddz[i + 1], qp->riccati.p[i + 1], qp->riccati.pi_new[i]);
         for (a = 0; a < NMPC_NZ; ++a)
             qp->pi[i][a] += alpha * (qp->riccati.pi_new[i][a] - qp->pi[i][a]);
         for (j = 0; j < NMPC_NG; ++j) {
@@ -679,6 +700,16 @@ static void ipm_start(nmpc_qp *qp)
         for (j = a; j < NMPC_NZ; ++j)
             qp->riccati.Rm[NMPC_N][NMPC_NU + a][NMPC_NU + j] = qp->Q[NMPC_N][a][j];
     qp->riccati.qn_ok = cholesky_upper(qp->riccati.Rm[NMPC_N], NMPC_NU, NMPC_QP_NM);
+    for (a = 0; a < NMPC_NZ; ++a)
+        for (j = 0; j < NMPC_NZ; ++j)
+            qp->riccati.P[NMPC_N][a][j] = j >= a ? qp->Q[NMPC_N][a][j] : qp->Q[NMPC_N][j][a];
+    for (i = 0; i < NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a) {
+            for (j = 0; j < NMPC_NU; ++j)
+                qp->riccati.BAt[i][j][a] = qp->B[i][a][j];
+            for (j = 0; j < NMPC_NZ; ++j)
+                qp->riccati.BAt[i][NMPC_NU + j][a] = qp->A[i][a][j];
+        }
     for (i = 0; i <= NMPC_N; ++i)
         for (a = 0; a < NMPC_NZ; ++a)
             qp->dz[i][a] = i == 0 ? qp->dz0[a] : (nmpc_real)0;
