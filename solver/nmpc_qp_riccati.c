@@ -97,7 +97,7 @@ static void householder_update_upper(nmpc_real R[NMPC_QP_NM][NMPC_QP_NM], nmpc_r
  * to M's diagonal entry before the factorisation. 0 for a non-finite pivot. */
 static int cholesky_upper(nmpc_real M[NMPC_QP_NM][NMPC_QP_NM], int k0, int ncols)
 {
-    nmpc_real d0[NMPC_QP_NM];
+    nmpc_real d0[NMPC_QP_NM], rc[NMPC_QP_NM];
     int c, a, e;
     for (c = k0; c < ncols; ++c)
         d0[c] = M[c][c];
@@ -112,11 +112,12 @@ static int cholesky_upper(nmpc_real M[NMPC_QP_NM][NMPC_QP_NM], int k0, int ncols
         ir = 1 / r;
         M[c][c] = r;
         for (a = c + 1; a < NMPC_QP_NM; ++a)
-            M[c][a] *= ir;
+            rc[a] = M[c][a] *= ir;
+        /* (from the copy rc of row c: the rows of one array would have to be assumed to overlap) */
         for (a = c + 1; a < ncols; ++a) {
-            const nmpc_real f = M[c][a];
+            const nmpc_real f = rc[a];
             for (e = a; e < NMPC_QP_NM; ++e)
-                M[a][e] -= f * M[c][e];
+                M[a][e] -= f * rc[e];
         }
     }
     return 1;
