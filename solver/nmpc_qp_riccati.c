@@ -255,30 +255,42 @@ static int ipm_factorize(nmpc_qp *qp)
     return 1;
 }
 
-/* y = P x + r along the rows of P (symmetric) */
+/* y = P x + r along the rows of P (symmetric); summed in a local array, which nothing can overlap */
 static void p_times(const nmpc_real P[NMPC_NZ][NMPC_NZ], const nmpc_real x[NMPC_NZ], const nmpc_real r[NMPC_NZ], nmpc_real y[NMPC_NZ])
 {
     int a, c;
+    nmpc_real t[NMPC_NZ];
     for (a = 0; a < NMPC_NZ; ++a)
-        y[a] = r[a];
-    for (c = 0; c < NMPC_NZ; ++c)
+        t[a] = r[a];
+    for (c = 0; c < NMPC_NZ; ++c) {
+        const nmpc_real f = x[c];
         for (a = 0; a < NMPC_NZ; ++a)
-            y[a] += P[c][a] * x[c];
+            t[a] += P[c][a] * f;
+    }
+    for (a = 0; a < NMPC_NZ; ++a)
+        y[a] = t[a];
 }
 
-/* y = A dz + B du + r along the rows of [B A]' */
+/* y = A dz + B du + r along the rows of [B A]' (summed locally, as p_times) */
 static void dynamics_times(const nmpc_real BAt[NMPC_QP_NM][NMPC_NZ], const nmpc_real du[NMPC_NU], const nmpc_real dz[NMPC_NZ],
                            const nmpc_real r[NMPC_NZ], nmpc_real y[NMPC_NZ])
 {
     int a, c;
+    nmpc_real t[NMPC_NZ];
     for (a = 0; a < NMPC_NZ; ++a)
-        y[a] = r[a];
-    for (c = 0; c < NMPC_NU; ++c)
+        t[a] = r[a];
+    for (c = 0; c < NMPC_NU; ++c) {
+        const nmpc_real f = du[c];
         for (a = 0; a < NMPC_NZ; ++a)
-            y[a] += BAt[c][a] * du[c];
-    for (c = 0; c < NMPC_NZ; ++c)
+            t[a] += BAt[c][a] * f;
+    }
+    for (c = 0; c < NMPC_NZ; ++c) {
+        const nmpc_real f = dz[c];
         for (a = 0; a < NMPC_NZ; ++a)
-            y[a] += BAt[NMPC_NU + c][a] * dz[c];
+            t[a] += BAt[NMPC_NU + c][a] * f;
+    }
+    for (a = 0; a < NMPC_NZ; ++a)
+        y[a] = t[a];
 }
 
 /* Solve with the current factorisation for gradients (gz, gu) and dynamics offsets r_dyn:
