@@ -132,23 +132,39 @@ static void barrier_weights(nmpc_qp *qp);
  * macro on the local arrays of ipm_factorize: a function's pointers would have to be assumed to
  * overlap, and its loops kept scalar. */
 #define NMPC_RIC_HALF ((NMPC_QP_NM / 2) & ~1)
-#define NMPC_RIC_RANK1(M, w, x, ncols)                                       \
+#define NMPC_RIC_RANK1(M, w, x, ncols, width)                                \
     do {                                                                     \
         int ra_, rc_;                                                        \
         for (ra_ = 0; ra_ < (ncols) && ra_ < NMPC_RIC_HALF; ++ra_) {         \
             const nmpc_real rf_ = (w) * (x)[ra_];                            \
             if (rf_ == 0)                                                    \
                 continue;                                                    \
-            for (rc_ = 0; rc_ < NMPC_QP_NM; ++rc_)                           \
+            for (rc_ = 0; rc_ < (width); ++rc_)                              \
                 (M)[ra_][rc_] += rf_ * (x)[rc_];                             \
         }                                                                    \
         for (ra_ = NMPC_RIC_HALF; ra_ < (ncols); ++ra_) {                    \
             const nmpc_real rf_ = (w) * (x)[ra_];                            \
             if (rf_ == 0)                                                    \
                 continue;                                                    \
-            for (rc_ = NMPC_RIC_HALF; rc_ < NMPC_QP_NM; ++rc_)               \
+            for (rc_ = NMPC_RIC_HALF; rc_ < (width); ++rc_)                  \
                 (M)[ra_][rc_] += rf_ * (x)[rc_];                             \
         }                                                                    \
+    } while (0)
+
+/* U = Rzz [B A] on the columns < width (Rzz upper, zero below its diagonal); the loops ordered so that
+ * the inner one runs along a row of U and of [B A] and no sum is reassociated */
+#define NMPC_RIC_TRMM(U, Rn, BA, width)                                      \
+    do {                                                                     \
+        int ta_, te_, tc_;                                                   \
+        for (te_ = 0; te_ < NMPC_NZ; ++te_)                                  \
+            for (tc_ = 0; tc_ < (width); ++tc_)                              \
+                (U)[te_][tc_] = 0;                                           \
+        for (ta_ = 0; ta_ < NMPC_NZ; ++ta_)                                  \
+            for (te_ = 0; te_ <= ta_; ++te_) {                               \
+                const nmpc_real tf_ = (Rn)[NMPC_NU + te_][NMPC_NU + ta_];    \
+                for (tc_ = 0; tc_ < (width); ++tc_)                          \
+                    (U)[te_][tc_] += tf_ * (BA)[ta_][tc_];                   \
+            }                                                                \
     } while (0)
 
 /* the barrier weights of the iterate, and the factorisation of the Newton matrix (nmpc_ipm_core.c).
@@ -170,17 +186,12 @@ static int ipm_factorize(nmpc_qp *qp)
             for (c = 0; c < NMPC_NZ; ++c)
                 BA[a][NMPC_NU + c] = qp->A[i][a][c];
         }
-        /* U = Rzz [B A], Rzz the factor of P_{i+1} (upper, zero below its diagonal); the loops ordered
-         * so that the inner one runs along a row of U and of [B A] and no sum is reassociated */
-        for (e = 0; e < NMPC_NZ; ++e)
-            for (c = 0; c < NMPC_QP_NM; ++c)
-                U[e][c] = 0;
-        for (a = 0; a < NMPC_NZ; ++a)
-            for (e = 0; e <= a; ++e) {
-                const nmpc_real f = Rn[NMPC_NU + e][NMPC_NU + a];
-                for (c = 0; c < NMPC_QP_NM; ++c)
-                    U[e][c] += f * BA[a][c];
-            }
+        /* U = Rzz [B A], Rzz the factor of P_{i+1}; at stage 0 only Ruu is needed (P_0 is not, and
+         * ddz_0 = 0 leaves Ruz unused), so only the input columns */
+        if (i == 0)
+            NMPC_RIC_TRMM(U, Rn, BA, NMPC_NU);
+        else
+            NMPC_RIC_TRMM(U, Rn, BA, NMPC_QP_NM);
         /* M = H, ordered [u; z] (all of it: the rank updates sum whole rows) */
         for (a = 0; a < NMPC_NU; ++a) {
             for (c = 0; c < NMPC_NU; ++c)
@@ -220,10 +231,17 @@ static int ipm_factorize(nmpc_qp *qp)
             }
         }
         /* M += U'U + the light rows */
-        for (e = 0; e < NMPC_NZ; ++e)
-            NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], ncols);
-        for (e = 0; e < nl; ++e)
-            NMPC_RIC_RANK1(M, dl[e], Xl[e], ncols);
+        if (i == 0) {
+            for (e = 0; e < NMPC_NZ; ++e)
+                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_NU, NMPC_NU);
+            for (e = 0; e < nl; ++e)
+                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_NU, NMPC_NU);
+        } else {
+            for (e = 0; e < NMPC_NZ; ++e)
+                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_QP_NM, NMPC_QP_NM);
+            for (e = 0; e < nl; ++e)
+                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_QP_NM, NMPC_QP_NM);
+        }
         if (!cholesky_upper(M, 0, ncols))
             return 0;
         /* the heavy rows: R'R + X'X (at stage 0 only the input rows are needed) */
@@ -232,6 +250,8 @@ static int ipm_factorize(nmpc_qp *qp)
             qp->riccati.iRd[i][c] = 1 / M[c][c];
             for (a = 0; a < c; ++a)
                 M[c][a] = 0; /* the products with R run whole rows */
+            for (a = NMPC_NU; a < NMPC_QP_NM && i == 0; ++a)
+                M[c][a] = 0; /* Ruz of stage 0 is not formed; ddz_0 = 0 meets it */
         }
         for (a = 0; a < ncols; ++a)
             for (c = 0; c < NMPC_QP_NM; ++c)
