@@ -53,13 +53,18 @@ typedef struct {
      * lam_ug, sl, lam_sl, su, lam_su */
     nmpc_real best_dz[NMPC_N + 1][NMPC_NZ], best_du[NMPC_N][NMPC_NU], best_pi[NMPC_N][NMPC_NZ];
     nmpc_real best_rows[8][NMPC_N][NMPC_NG];
-    /* Riccati factorisation (depends on the barrier weights only; reused by predictor and corrector) */
-    nmpc_real P[NMPC_N + 1][NMPC_NZ][NMPC_NZ];
-    nmpc_real Lr[NMPC_N][NMPC_NU][NMPC_NU]; /* Cholesky factor of R + B'PB (+ barrier) */
-    nmpc_real St[NMPC_N][NMPC_NU][NMPC_NZ]; /* S + B'PA (+ barrier) */
-    nmpc_real K[NMPC_N][NMPC_NU][NMPC_NZ];  /* feedback gains du = K dz + k */
+    /* Riccati factorisation (depends on the barrier weights only; reused by predictor and corrector):
+     * the upper Cholesky factor R_i of stage i's Newton matrix M_i = R_i'R_i, ordered [du; dz]; its
+     * trailing NZ x NZ block is the factor of P_i (Rm[N]: that of P_N = Q_N only, once per solve; qn_ok:
+     * it is finite); iRd: 1 / its diagonal */
+    nmpc_real Rm[NMPC_N + 1][NMPC_QP_NM][NMPC_QP_NM];
+    int qn_ok;
+    nmpc_real iRd[NMPC_N][NMPC_QP_NM];
+    nmpc_real P[NMPC_N + 1][NMPC_NZ][NMPC_NZ]; /* P_i = Rzz'Rzz, symmetric (the LQ solve's products) */
+    nmpc_real BAt[NMPC_N][NMPC_QP_NM][NMPC_NZ]; /* [B A]' (once per solve): A dz + B du along its rows */
     nmpc_real gz[NMPC_N + 1][NMPC_NZ], gu[NMPC_N][NMPC_NU]; /* LQ gradients of one solve */
-    nmpc_real p[NMPC_N + 1][NMPC_NZ], k[NMPC_N][NMPC_NU];
+    nmpc_real rd_z0[NMPC_N + 1][NMPC_NZ], rd_u0[NMPC_N][NMPC_NU]; /* dual residuals without the dynamics' multipliers */
+    nmpc_real p[NMPC_N + 1][NMPC_NZ], l[NMPC_N][NMPC_NU];
 } nmpc_qp_riccati_ws;
 #else
 /* Full condensing, shared by the dense methods (nmpc_condensing.c): dz_i = Gam_i U + gam_i with

@@ -9,7 +9,8 @@
  * to row[c]. With barrier weights of 1e12 and more, rounding can leave the pivot of a (mathematically
  * positive definite) matrix at or below zero, and the floor is a regularisation far below the interior
  * point's tolerance. Returns the factor's diagonal entry, or -1 for a non-finite pivot (the only
- * failure). */
+ * failure). The Riccati method factors by rows and applies the same rule itself (cholesky_upper). */
+#if NMPC_QP_METHOD != NMPC_QP_RICCATI
 static nmpc_real cholesky_pivot(const nmpc_real *row, int c)
 {
     const nmpc_real diag = row[c], floor = NMPC_QP_PIVOT_FLOOR * (1 + (diag < 0 ? -diag : diag));
@@ -23,6 +24,7 @@ static nmpc_real cholesky_pivot(const nmpc_real *row, int c)
         piv = floor;
     return NMPC_SQRT(piv);
 }
+#endif
 
 /* The product with a stage's Hessian in the form the QP holds: from Q, S, R, or with hessian_factor from
  * the factor and its remainder, O(NL (NZ + NU)) instead of O((NZ + NU)^2). */

@@ -47,84 +47,174 @@ static void expand_hessian(nmpc_qp *qp)
     }
 }
 
-/* ---- small dense kernels on fixed sizes ---- */
+/* ---- step 2: the LQ problem ----
+ * Square-root Riccati factorisation, for i = N-1..0 with P_N = Q_N (factored once per solve):
+ *   M_i = [Rbar Sbar; Sbar' Qbar] + [B A]' P_{i+1} [B A]  (NU+NZ square; bars: plus the rows' barrier terms)
+ *   M_i = R'R,  R = [Ruu Ruz; 0 Rzz]   =>   P_i = Rzz'Rzz,  and with P_{i+1} = Rzz'Rzz of stage i+1
+ *   [B A]' P_{i+1} [B A] = U'U,  U = Rzz [B A]  (a triangular product and a rank update, no P formed).
+ * P_i stays a product, so it is positive semi-definite even when barrier weights reach 1e12 (the
+ * explicit form Q + A'PA - St'Rt^{-1}St loses that to cancellation). P_0 is never needed. The factor is
+ * upper (M's rows hold its columns) so that every update below runs along contiguous rows, which the
+ * compiler vectorises without reassociating a sum. */
 
-/* x = (L L')^{-1} x */
-static void chol_solve(const nmpc_real L[NMPC_NU][NMPC_NU], nmpc_real x[NMPC_NU])
+/* the heavy rows X (nh of them): R'R + X'X by one Householder reflection per column of [R; X]; column
+ * k: v = [R_kk + n; X(:,k)], n = |[R_kk; X(:,k)]|, maps [R_kk; X(:,k)] to [-n; 0]; the reflected row of
+ * R is negated to keep the diagonal positive. Columns >= ncols are not needed; X is overwritten. */
+static void householder_update_upper(nmpc_real R[NMPC_QP_NM][NMPC_QP_NM], nmpc_real X[][NMPC_QP_NM], int nh, int ncols)
 {
-    int i, k;
-    for (i = 0; i < NMPC_NU; ++i) {
-        for (k = 0; k < i; ++k)
-            x[i] -= L[i][k] * x[k];
-        x[i] /= L[i][i];
-    }
-    for (i = NMPC_NU - 1; i >= 0; --i) {
-        for (k = i + 1; k < NMPC_NU; ++k)
-            x[i] -= L[k][i] * x[k];
-        x[i] /= L[i][i];
+    int k, a, h;
+    for (k = 0; k < ncols && nh > 0; ++k) {
+        nmpc_real sigma = 0, n, v0, tau, w[NMPC_QP_NM];
+        const nmpc_real rk = R[k][k];
+        for (h = 0; h < nh; ++h)
+            sigma += X[h][k] * X[h][k];
+        if (sigma == 0)
+            continue; /* nothing below the diagonal in this column */
+        n = NMPC_SQRT(rk * rk + sigma);
+        v0 = rk + n;
+        tau = 2 / (v0 * v0 + sigma);
+        for (a = k + 1; a < NMPC_QP_NM; ++a)
+            w[a] = v0 * R[k][a];
+        for (h = 0; h < nh; ++h)
+            for (a = k + 1; a < NMPC_QP_NM; ++a)
+                w[a] += X[h][k] * X[h][a];
+        for (a = k + 1; a < NMPC_QP_NM; ++a) {
+            w[a] *= tau;
+            R[k][a] = w[a] * v0 - R[k][a]; /* reflected and negated */
+        }
+        for (h = 0; h < nh; ++h) {
+            const nmpc_real xk = X[h][k];
+            for (a = k + 1; a < NMPC_QP_NM; ++a)
+                X[h][a] -= w[a] * xk;
+        }
+        R[k][k] = n;
     }
 }
 
-/* ---- step 2: the LQ problem ----
- * Square-root Riccati factorisation, for i = N-1..0 with P_N = Q_N:
- *   M_i = [Rbar Sbar; Sbar' Qbar] + [B A]' P_{i+1} [B A]  (NU+NZ square; bars: plus the rows' barrier terms)
- *   M_i = L L',  L = [Lrr 0; Lxr Lxx]   =>   Rt = Lrr Lrr',  St = Lrr Lxr',  K = -Rt^{-1} St,  P_i = Lxx Lxx'.
- * P_i comes out as a product, so it stays positive semi-definite even when barrier weights reach 1e12
- * (the explicit form Q + A'PA - St'Rt^{-1}St loses that to cancellation). P_0 is never needed. */
-#define NMPC_HH_DIM NMPC_QP_NM
-#include "nmpc_householder.c"
-#undef NMPC_HH_DIM
+/* Cholesky M = R'R in place on rows and columns k0..NM-1 of M's upper triangle, by rows (right-looking,
+ * so that the updates run along contiguous rows); only rows < ncols are factored (the rest of the trailing
+ * block is not needed then). The pivots are floored as cholesky_pivot (nmpc_qp_common.c) does, relative
+ * to M's diagonal entry before the factorisation. 0 for a non-finite pivot. */
+static int cholesky_upper(nmpc_real M[NMPC_QP_NM][NMPC_QP_NM], int k0, int ncols)
+{
+    nmpc_real d0[NMPC_QP_NM], rc[NMPC_QP_NM];
+    int c, a, e;
+    for (c = k0; c < ncols; ++c)
+        d0[c] = M[c][c];
+    for (c = k0; c < ncols; ++c) {
+        const nmpc_real floor = NMPC_QP_PIVOT_FLOOR * (1 + NMPC_FABS(d0[c]));
+        nmpc_real piv = M[c][c], r, ir;
+        if (!(piv - piv == 0))
+            return 0;
+        if (!(piv > floor))
+            piv = floor;
+        r = NMPC_SQRT(piv);
+        ir = 1 / r;
+        M[c][c] = r;
+        for (a = c + 1; a < NMPC_QP_NM; ++a)
+            rc[a] = M[c][a] *= ir;
+        /* (from the copy rc of row c: the rows of one array would have to be assumed to overlap) */
+        for (a = c + 1; a < ncols; ++a) {
+            const nmpc_real f = rc[a];
+            for (e = a; e < NMPC_QP_NM; ++e)
+                M[a][e] -= f * rc[e];
+        }
+    }
+    return 1;
+}
 
 static void barrier_weights(nmpc_qp *qp);
 
-/* the barrier weights of the iterate, and the factorisation of the Newton matrix (nmpc_ipm_core.c) */
+/* M += w x x' for the rank updates below: rows 0..ncols-1 of M, the columns c0..NM-1 of each, c0 = 0
+ * for the first NMPC_RIC_HALF rows and NMPC_RIC_HALF for the others, so that every inner loop runs a
+ * fixed length along a contiguous row (the columns left of the diagonal are summed too and never read:
+ * the factor is the upper triangle). Zeros of x are skipped (an input's bounds have two entries). A
+ * macro on the local arrays of ipm_factorize: a function's pointers would have to be assumed to
+ * overlap, and its loops kept scalar. */
+#define NMPC_RIC_HALF ((NMPC_QP_NM / 2) & ~1)
+#define NMPC_RIC_RANK1(M, w, x, ncols, width)                                \
+    do {                                                                     \
+        int ra_, rc_;                                                        \
+        for (ra_ = 0; ra_ < (ncols) && ra_ < NMPC_RIC_HALF; ++ra_) {         \
+            const nmpc_real rf_ = (w) * (x)[ra_];                            \
+            if (rf_ == 0)                                                    \
+                continue;                                                    \
+            for (rc_ = 0; rc_ < (width); ++rc_)                              \
+                (M)[ra_][rc_] += rf_ * (x)[rc_];                             \
+        }                                                                    \
+        for (ra_ = NMPC_RIC_HALF; ra_ < (ncols); ++ra_) {                    \
+            const nmpc_real rf_ = (w) * (x)[ra_];                            \
+            if (rf_ == 0)                                                    \
+                continue;                                                    \
+            for (rc_ = NMPC_RIC_HALF; rc_ < (width); ++rc_)                  \
+                (M)[ra_][rc_] += rf_ * (x)[rc_];                             \
+        }                                                                    \
+    } while (0)
+
+/* U = Rzz [B A] on the columns < width (Rzz upper, zero below its diagonal); the loops ordered so that
+ * the inner one runs along a row of U and of [B A] and no sum is reassociated */
+#define NMPC_RIC_TRMM(U, Rn, BA, width)                                      \
+    do {                                                                     \
+        int ta_, te_, tc_;                                                   \
+        for (te_ = 0; te_ < NMPC_NZ; ++te_)                                  \
+            for (tc_ = 0; tc_ < (width); ++tc_)                              \
+                (U)[te_][tc_] = 0;                                           \
+        for (ta_ = 0; ta_ < NMPC_NZ; ++ta_)                                  \
+            for (te_ = 0; te_ <= ta_; ++te_) {                               \
+                const nmpc_real tf_ = (Rn)[NMPC_NU + te_][NMPC_NU + ta_];    \
+                for (tc_ = 0; tc_ < (width); ++tc_)                          \
+                    (U)[te_][tc_] += tf_ * (BA)[ta_][tc_];                   \
+            }                                                                \
+    } while (0)
+
+/* the barrier weights of the iterate, and the factorisation of the Newton matrix (nmpc_ipm_core.c).
+ * Each stage is built and factored in local arrays and then stored. */
 static int ipm_factorize(nmpc_qp *qp)
 {
-    int i, j, a, c, e, nh;
-    nmpc_real BA[NMPC_NZ][NMPC_QP_NM], PBA[NMPC_NZ][NMPC_QP_NM], M[NMPC_QP_NM][NMPC_QP_NM];
-    nmpc_real X[NMPC_NG][NMPC_QP_NM]; /* the heavy rows of one stage */
+    int i, j, a, c, e, nh, nl;
+    nmpc_real BA[NMPC_NZ][NMPC_QP_NM], U[NMPC_NZ][NMPC_QP_NM], M[NMPC_QP_NM][NMPC_QP_NM], P[NMPC_NZ][NMPC_NZ];
+    nmpc_real X[NMPC_NG][NMPC_QP_NM], Xl[NMPC_NG][NMPC_QP_NM], dl[NMPC_NG]; /* a stage's heavy and light rows */
+    if (!qp->riccati.qn_ok)
+        return 0;
     barrier_weights(qp);
-    for (a = 0; a < NMPC_NZ; ++a)
-        for (c = 0; c < NMPC_NZ; ++c)
-            qp->riccati.P[NMPC_N][a][c] = qp->Q[NMPC_N][a][c]; /* terminal stage: no rows */
     for (i = NMPC_N - 1; i >= 0; --i) {
+        const nmpc_real(*Rn)[NMPC_QP_NM] = (const nmpc_real(*)[NMPC_QP_NM])qp->riccati.Rm[i + 1];
+        const int ncols = i == 0 ? NMPC_NU : NMPC_QP_NM; /* P_0 is not needed */
         for (a = 0; a < NMPC_NZ; ++a) {
             for (c = 0; c < NMPC_NU; ++c)
                 BA[a][c] = qp->B[i][a][c];
             for (c = 0; c < NMPC_NZ; ++c)
                 BA[a][NMPC_NU + c] = qp->A[i][a][c];
         }
+        /* U = Rzz [B A], Rzz the factor of P_{i+1}; at stage 0 only Ruu is needed (P_0 is not, and
+         * ddz_0 = 0 leaves Ruz unused), so only the input columns */
+        if (i == 0)
+            NMPC_RIC_TRMM(U, Rn, BA, NMPC_NU);
+        else
+            NMPC_RIC_TRMM(U, Rn, BA, NMPC_QP_NM);
+        /* M = H, ordered [u; z] (all of it: the rank updates sum whole rows) */
+        for (a = 0; a < NMPC_NU; ++a) {
+            for (c = 0; c < NMPC_NU; ++c)
+                M[a][c] = qp->R[i][a][c];
+            for (c = 0; c < NMPC_NZ; ++c) {
+                M[a][NMPC_NU + c] = qp->S[i][a][c];
+                M[NMPC_NU + c][a] = qp->S[i][a][c];
+            }
+        }
         for (a = 0; a < NMPC_NZ; ++a)
-            for (c = 0; c < NMPC_QP_NM; ++c) {
-                nmpc_real sum = 0;
-                for (e = 0; e < NMPC_NZ; ++e)
-                    sum += qp->riccati.P[i + 1][a][e] * BA[e][c];
-                PBA[a][c] = sum;
-            }
-        /* M = H + [B A]'P[B A] (lower triangle), ordered [u; z] */
-        for (a = 0; a < NMPC_QP_NM; ++a)
-            for (c = 0; c <= a; ++c) {
-                nmpc_real sum;
-                if (a < NMPC_NU)
-                    sum = qp->R[i][a][c];
-                else if (c < NMPC_NU)
-                    sum = qp->S[i][c][a - NMPC_NU];
-                else
-                    sum = qp->Q[i][a - NMPC_NU][c - NMPC_NU];
-                for (e = 0; e < NMPC_NZ; ++e)
-                    sum += BA[e][a] * PBA[e][c];
-                M[a][c] = sum;
-            }
+            for (c = 0; c < NMPC_NZ; ++c)
+                M[NMPC_NU + a][NMPC_NU + c] = qp->Q[i][a][c];
         /* barrier terms of the rows: (d_lg + d_ug) [D C]'[D C]. Rows with d <= NMPC_QP_DSPLIT are added
-         * here; heavier ones (active rows near the solution, d up to 1e12) would swamp M in rounding
-         * (in float all of M's other digits), so they are kept as rows sqrt(d) [D C] of X and enter
-         * the factor below by an orthogonal update, as in the condensed method (nmpc_qp_condensed.c) */
-        nh = 0;
+         * to M; heavier ones (active rows near the solution, d up to 1e12) would swamp M in rounding (in
+         * float all of M's other digits), so they are kept as rows sqrt(d) [D C] of X and enter the
+         * factor below by an orthogonal update, as in the condensed method (nmpc_qp_condensed.c) */
+        nh = nl = 0;
         for (j = 0; j < NMPC_NG; ++j) {
             const nmpc_real d = qp->riccati.d_lg[i][j] + qp->riccati.d_ug[i][j];
-            nmpc_real row[NMPC_QP_NM];
+            nmpc_real *row;
             if (d == 0)
                 continue;
+            row = d > NMPC_QP_DSPLIT ? X[nh] : Xl[nl];
             for (c = 0; c < NMPC_NU; ++c)
                 row[c] = qp->D[i][j][c];
             for (c = 0; c < NMPC_NZ; ++c)
@@ -134,127 +224,151 @@ static int ipm_factorize(nmpc_qp *qp)
                 if (!(d - d == 0))
                     return 0;
                 for (c = 0; c < NMPC_QP_NM; ++c)
-                    X[nh][c] = sd * row[c];
+                    row[c] *= sd;
                 ++nh;
-                continue;
-            }
-            for (a = 0; a < NMPC_QP_NM; ++a)
-                for (c = 0; c <= a; ++c)
-                    M[a][c] += d * row[a] * row[c];
-        }
-        /* Cholesky in place (lower triangle), the pivots by cholesky_pivot (nmpc_qp_common.c) */
-        for (c = 0; c < (NMPC_QP_NM); ++c) {
-            nmpc_real piv;
-            if (i == 0 && c >= NMPC_NU)
-                break; /* P_0 is not needed */
-            piv = cholesky_pivot(M[c], c);
-            if (piv < 0)
-                return 0;
-            M[c][c] = piv;
-            for (a = c + 1; a < NMPC_QP_NM; ++a) {
-                nmpc_real sum = M[a][c];
-                for (e = 0; e < c; ++e)
-                    sum -= M[a][e] * M[c][e];
-                M[a][c] = sum / M[c][c];
+            } else {
+                dl[nl++] = d;
             }
         }
-        /* the heavy rows: L L' + X'X (at stage 0 only the input columns are needed) */
-        householder_update(M, X, nh, i == 0 ? NMPC_NU : NMPC_QP_NM);
-        for (a = 0; a < NMPC_NU; ++a)
-            for (c = 0; c < NMPC_NU; ++c)
-                qp->riccati.Lr[i][a][c] = c <= a ? M[a][c] : (nmpc_real)0;
-        /* St = Lrr Lxr',  K = -Lrr^{-T} Lxr' */
-        for (c = 0; c < NMPC_NZ; ++c) {
-            nmpc_real col[NMPC_NU];
-            for (a = 0; a < NMPC_NU; ++a) {
-                nmpc_real sum = 0;
-                for (e = 0; e <= a; ++e)
-                    sum += M[a][e] * M[NMPC_NU + c][e];
-                qp->riccati.St[i][a][c] = sum;
-            }
-            for (a = NMPC_NU - 1; a >= 0; --a) {
-                nmpc_real sum = -M[NMPC_NU + c][a];
-                for (e = a + 1; e < NMPC_NU; ++e)
-                    sum -= M[e][a] * col[e];
-                col[a] = sum / M[a][a];
-            }
-            for (a = 0; a < NMPC_NU; ++a)
-                qp->riccati.K[i][a][c] = col[a];
+        /* M += U'U + the light rows */
+        if (i == 0) {
+            for (e = 0; e < NMPC_NZ; ++e)
+                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_NU, NMPC_NU);
+            for (e = 0; e < nl; ++e)
+                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_NU, NMPC_NU);
+        } else {
+            for (e = 0; e < NMPC_NZ; ++e)
+                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_QP_NM, NMPC_QP_NM);
+            for (e = 0; e < nl; ++e)
+                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_QP_NM, NMPC_QP_NM);
         }
+        if (!cholesky_upper(M, 0, ncols))
+            return 0;
+        /* the heavy rows: R'R + X'X (at stage 0 only the input rows are needed) */
+        householder_update_upper(M, X, nh, ncols);
+        for (c = 0; c < ncols; ++c) {
+            qp->riccati.iRd[i][c] = 1 / M[c][c];
+            for (a = 0; a < c; ++a)
+                M[c][a] = 0; /* the products with R run whole rows */
+            for (a = NMPC_NU; a < NMPC_QP_NM && i == 0; ++a)
+                M[c][a] = 0; /* Ruz of stage 0 is not formed; ddz_0 = 0 meets it */
+        }
+        for (a = 0; a < ncols; ++a)
+            for (c = 0; c < NMPC_QP_NM; ++c)
+                qp->riccati.Rm[i][a][c] = M[a][c];
         if (i == 0)
-            break;
-        /* P_i = Lxx Lxx' */
+            continue;
+        /* P_i = Rzz'Rzz, by rows of Rzz */
         for (a = 0; a < NMPC_NZ; ++a)
-            for (c = 0; c <= a; ++c) {
-                nmpc_real sum = 0;
-                for (e = NMPC_NU; e <= NMPC_NU + c; ++e)
-                    sum += M[NMPC_NU + a][e] * M[NMPC_NU + c][e];
-                qp->riccati.P[i][a][c] = sum;
-                qp->riccati.P[i][c][a] = sum;
+            for (c = 0; c < NMPC_NZ; ++c)
+                P[a][c] = 0;
+        for (e = 0; e < NMPC_NZ; ++e)
+            for (a = e; a < NMPC_NZ; ++a) {
+                const nmpc_real f = M[NMPC_NU + e][NMPC_NU + a];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    P[a][c] += f * M[NMPC_NU + e][NMPC_NU + c];
             }
+        for (a = 0; a < NMPC_NZ; ++a)
+            for (c = 0; c < NMPC_NZ; ++c)
+                qp->riccati.P[i][a][c] = P[a][c];
     }
     return 1;
 }
 
+/* y = P x + r along the rows of P (symmetric); summed in a local array, which nothing can overlap */
+static void p_times(const nmpc_real P[NMPC_NZ][NMPC_NZ], const nmpc_real x[NMPC_NZ], const nmpc_real r[NMPC_NZ], nmpc_real y[NMPC_NZ])
+{
+    int a, c;
+    nmpc_real t[NMPC_NZ];
+    for (a = 0; a < NMPC_NZ; ++a)
+        t[a] = r[a];
+    for (c = 0; c < NMPC_NZ; ++c) {
+        const nmpc_real f = x[c];
+        for (a = 0; a < NMPC_NZ; ++a)
+            t[a] += P[c][a] * f;
+    }
+    for (a = 0; a < NMPC_NZ; ++a)
+        y[a] = t[a];
+}
+
+/* y = A dz + B du + r along the rows of [B A]' (summed locally, as p_times) */
+static void dynamics_times(const nmpc_real BAt[NMPC_QP_NM][NMPC_NZ], const nmpc_real du[NMPC_NU], const nmpc_real dz[NMPC_NZ],
+                           const nmpc_real r[NMPC_NZ], nmpc_real y[NMPC_NZ])
+{
+    int a, c;
+    nmpc_real t[NMPC_NZ];
+    for (a = 0; a < NMPC_NZ; ++a)
+        t[a] = r[a];
+    for (c = 0; c < NMPC_NU; ++c) {
+        const nmpc_real f = du[c];
+        for (a = 0; a < NMPC_NZ; ++a)
+            t[a] += BAt[c][a] * f;
+    }
+    for (c = 0; c < NMPC_NZ; ++c) {
+        const nmpc_real f = dz[c];
+        for (a = 0; a < NMPC_NZ; ++a)
+            t[a] += BAt[NMPC_NU + c][a] * f;
+    }
+    for (a = 0; a < NMPC_NZ; ++a)
+        y[a] = t[a];
+}
+
 /* Solve with the current factorisation for gradients (gz, gu) and dynamics offsets r_dyn:
- * backward  p_N = gz_N;  k = -Rt^{-1} (gu + B'(P r_dyn + p)),  p_i = gz + A'(P r_dyn + p) + St'k
- * forward   ddz_0 = 0, ddu = K ddz + k, ddz_{i+1} = A ddz + B ddu + r_dyn,  pi_i = P_{i+1} ddz_{i+1} + p_{i+1}. */
+ * backward  p_N = gz_N;  w = P_{i+1} r_dyn + p_{i+1},  [g_u; g_z] = [gu; gz] + [B A]'w,
+ *           l = Ruu^{-T} g_u,  p_i = g_z - Ruz' l
+ * forward   ddz_0 = 0,  ddu = -Ruu^{-1} (l + Ruz ddz),  ddz_{i+1} = A ddz + B ddu + r_dyn,
+ *           (pi_i = P_{i+1} ddz_{i+1} + p_{i+1} in ipm_take_step). */
 static void lq_solve(nmpc_qp *qp)
 {
     int i, a, c;
     for (a = 0; a < NMPC_NZ; ++a)
         qp->riccati.p[NMPC_N][a] = qp->riccati.gz[NMPC_N][a];
     for (i = NMPC_N - 1; i >= 0; --i) {
-        nmpc_real w[NMPC_NZ];
+        const nmpc_real(*R)[NMPC_QP_NM] = (const nmpc_real(*)[NMPC_QP_NM])qp->riccati.Rm[i];
+        nmpc_real w[NMPC_NZ], gu[NMPC_NU], gz[NMPC_NZ];
+        nmpc_real *l = qp->riccati.l[i];
+        p_times((const nmpc_real(*)[NMPC_NZ])qp->riccati.P[i + 1], qp->riccati.r_dyn[i], qp->riccati.p[i + 1], w);
+        for (c = 0; c < NMPC_NU; ++c)
+            gu[c] = qp->riccati.gu[i][c];
+        for (c = 0; c < NMPC_NZ; ++c)
+            gz[c] = qp->riccati.gz[i][c];
         for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real s = qp->riccati.p[i + 1][a];
+            const nmpc_real f = w[a];
+            for (c = 0; c < NMPC_NU; ++c)
+                gu[c] += qp->B[i][a][c] * f;
             for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->riccati.P[i + 1][a][c] * qp->riccati.r_dyn[i][c];
-            w[a] = s;
+                gz[c] += qp->A[i][a][c] * f;
         }
         for (a = 0; a < NMPC_NU; ++a) {
-            nmpc_real s = qp->riccati.gu[i][a];
-            for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->B[i][c][a] * w[c];
-            qp->riccati.k[i][a] = -s;
+            nmpc_real s = gu[a];
+            for (c = 0; c < a; ++c)
+                s -= R[c][a] * l[c];
+            l[a] = s * qp->riccati.iRd[i][a];
         }
-        chol_solve((const nmpc_real (*)[NMPC_NU])qp->riccati.Lr[i], qp->riccati.k[i]);
         if (i == 0)
             break;
-        for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real s = qp->riccati.gz[i][a];
+        for (a = 0; a < NMPC_NU; ++a)
             for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->A[i][c][a] * w[c];
-            for (c = 0; c < NMPC_NU; ++c)
-                s += qp->riccati.St[i][c][a] * qp->riccati.k[i][c];
-            qp->riccati.p[i][a] = s;
-        }
+                gz[c] -= R[a][NMPC_NU + c] * l[a];
+        for (c = 0; c < NMPC_NZ; ++c)
+            qp->riccati.p[i][c] = gz[c];
     }
     for (a = 0; a < NMPC_NZ; ++a)
         qp->riccati.ddz[0][a] = 0;
     for (i = 0; i < NMPC_N; ++i) {
-        for (a = 0; a < NMPC_NU; ++a) {
-            nmpc_real s = qp->riccati.k[i][a];
+        const nmpc_real(*R)[NMPC_QP_NM] = (const nmpc_real(*)[NMPC_QP_NM])qp->riccati.Rm[i];
+        const nmpc_real *dz = qp->riccati.ddz[i];
+        nmpc_real *du = qp->riccati.ddu[i];
+        for (a = NMPC_NU - 1; a >= 0; --a) {
+            nmpc_real s = qp->riccati.l[i][a];
             for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->riccati.K[i][a][c] * qp->riccati.ddz[i][c];
-            qp->riccati.ddu[i][a] = s;
+                s += R[a][NMPC_NU + c] * dz[c];
+            for (c = a + 1; c < NMPC_NU; ++c)
+                s += R[a][c] * du[c];
+            du[a] = -s * qp->riccati.iRd[i][a];
         }
-        for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real s = qp->riccati.r_dyn[i][a];
-            for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->A[i][a][c] * qp->riccati.ddz[i][c];
-            for (c = 0; c < NMPC_NU; ++c)
-                s += qp->B[i][a][c] * qp->riccati.ddu[i][c];
-            qp->riccati.ddz[i + 1][a] = s;
-        }
+        dynamics_times((const nmpc_real(*)[NMPC_NZ])qp->riccati.BAt[i], du, dz, qp->riccati.r_dyn[i], qp->riccati.ddz[i + 1]);
     }
-    for (i = 0; i < NMPC_N; ++i)
-        for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real s = qp->riccati.p[i + 1][a];
-            for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->riccati.P[i + 1][a][c] * qp->riccati.ddz[i + 1][c];
-            qp->riccati.pi_new[i][a] = s;
-        }
 }
 
 /* ---- residuals of the KKT conditions at the current iterate ---- */
@@ -284,45 +398,76 @@ static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
 {
     int i, j, a, c, m = 0;
     nmpc_real comp = 0, rd = 0, rp = 0, rdyn = 0;
-    for (i = 0; i <= NMPC_N; ++i)
+    for (i = 0; i <= NMPC_N; ++i) {
+        nmpc_real s[NMPC_NZ], t[NMPC_NZ];
         for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real s = qp->q[i][a];
+            nmpc_real v = qp->q[i][a];
             for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->Q[i][a][c] * qp->dz[i][c];
-            if (i < NMPC_N) {
-                for (c = 0; c < NMPC_NU; ++c)
-                    s += qp->S[i][c][a] * qp->du[i][c];
-                for (c = 0; c < NMPC_NZ; ++c)
-                    s += qp->A[i][c][a] * qp->pi[i][c];
-                for (j = 0; j < NMPC_NG; ++j)
-                    s -= qp->C[i][j][a] * (qp->lam_lg[i][j] - qp->lam_ug[i][j]);
+                v += qp->Q[i][a][c] * qp->dz[i][c];
+            s[a] = v;
+        }
+        if (i < NMPC_N) {
+            for (c = 0; c < NMPC_NU; ++c) {
+                const nmpc_real f = qp->du[i][c];
+                for (a = 0; a < NMPC_NZ; ++a)
+                    s[a] += qp->S[i][c][a] * f;
             }
-            if (i > 0)
-                s -= qp->pi[i - 1][a];
-            qp->riccati.rd_z[i][a] = s;
-            if (i > 0) /* dz_0 is fixed: no stationarity condition */
-                rd = max_abs(rd, s);
+            for (j = 0; j < NMPC_NG; ++j) {
+                const nmpc_real f = qp->lam_lg[i][j] - qp->lam_ug[i][j];
+                for (a = 0; a < NMPC_NZ; ++a)
+                    s[a] -= qp->C[i][j][a] * f;
+            }
         }
-    for (i = 0; i < NMPC_N; ++i) {
-        for (a = 0; a < NMPC_NU; ++a) {
-            nmpc_real s = qp->r[i][a];
-            for (c = 0; c < NMPC_NU; ++c)
-                s += qp->R[i][a][c] * qp->du[i][c];
-            for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->S[i][a][c] * qp->dz[i][c] + qp->B[i][c][a] * qp->pi[i][c];
-            for (j = 0; j < NMPC_NG; ++j)
-                s -= qp->D[i][j][a] * (qp->lam_lg[i][j] - qp->lam_ug[i][j]);
-            qp->riccati.rd_u[i][a] = s;
-            rd = max_abs(rd, s);
-        }
+        /* without the dynamics' multipliers: the LQ gradient (eliminate) */
+        for (a = 0; a < NMPC_NZ; ++a)
+            qp->riccati.rd_z0[i][a] = t[a] = s[a];
+        if (i < NMPC_N)
+            for (c = 0; c < NMPC_NZ; ++c) {
+                const nmpc_real f = qp->pi[i][c];
+                for (a = 0; a < NMPC_NZ; ++a)
+                    t[a] += qp->A[i][c][a] * f;
+            }
         for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real s = qp->b[i][a] - qp->dz[i + 1][a];
-            for (c = 0; c < NMPC_NZ; ++c)
-                s += qp->A[i][a][c] * qp->dz[i][c];
+            if (i > 0)
+                t[a] -= qp->pi[i - 1][a];
+            qp->riccati.rd_z[i][a] = t[a];
+            if (i > 0) /* dz_0 is fixed: no stationarity condition */
+                rd = max_abs(rd, t[a]);
+        }
+    }
+    for (i = 0; i < NMPC_N; ++i) {
+        nmpc_real s[NMPC_NU];
+        for (a = 0; a < NMPC_NU; ++a) {
+            nmpc_real v = qp->r[i][a];
             for (c = 0; c < NMPC_NU; ++c)
-                s += qp->B[i][a][c] * qp->du[i][c];
-            qp->riccati.r_dyn[i][a] = s;
-            rdyn = max_abs(rdyn, s);
+                v += qp->R[i][a][c] * qp->du[i][c];
+            for (c = 0; c < NMPC_NZ; ++c)
+                v += qp->S[i][a][c] * qp->dz[i][c];
+            s[a] = v;
+        }
+        for (j = 0; j < NMPC_NG; ++j) {
+            const nmpc_real f = qp->lam_lg[i][j] - qp->lam_ug[i][j];
+            for (a = 0; a < NMPC_NU; ++a)
+                s[a] -= qp->D[i][j][a] * f;
+        }
+        for (a = 0; a < NMPC_NU; ++a)
+            qp->riccati.rd_u0[i][a] = s[a];
+        for (c = 0; c < NMPC_NZ; ++c) {
+            const nmpc_real f = qp->pi[i][c];
+            for (a = 0; a < NMPC_NU; ++a)
+                s[a] += qp->B[i][c][a] * f;
+        }
+        for (a = 0; a < NMPC_NU; ++a) {
+            qp->riccati.rd_u[i][a] = s[a];
+            rd = max_abs(rd, s[a]);
+        }
+        {
+            nmpc_real bz[NMPC_NZ];
+            for (a = 0; a < NMPC_NZ; ++a)
+                bz[a] = qp->b[i][a] - qp->dz[i + 1][a];
+            dynamics_times((const nmpc_real(*)[NMPC_NZ])qp->riccati.BAt[i], qp->du[i], qp->dz[i], bz, qp->riccati.r_dyn[i]);
+            for (a = 0; a < NMPC_NZ; ++a)
+                rdyn = max_abs(rdyn, qp->riccati.r_dyn[i][a]);
         }
         for (j = 0; j < NMPC_NG; ++j) {
             const nmpc_real v = row(qp, i, j, qp->dz[i], qp->du[i]);
@@ -404,7 +549,7 @@ static void barrier_weights(nmpc_qp *qp)
 
 static void eliminate(nmpc_qp *qp)
 {
-    int i, j, a, c;
+    int i, j, a;
     for (i = 0; i < NMPC_N; ++i)
         for (j = 0; j < NMPC_NG; ++j) {
             qp->riccati.h_lg[i][j] = qp->riccati.h_ug[i][j] = 0;
@@ -431,28 +576,21 @@ static void eliminate(nmpc_qp *qp)
         }
     /* LQ gradient: dual residual without the dynamics multipliers (the LQ returns pi itself) plus the
      * rows' constant parts; the LQ's dynamics offsets are the current dynamics residuals. */
-    for (i = 0; i <= NMPC_N; ++i)
-        for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real s = qp->riccati.rd_z[i][a];
-            if (i < NMPC_N)
-                for (c = 0; c < NMPC_NZ; ++c)
-                    s -= qp->A[i][c][a] * qp->pi[i][c];
-            if (i > 0)
-                s += qp->pi[i - 1][a];
-            if (i < NMPC_N)
-                for (j = 0; j < NMPC_NG; ++j)
-                    s += qp->C[i][j][a] * (qp->riccati.h_lg[i][j] - qp->riccati.h_ug[i][j]);
-            qp->riccati.gz[i][a] = s;
+    for (i = 0; i <= NMPC_N; ++i) {
+        for (a = 0; a < NMPC_NZ; ++a)
+            qp->riccati.gz[i][a] = qp->riccati.rd_z0[i][a];
+        if (i == NMPC_N)
+            break;
+        for (a = 0; a < NMPC_NU; ++a)
+            qp->riccati.gu[i][a] = qp->riccati.rd_u0[i][a];
+        for (j = 0; j < NMPC_NG; ++j) {
+            const nmpc_real f = qp->riccati.h_lg[i][j] - qp->riccati.h_ug[i][j];
+            for (a = 0; a < NMPC_NZ; ++a)
+                qp->riccati.gz[i][a] += qp->C[i][j][a] * f;
+            for (a = 0; a < NMPC_NU; ++a)
+                qp->riccati.gu[i][a] += qp->D[i][j][a] * f;
         }
-    for (i = 0; i < NMPC_N; ++i)
-        for (a = 0; a < NMPC_NU; ++a) {
-            nmpc_real s = qp->riccati.rd_u[i][a];
-            for (c = 0; c < NMPC_NZ; ++c)
-                s -= qp->B[i][c][a] * qp->pi[i][c];
-            for (j = 0; j < NMPC_NG; ++j)
-                s += qp->D[i][j][a] * (qp->riccati.h_lg[i][j] - qp->riccati.h_ug[i][j]);
-            qp->riccati.gu[i][a] = s;
-        }
+    }
 }
 
 /* The gradient above must be relative to dw = 0 of the current iterate: the LQ's Hessian (with barrier
@@ -553,6 +691,8 @@ static void ipm_take_step(nmpc_qp *qp, nmpc_real alpha)
     for (i = 0; i < NMPC_N; ++i) {
         for (a = 0; a < NMPC_NU; ++a)
             qp->du[i][a] += alpha * qp->riccati.ddu[i][a];
+        /* the direction's multipliers pi_i = P_{i+1} ddz_{i+1} + p_{i+1}, for the direction taken only */
+        p_times((const nmpc_real(*)[NMPC_NZ])qp->riccati.P[i + 1], qp->riccati.ddz[i + 1], qp->riccati.p[i + 1], qp->riccati.pi_new[i]);
         for (a = 0; a < NMPC_NZ; ++a)
             qp->pi[i][a] += alpha * (qp->riccati.pi_new[i][a] - qp->pi[i][a]);
         for (j = 0; j < NMPC_NG; ++j) {
@@ -588,6 +728,21 @@ static void ipm_start(nmpc_qp *qp)
     const nmpc_real floor = NMPC_QP_WARM_FLOOR;
     if (qp->hessian_factor)
         expand_hessian(qp);
+    /* P_N = Q_N does not depend on the iterate: its factor once per solve */
+    for (a = 0; a < NMPC_NZ; ++a)
+        for (j = a; j < NMPC_NZ; ++j)
+            qp->riccati.Rm[NMPC_N][NMPC_NU + a][NMPC_NU + j] = qp->Q[NMPC_N][a][j];
+    qp->riccati.qn_ok = cholesky_upper(qp->riccati.Rm[NMPC_N], NMPC_NU, NMPC_QP_NM);
+    for (a = 0; a < NMPC_NZ; ++a)
+        for (j = 0; j < NMPC_NZ; ++j)
+            qp->riccati.P[NMPC_N][a][j] = j >= a ? qp->Q[NMPC_N][a][j] : qp->Q[NMPC_N][j][a];
+    for (i = 0; i < NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a) {
+            for (j = 0; j < NMPC_NU; ++j)
+                qp->riccati.BAt[i][j][a] = qp->B[i][a][j];
+            for (j = 0; j < NMPC_NZ; ++j)
+                qp->riccati.BAt[i][NMPC_NU + j][a] = qp->A[i][a][j];
+        }
     for (i = 0; i <= NMPC_N; ++i)
         for (a = 0; a < NMPC_NZ; ++a)
             qp->dz[i][a] = i == 0 ? qp->dz0[a] : (nmpc_real)0;
