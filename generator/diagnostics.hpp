@@ -23,6 +23,11 @@ public:
         ++count_;
         if (items_.size() < kMaxKept) items_.push_back({std::move(path), std::move(message)});
     }
+    // A warning does not stop generation: a hint that something in a valid spec is probably wrong.
+    void warning(std::string path, std::string message) {
+        if (warnings_.size() < kMaxKept) warnings_.push_back({std::move(path), std::move(message)});
+    }
+    const std::vector<Diagnostic>& warnings() const { return warnings_; }
     bool ok() const { return count_ == 0; }
     // Every problem recorded, including those not kept.
     size_t count() const { return count_; }
@@ -37,6 +42,7 @@ public:
 
 private:
     std::vector<Diagnostic> items_;
+    std::vector<Diagnostic> warnings_;
     size_t count_ = 0;
 };
 

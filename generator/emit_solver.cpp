@@ -105,6 +105,7 @@ data tables_of(const OcpIR& o, Precision p) {
     d.set("w_y", c_csv(o.w_y, p));
     d.set("w_u", c_csv(o.w_u, p));
     d.set("w_du", c_csv(o.w_du, p));
+    d.set("dist_gain", c_csv(o.dist_gain, p));
     return d;
 }
 

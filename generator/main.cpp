@@ -84,6 +84,7 @@ int run(int argc, char** argv) {
         print_errors(spec_path, diag);
         return 1;
     }
+    for (const auto& w : diag.warnings()) std::cerr << spec_path << ": warning: " << w.text() << "\n";
     if (*check) {
         std::cout << spec_path << ": OK (" << spec->name << ", spec hash " << spec->hash << ")\n";
         return 0;

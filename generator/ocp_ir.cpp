@@ -100,6 +100,9 @@ OcpIR build_ocp_ir(const Spec& s, const ModelIR& m) {
         o.w_du.push_back(in[j]->rate_weight);
     }
     o.terminal_weight = mpc.terminal_weight;
+    o.dist_gain.assign(m.ny, 0.0);
+    for (const MpcDisturbance& e : mpc.disturbance)
+        if (e.index >= 0 && e.index < m.ny) o.dist_gain[e.index] = e.gain;
     o.options = mpc.solver;
     const int unknowns = o.horizon * m.nu;
     // the inequality sides of the QP and the soft ones among them, and whether every soft side has the

@@ -30,6 +30,7 @@ struct OcpIR {
     std::vector<std::vector<double>> y_ref;   // (N+1) x NY defaults
     std::vector<double> u_ref, w_y, w_u, w_du;
     double terminal_weight = 0;
+    std::vector<double> dist_gain;            // per output: mpc.disturbance's gain, 0 where none
     SolverOptions options;
     // The QP method the generated code uses (mpc.solver.qp.method; "auto" decided from the sizes, see
     // kCondensedMaxUnknowns) and why, for the generated files' comments.

@@ -15,6 +15,43 @@ const char* const kGeneratorVersion = "0.1.0";
 
 namespace {
 
+// A soft output bound that the model's own outputs at the spec's test vectors (its operating points)
+// already violate at a quarter of them or more is probably a wrong bound: the optimiser pays for it at
+// every such point and trades the tracking against a prediction it cannot change (HCCI: NOx >= 0 with
+// predictions of -1.7 ppm at low load). Test vectors recorded under excitation leave the safe band now
+// and then (HCCI: IMEP, CA50 at 4-6 % of the steps), which is what the bounds are for: no warning.
+void warn_soft_bounds_at_test_vectors(const Spec& s, Diagnostics& d) {
+    if (!s.mpc) return;
+    for (size_t i = 0; i < s.mpc->outputs.size(); ++i) {
+        const MpcOutput& o = s.mpc->outputs[i];
+        if (!o.soft || o.index < 0) continue;
+        for (int side = 0; side < 2; ++side) {
+            const std::optional<double>& bound = side == 0 ? o.lower : o.upper;
+            if (!bound) continue;
+            size_t steps = 0, outside = 0;
+            double worst = *bound;
+            for (const TestVector& t : s.test_vectors)
+                for (const auto& y : t.outputs) {
+                    if (static_cast<size_t>(o.index) >= y.size()) continue;
+                    const double v = y[static_cast<size_t>(o.index)];
+                    ++steps;
+                    if (side == 0 ? v < *bound : v > *bound) {
+                        ++outside;
+                        if (side == 0 ? v < worst : v > worst) worst = v;
+                    }
+                }
+            if (outside == 0 || 4 * outside < steps) continue;
+            char buf[400];
+            std::snprintf(buf, sizeof buf,
+                          "soft bound %g is active at %zu of the %zu test-vector steps (the model's output there "
+                          "reaches %.4g): the optimiser pays this penalty at the spec's own operating points; "
+                          "check that the bound is meant",
+                          *bound, outside, steps, worst);
+            d.warning("mpc.outputs[" + std::to_string(i) + "]." + (side == 0 ? "lower" : "upper"), buf);
+        }
+    }
+}
+
 std::optional<Spec> finish_loading(std::optional<Spec> spec, Diagnostics& d) {
     if (!spec) return std::nullopt;
     if (!validate_spec(*spec, d)) return std::nullopt;
@@ -31,6 +68,7 @@ std::optional<Spec> finish_loading(std::optional<Spec> spec, Diagnostics& d) {
         }
     }
     if (!d.ok()) return std::nullopt;
+    warn_soft_bounds_at_test_vectors(*spec, d);
     return spec;
 }
 

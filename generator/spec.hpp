@@ -113,8 +113,18 @@ struct SolverOptions {
     double rti_input_step_limit = 0.2;
 };
 
+// mpc.disturbance (offset-free MPC): an output-disturbance estimate d, updated every cycle from the
+// measured minus the predicted outputs, d <- d + gain (y_meas - (y_model + d)), and added to the
+// predicted outputs in the cost and the output rows (docs/formulation.md, "Offset-free tracking").
+struct MpcDisturbance {
+    std::string signal;
+    int index = -1;     // output index (set by spec_validate)
+    double gain = 0.0;  // filter gain in (0, 1]
+};
+
 struct Mpc {
     int horizon = 0;
+    std::vector<MpcDisturbance> disturbance;  // empty: no estimate (d = 0)
     double terminal_weight = 0.0;  // multiplies the output weights for a terminal term on y_N
     std::vector<MpcOutput> outputs;
     std::vector<MpcInput> inputs;

@@ -400,6 +400,25 @@ std::optional<Mpc> mpc(const json& v, const std::string& path, Diagnostics& d) {
             m.inputs.push_back(mi);
         }
     }
+    if (const json* dv = r.get("disturbance", false)) {
+        ObjectReader dr(*dv, r.sub("disturbance"), d);
+        if (dr.valid()) {
+            if (const json* outs = dr.get("outputs", true)) {
+                if (!outs->is_array()) d.error(dr.sub("outputs"), "expected an array, got " + type_name(*outs));
+                else if (outs->empty()) d.error(dr.sub("outputs"), "expected at least one output (leave mpc.disturbance out for none)");
+                else for (size_t i = 0; i < outs->size(); ++i) {
+                    ObjectReader o((*outs)[i], index_path(dr.sub("outputs"), i), d);
+                    if (!o.valid()) continue;
+                    MpcDisturbance md;
+                    md.signal = o.str("signal", true).value_or("");
+                    md.gain = o.num("gain", true).value_or(0.0);
+                    o.finish();
+                    m.disturbance.push_back(md);
+                }
+            }
+            dr.finish();
+        }
+    }
     if (const json* sv = r.get("solver", false)) {
         ObjectReader s(*sv, r.sub("solver"), d);
         if (s.valid()) {

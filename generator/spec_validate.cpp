@@ -209,6 +209,17 @@ void validate_mpc(Spec& s, int nx, Diagnostics& d) {
             if (o.upper && !(o.Zu > 0)) d.error(p + ".Zu", "must be > 0 with mpc.solver.qp.method = active_set (a soft upper bound's slack needs a quadratic penalty), got " + num(o.Zu));
         }
     }
+    std::set<std::string> seen_dist;
+    for (size_t i = 0; i < m.disturbance.size(); ++i) {
+        MpcDisturbance& e = m.disturbance[i];
+        const std::string p = idx("mpc.disturbance.outputs", i);
+        e.index = find_signal(s.outputs, e.signal);
+        if (e.index < 0) d.error(p + ".signal", "\"" + e.signal + "\" names no output signal");
+        else if (!seen_dist.insert(e.signal).second) d.error(p + ".signal", "output \"" + e.signal + "\" is listed twice");
+        if (!(e.gain > 0 && e.gain <= 1))
+            d.error(p + ".gain", "expected a filter gain in (0, 1] (1: the last cycle's prediction error alone), got " + num(e.gain));
+        check_emitted(e.gain, p + ".gain", P, d);
+    }
     std::vector<int> listed(s.inputs.size(), 0);
     for (size_t i = 0; i < m.inputs.size(); ++i) {
         MpcInput& u = m.inputs[i];

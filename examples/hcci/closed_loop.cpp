@@ -40,10 +40,10 @@ std::string mismatch_help() {
 std::string mismatch_row(const std::string& name, const json& s) {
     const json& v = s["violations"];
     char buf[200];
-    std::snprintf(buf, sizeof buf, "%-24s %9.3f %9.3f %9.1f %5d (%d/%d/%d/%d)   %s\n", name.c_str(),
+    std::snprintf(buf, sizeof buf, "%-24s %9.3f %9.3f %9.1f %9d %8d %6d/%d/%d   %s\n", name.c_str(),
                   s["imep_rmse_bar"].get<double>(), s["ca50_rmse_cad"].get<double>(), v["nox"]["worst"].get<double>(),
-                  s["violations_total"].get<int>(), v["imep"]["count"].get<int>(), v["ca50"]["count"].get<int>(),
-                  v["nox"]["count"].get<int>(), v["mprr"]["count"].get<int>(), s["goal"]["met"].get<bool>() ? "yes" : "no");
+                  v["nox"]["count"].get<int>(), s["misfire_cycles"].get<int>(), v["imep"]["count"].get<int>(),
+                  v["ca50"]["count"].get<int>(), v["mprr"]["count"].get<int>(), s["goal"]["met"].get<bool>() ? "yes" : "no");
     return buf;
 }
 
@@ -92,8 +92,10 @@ int main(int argc, char** argv) {
                    "(opt.rti_input_step_limit; 0: no limit; default: the spec's mpc.solver.rti_input_step_limit)")
         ->check(CLI::Range(0.0, 1.0));
     app.add_flag("--preview", cfg.preview, "give the solver the future IMEP reference over the horizon");
-    app.add_flag("--bias-correction", cfg.bias_correction,
-                 "offset-free tracking: subtract the filtered prediction error from the references and the NOx limit");
+    bool no_disturbance = false;
+    app.add_flag("--no-disturbance", no_disturbance,
+                 "switch the controller's output-disturbance estimate off (the spec's mpc.disturbance gains set to 0): "
+                 "the paper's controller, without offset-free tracking");
     app.add_option("--out", out_dir, "output folder")->capture_default_str();
     auto* rep = app.add_option("--training-report", report_path,
                                "training report JSON (examples/hcci/training/train.py --report) for the model accuracy "
@@ -101,6 +103,7 @@ int main(int argc, char** argv) {
                     ->capture_default_str();
     CLI11_PARSE(app, argc, argv);
     cfg.noise = !no_noise;
+    cfg.disturbance = !no_disturbance;
     cfg.mode = mode == "rti" ? hcci_cl::Mode::rti : hcci_cl::Mode::sqp;
 
     // Everything that can be wrong with the input is checked here, before any output exists.
@@ -141,9 +144,10 @@ int main(int argc, char** argv) {
         table << "HCCI closed loop, every plant case: " << cfg.cycles << " cycles, noise "
               << (cfg.noise ? "on (seed " + std::to_string(cfg.seed) + ")" : "off") << ", " << mode
               << (spec.trained ? "" : "; spec UNTRAINED: figures are not meaningful") << "\n";
-        table << "case                     IMEP RMSE CA50 RMSE worst NOx violations (I/C/N/M)  met goal\n"
-                 "                             [bar]     [CAD]     [ppm]\n";
+        table << "case                     IMEP RMSE CA50 RMSE worst NOx NOx > 300 misfires  other    met goal\n"
+                 "                             [bar]     [CAD]     [ppm]  [cycles] [cycles]  (I/C/M)\n";
         json all = json::object();
+        int met = 0, cases = 0;
         for (const auto& name : hcci::mismatch_case_names()) {
             cfg.mismatch = name;
             std::cerr << "running " << name << "\n";
@@ -151,13 +155,19 @@ int main(int argc, char** argv) {
             const json s = hcci_cl::summarize(r, report);
             hcci_cl::write_outputs((std::filesystem::path(out_dir) / name).string(), r, s);
             table << mismatch_row(name, s);
+            ++cases;
+            met += s["goal"]["met"].get<bool>() ? 1 : 0;
             all[name] = {{"imep_rmse_bar", s["imep_rmse_bar"]}, {"ca50_rmse_cad", s["ca50_rmse_cad"]},
                          {"nox_worst_ppm", s["violations"]["nox"]["worst"]}, {"violations_total", s["violations_total"]},
                          {"violations", s["violations"]}, {"goal_met", s["goal"]["met"]},
-                         {"solve_time_us", s["solve_time_us"]}};
+                         {"misfire_cycles", s["misfire_cycles"]}, {"solve_time_us", s["solve_time_us"]}};
         }
-        table << "violations: cycles outside IMEP 1-6 bar / CA50 0-17 CAD / NOx <= 300 ppm / MPRR <= 15 bar/CAD "
-                 "(measured); goal: IMEP RMSE <= 0.133 bar and CA50 RMSE <= 1.83 CAD\n";
+        table << "NOx > 300: measured cycles above the experiment's 300 ppm limit; other: cycles outside IMEP 1-6 bar / "
+                 "CA50 0-17 CAD / MPRR <= 15 bar/CAD (measured); goal: IMEP RMSE <= 0.133 bar, CA50 RMSE <= 1.83 CAD "
+                 "and no NOx cycle above 300 ppm\n"
+              << met << " of " << cases << " goals met\n";
+        all["goals_met"] = met;
+        all["cases"] = cases;
         std::filesystem::create_directories(out_dir);
         const std::string tpath = (std::filesystem::path(out_dir) / "mismatch_table.txt").string();
         const std::string jpath = (std::filesystem::path(out_dir) / "mismatch_summary.json").string();

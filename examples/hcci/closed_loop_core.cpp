@@ -216,12 +216,11 @@ namespace {
 // References of the solve at cycle k: IMEP from the profile, CA50 6 CAD, the other outputs keep the
 // spec's reference (NOx: 0, "minimised"). Without preview every stage gets cycle k's reference, as in
 // the experiment, where the engine controller sends only the current target.
-void set_references(hcci_solver& s, const std::array<double, HCCI_NY>& spec_ref, int k, bool preview,
-                    const std::array<double, HCCI_NY>& bias) {
+void set_references(hcci_solver& s, const std::array<double, HCCI_NY>& spec_ref, int k, bool preview) {
     for (int i = 0; i <= HCCI_N; ++i) {
         std::array<double, HCCI_NY> ref = spec_ref;
-        ref[HCCI_Y_IMEP] = imep_reference(preview ? k + i : k) - bias[HCCI_Y_IMEP];
-        ref[HCCI_Y_CA50] = kCa50ReferenceCad - bias[HCCI_Y_CA50];
+        ref[HCCI_Y_IMEP] = imep_reference(preview ? k + i : k);
+        ref[HCCI_Y_CA50] = kCa50ReferenceCad;
         hcci_solver_set_reference(&s, i, ref.data());
     }
 }
@@ -273,6 +272,8 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
     hcci_solver_init(&s);
     s.opt.rti = config.mode == Mode::rti ? 1 : 0;
     if (config.rti_input_step_limit >= 0) s.opt.rti_input_step_limit = static_cast<hcci_real>(config.rti_input_step_limit);
+    if (!config.disturbance)
+        for (int o = 0; o < HCCI_NY; ++o) s.dist_gain[o] = 0;
     for (int j = 0; j < HCCI_NU; ++j)
         if (s.g_lower[j] != spec.u_lower[j] || s.g_upper[j] != spec.u_upper[j])
             throw std::runtime_error("the solver's input bounds differ from the spec's (" + spec.input_names[j] + ")");
@@ -280,8 +281,6 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
     std::copy(s.y_ref[0], s.y_ref[0] + HCCI_NY, spec_ref.begin());
 
     std::array<double, HCCI_NU> u_prev = u_warm;
-    std::array<double, HCCI_NY> bias{};  // output-bias estimate (zero unless bias_correction)
-    const double nox_upper = s.g_upper[HCCI_ROW_Y_NOX];
     double prepare_us = 0;  // RTI: time of the prepare() done for the coming cycle
     for (int k = 0; k < config.cycles; ++k) {
         CycleRecord r;
@@ -294,14 +293,15 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
 
         // z0 = (x(k), y(k-1), u(k-1)): the observer's state, the last measurement, the last input
         hcci_solver_set_initial_state(&s, obs.x, obs.y_prev, u_prev.data());
+        std::copy(s.y_dist, s.y_dist + HCCI_NY, r.y_dist.begin());
         if (config.mode == Mode::sqp) {
-            set_references(s, spec_ref, k, config.preview, bias);
+            set_references(s, spec_ref, k, config.preview);
             const double t0 = now_us();
             r.status = hcci_solver_solve(&s);
             r.solve_us = r.feedback_us = now_us() - t0;
         } else {
             if (k == 0) {  // no previous cycle prepared this one; prepare() needs z0 when there is no plan
-                set_references(s, spec_ref, k, config.preview, bias);
+                set_references(s, spec_ref, k, config.preview);
                 const double t0 = now_us();
                 hcci_solver_prepare(&s);
                 prepare_us = now_us() - t0;
@@ -337,7 +337,7 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
 
         // RTI: shift and linearise for cycle k+1 while "waiting" for its measurement
         if (config.mode == Mode::rti && k + 1 < config.cycles) {
-            set_references(s, spec_ref, k + 1, config.preview, bias);
+            set_references(s, spec_ref, k + 1, config.preview);
             const double t0 = now_us();
             hcci_solver_prepare(&s);
             prepare_us = now_us() - t0;
@@ -345,15 +345,6 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
 
         // observer: x(k+1) from x(k), u(k) and y(k-1); then y(k) is stored for the next network input
         hcci_model_observe(&obs, r.u.data(), r.y_meas.data(), r.y_obs_pred.data());
-        if (config.bias_correction) {
-            // first-order filter with gain 0.2: averages the cyclic noise (sigma(CA50) ~1.3 CAD) over
-            // about five cycles, still fast against the 50-cycle reference steps
-            for (int o = 0; o < HCCI_NY; ++o) bias[o] += 0.2 * ((r.y_meas[o] - r.y_obs_pred[o]) - bias[o]);
-            // NOx: the limit only ever tightens (a noisy negative bias must not relax it), with a back-off
-            // of 20 ppm, about 2/3 of the one-step noise floor of NOx (~30 ppm), for the cyclic scatter
-            hcci_solver_set_row_bounds(&s, HCCI_ROW_Y_NOX, s.g_lower[HCCI_ROW_Y_NOX],
-                                       nox_upper - 20.0 - std::max(0.0, bias[HCCI_Y_NOX]));
-        }
         u_prev = r.u;
         res.cycles.push_back(r);
     }
@@ -370,7 +361,8 @@ void simulate_plan(const CycleRecord& r, std::array<std::array<double, HCCI_NY>,
         hcci_real v[HCCI_NV];
         hcci_model_network_input(r.plan_u[i].data(), y_prev.data(), v);
         hcci_model_step(x[i].data(), v, x[i + 1].data(), y[i].data());
-        y_prev = y[i];
+        y_prev = y[i];  // the network is fed its own outputs; the estimate only shifts the prediction
+        for (int o = 0; o < HCCI_NY; ++o) y[i][o] += r.y_dist[o];
     }
 }
 
@@ -460,7 +452,7 @@ json summarize(const Result& res, const json& training_report) {
         se_ca50 += std::pow(r.y_meas[HCCI_Y_CA50] - r.ca50_ref, 2);
         for (int o = 0; o < HCCI_NY; ++o) {
             se_model[o] += std::pow(r.y_obs_pred[o] - r.y_meas[o], 2);
-            obs_vs_plan = std::max(obs_vs_plan, rel_diff(r.y_pred[o], r.y_obs_pred[o]));
+            obs_vs_plan = std::max(obs_vs_plan, rel_diff(r.y_pred[o] - r.y_dist[o], r.y_obs_pred[o]));
         }
         fuel += r.u[HCCI_U_DOI_FUEL];
         water += r.u[HCCI_U_DOI_WATER];
@@ -488,6 +480,7 @@ json summarize(const Result& res, const json& training_report) {
                    {"mode", c.mode == Mode::sqp ? "sqp" : "rti"},
                    {"rti_input_step_limit", c.rti_input_step_limit >= 0 ? nlohmann::json(c.rti_input_step_limit) : nlohmann::json("spec")},
                    {"preview", c.preview},
+                   {"disturbance", c.disturbance},
                    {"horizon", HCCI_N},
                    {"max_sqp_iterations", PaperFigures::sqp_iterations},
                    {"reference", {{"imep_levels_bar", imep_levels()}, {"segment_cycles", kSegmentCycles}, {"ca50_cad", kCa50ReferenceCad}}}};
@@ -524,9 +517,11 @@ json summarize(const Result& res, const json& training_report) {
     s["observer_vs_plan_max_rel"] = obs_vs_plan;
     s["misfire_cycles"] = misfires;
     s["warmup_misfire_cycles"] = res.warmup_misfires;
+    // the paper's tracking figures, and no NOx cycle above the experiment's limit (the paper had one)
     const bool met = s["imep_rmse_bar"].get<double>() <= PaperFigures::imep_rmse_bar &&
-                     s["ca50_rmse_cad"].get<double>() <= PaperFigures::ca50_rmse_cad;
-    s["goal"] = {{"imep_rmse_bar_max", PaperFigures::imep_rmse_bar}, {"ca50_rmse_cad_max", PaperFigures::ca50_rmse_cad}, {"met", met}};
+                     s["ca50_rmse_cad"].get<double>() <= PaperFigures::ca50_rmse_cad && viol["nox"]["count"].get<int>() == 0;
+    s["goal"] = {{"imep_rmse_bar_max", PaperFigures::imep_rmse_bar}, {"ca50_rmse_cad_max", PaperFigures::ca50_rmse_cad},
+                 {"nox_cycles_above_300_max", 0}, {"met", met}};
     s["model_accuracy"] = model_accuracy(training_report, res.spec.hash);
     s["paper"] = {{"imep_rmse_bar", PaperFigures::imep_rmse_bar},
                   {"ca50_rmse_cad", PaperFigures::ca50_rmse_cad},
@@ -599,7 +594,7 @@ std::string paper_table(const json& s) {
     std::string st;
     for (const auto& [k, n] : s["status_counts"].items()) st += (st.empty() ? "" : ", ") + k + " " + std::to_string(n.get<int>());
     t << "  status: " << st << "\n";
-    t << "  goal (IMEP RMSE <= 0.133 bar and CA50 RMSE <= 1.83 CAD): " << (s["goal"]["met"].get<bool>() ? "met" : "not met")
+    t << "  goal (IMEP RMSE <= 0.133 bar, CA50 RMSE <= 1.83 CAD, no NOx cycle > 300 ppm): " << (s["goal"]["met"].get<bool>() ? "met" : "not met")
       << "\n";
     return t.str();
 }

@@ -90,10 +90,10 @@ struct Config {
     std::string mismatch = "nominal";
     Mode mode = Mode::sqp;
     bool preview = false;  // false: every stage gets this cycle's reference (the experiment)
-    // Offset-free tracking by output-bias correction: d = low-pass filtered (measured - predicted)
-    // outputs; tracked references become r - d and the NOx limit 300 - d_NOx. Off by default: the
-    // paper's controller had none. It removes the steady offsets of the injector mismatch cases.
-    bool bias_correction = false;
+    // Offset-free tracking: the generated controller's output-disturbance estimate (the spec's
+    // mpc.disturbance gains, docs/formulation.md "Offset-free tracking"). false sets the gains to 0,
+    // which is the paper's controller (no integral action).
+    bool disturbance = true;
     // RTI's input step limit (opt.rti_input_step_limit, a fraction of each input's range); < 0: the spec's
     double rti_input_step_limit = -1;
 };
@@ -105,7 +105,8 @@ struct CycleRecord {
     double imep_ref = 0, ca50_ref = 0;
     std::array<double, HCCI_NY> y_meas{};   // measured outputs of cycle k (noise included)
     std::array<double, HCCI_NY> y_true{};   // the same without measurement noise
-    std::array<double, HCCI_NY> y_pred{};   // the solver's plan: stage-0 prediction of cycle k
+    std::array<double, HCCI_NY> y_pred{};   // the solver's plan: stage-0 prediction of cycle k (y_dist included)
+    std::array<double, HCCI_NY> y_dist{};   // the solver's output-disturbance estimate used in that solve
     // The model's one-step prediction of cycle k from the measured state (the observer's, made with
     // x(k), y(k-1) and the applied u(k)): what cycles.csv, the figures and the one-step RMSE use. It
     // equals y_pred when the plan is consistent; keeping it separate keeps those figures independent of
@@ -142,7 +143,8 @@ struct HardBoundViolation : std::runtime_error {
 Result run_closed_loop(const Config& config, const SpecInfo& spec);
 
 // Forward simulation of the network from z0 with the plan's inputs (docs/formulation.md, augmented
-// model), independent of the solver: the plan's predicted outputs must equal it.
+// model), independent of the solver, plus the disturbance estimate y_dist on the outputs: the plan's
+// predicted outputs must equal it.
 void simulate_plan(const CycleRecord& r, std::array<std::array<double, HCCI_NY>, HCCI_N>& y,
                    std::array<std::array<double, HCCI_NX>, HCCI_N + 1>& x);
 // Largest |a - b| / max(1, |b|) between the plan's outputs and states and simulate_plan() over a run.

@@ -431,8 +431,8 @@ CycleOutput Plant::step(const Actuation& u_in) {
     }
     burn = clamp(burn, P.burn_min_cad, P.burn_max_cad);
 
-    // E12 CA50.
-    const double ca50 = soc + P.ca50_factor * burn;
+    // E12 CA50: the 50 % point of the Wiebe profile, z^(m+1) = ln 2 / a.
+    const double ca50 = soc + std::pow(std::log(2.0) / P.wiebe_a, 1.0 / (P.wiebe_m + 1.0)) * burn;
 
     // E13 combustion efficiency.
     const double m_burn = std::min(m_fuel, 32.0 * n_o2 / kO2MassPerFuel);

@@ -143,10 +143,9 @@ struct PlantParams {
     double burn_xr_ref = 0.40;
     double burn_min_cad = 3.0;
     double burn_max_cad = 60.0;
-    // CA50 = SOC + ca50_factor * burn duration. The design note's E12 states 0.553 (and its tables and
-    // the spark-assist CA50 of about 24 CAD follow from it); the 50 % point of the Wiebe profile with
-    // a = 5, m = 2 would be (ln 2 / 5)^(1/3) = 0.5175. The design value is kept.
-    double ca50_factor = 0.553;
+    // CA50 = SOC + (ln 2 / a)^(1/(m+1)) * burn duration: the exact 50 % point of the Wiebe profile
+    // x_b = 1 - exp(-a z^(m+1)) (design E12; 0.517549 for a = 5, m = 2). Computed from wiebe_a and
+    // wiebe_m, so that CA50 and the pressure trace always use the same profile.
 
     // Combustion efficiency (E13).
     double eta_max = 0.97;

@@ -411,10 +411,10 @@ TEST(Noise, NoiseOffGivesDeterministicFixedPoint) {
 
 TEST(Misfire, TooLittleResidualFallsBackToSlowSparkAssistedBurn) {
     // 0.4 ms fuel at NVO 200 is far below the band (266): no autoignition; the fallback burn has
-    // SOC +2 CAD and 40 CAD duration, so CA50 = 2 + 0.553 * 40 = 24.12 (design: "CA50 ~ 24").
+    // SOC +2 CAD and 40 CAD duration, so CA50 = 2 + (ln 2 / 5)^(1/3) * 40 = 22.702 (design E12).
     const CycleOutput o = steady_state({0.4, 0.0, 200}).output;
     EXPECT_TRUE(o.misfire);
-    EXPECT_NEAR(o.ca50_true_cad, 24.12, 1e-9);
+    EXPECT_NEAR(o.ca50_true_cad, 2.0 + 0.517549411277095 * 40.0, 1e-9);
     EXPECT_LT(o.imep_true_bar, 0.6);
     EXPECT_LT(o.nox_true_ppm, 1.0);
 }
