@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "pipeline.hpp"
+#include "reference_model.hpp"
 
 using nlohmann::json;
 using namespace nmpcgen;
@@ -565,4 +566,69 @@ TEST(SpecValidation, ReservedIdentifiersAreRefused) {
     j["network"]["inputs"][1]["signal"] = "_u";
     EXPECT_EQ(errors_of(j), Errors{"inputs[0].name: \"_u\" would make reserved identifiers in the generated code (TINY_U__U): "
                                    "a signal name must not start with an underscore or contain \"__\""});
+}
+
+TEST(SpecValidation, DisturbanceGainsNameTheirField) {
+    json j = valid_spec();
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
+                               "disturbance": {"outputs": [{"signal": "y", "gain": 0.2}]}})");
+    Diagnostics d;
+    auto spec = load_spec_text(j.dump(), d);
+    ASSERT_TRUE(spec.has_value()) << d.text();
+    ASSERT_EQ(spec->mpc->disturbance.size(), 1u);
+    EXPECT_EQ(spec->mpc->disturbance[0].index, 0);
+    EXPECT_EQ(spec->mpc->disturbance[0].gain, 0.2);
+    j["mpc"]["disturbance"]["outputs"][0]["gain"] = 0;
+    EXPECT_EQ(errors_of(j), Errors{"mpc.disturbance.outputs[0].gain: expected a filter gain in (0, 1] (1: the last cycle's prediction error alone), got 0"});
+    j["mpc"]["disturbance"]["outputs"][0]["gain"] = 1.5;
+    EXPECT_EQ(errors_of(j), Errors{"mpc.disturbance.outputs[0].gain: expected a filter gain in (0, 1] (1: the last cycle's prediction error alone), got 1.5"});
+    j["mpc"]["disturbance"]["outputs"] = json::parse(R"([{"signal": "y", "gain": 0.2}, {"signal": "y", "gain": 0.3}])");
+    EXPECT_EQ(errors_of(j), Errors{"mpc.disturbance.outputs[1].signal: output \"y\" is listed twice"});
+    j["mpc"]["disturbance"]["outputs"] = json::parse(R"([{"signal": "z", "gain": 0.2}])");
+    EXPECT_EQ(errors_of(j), Errors{"mpc.disturbance.outputs[0].signal: \"z\" names no output signal"});
+    j["mpc"]["disturbance"]["outputs"] = json::array();
+    EXPECT_EQ(errors_of(j), Errors{"mpc.disturbance.outputs: expected at least one output (leave mpc.disturbance out for none)"});
+    j["mpc"]["disturbance"] = json::parse(R"({"outputs": [{"signal": "y"}]})");
+    const Errors e = errors_of(j);
+    ASSERT_EQ(e.size(), 1u);
+    EXPECT_NE(e[0].find("mpc.disturbance.outputs[0].gain"), std::string::npos) << e[0];
+}
+
+// A soft bound that the model's outputs at the spec's own test vectors violate at a quarter of the steps
+// or more gets a warning naming the bound; the spec stays valid.
+TEST(SpecValidation, WarnsForASoftBoundActiveAtTheTestVectors) {
+    json j = valid_spec();
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
+                               "outputs": [{"signal": "y", "weight": 1, "lower": 0, "upper": 5, "soft": true,
+                                            "zl": 1, "zu": 1, "Zl": 1, "Zu": 1}]})");
+    // the network's outputs for a short input sequence, taken from the reference model
+    Diagnostics d0;
+    auto base = load_spec_text(j.dump(), d0);
+    ASSERT_TRUE(base.has_value()) << d0.text();
+    EXPECT_TRUE(d0.warnings().empty());
+    const std::vector<std::vector<double>> v = {{2.5, 0.2}, {2.5, 0.4}, {2.5, 0.6}, {2.5, 0.8}};
+    Eigen::MatrixXd vm(4, 2);
+    for (int k = 0; k < 4; ++k) vm(k, 0) = v[k][0], vm(k, 1) = v[k][1];
+    const ReferenceModel ref(*base);
+    const Eigen::MatrixXd ym = ref.simulate(Eigen::VectorXd::Zero(ref.nx()), vm);
+    std::vector<std::vector<double>> y;
+    double lo = ym(0, 0);
+    for (int k = 0; k < 4; ++k) {
+        y.push_back({ym(k, 0)});
+        lo = std::min(lo, ym(k, 0));
+    }
+    j["test_vectors"] = json::array({{{"name", "t"}, {"inputs", v}, {"outputs", y}, {"tolerance", 1e-9}}});
+    // a lower bound above every output: active at 4 of 4 steps
+    j["mpc"]["outputs"][0]["lower"] = lo + 10;
+    j["mpc"]["outputs"][0]["upper"] = lo + 20;
+    Diagnostics d;
+    ASSERT_TRUE(load_spec_text(j.dump(), d).has_value()) << d.text();
+    ASSERT_EQ(d.warnings().size(), 1u);
+    EXPECT_EQ(d.warnings()[0].path, "mpc.outputs[0].lower");
+    EXPECT_NE(d.warnings()[0].message.find("active at 4 of the 4 test-vector steps"), std::string::npos) << d.warnings()[0].message;
+    // bounds around every output: no warning
+    j["mpc"]["outputs"][0]["lower"] = lo - 10;
+    Diagnostics d2;
+    ASSERT_TRUE(load_spec_text(j.dump(), d2).has_value()) << d2.text();
+    EXPECT_TRUE(d2.warnings().empty());
 }

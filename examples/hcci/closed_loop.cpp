@@ -166,8 +166,7 @@ int main(int argc, char** argv) {
                  "CA50 0-17 CAD / MPRR <= 15 bar/CAD (measured); goal: IMEP RMSE <= 0.133 bar, CA50 RMSE <= 1.83 CAD "
                  "and no NOx cycle above 300 ppm\n"
               << met << " of " << cases << " goals met\n";
-        all["goals_met"] = met;
-        all["cases"] = cases;
+        all = {{"cases", all}, {"goals_met", met}, {"case_count", cases}};
         std::filesystem::create_directories(out_dir);
         const std::string tpath = (std::filesystem::path(out_dir) / "mismatch_table.txt").string();
         const std::string jpath = (std::filesystem::path(out_dir) / "mismatch_summary.json").string();

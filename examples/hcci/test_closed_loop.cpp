@@ -145,6 +145,8 @@ void forward(const hcci_cl::CycleRecord& r, double y[HCCI_N][HCCI_NY], double x[
         hcci_model_network_input(r.plan_u[i].data(), yprev, v);
         hcci_model_step(x[i], v, x[i + 1], y[i]);
         for (int o = 0; o < HCCI_NY; ++o) yprev[o] = y[i][o];
+        // the output-disturbance estimate shifts the predicted outputs, not the fed-back network inputs
+        for (int o = 0; o < HCCI_NY; ++o) y[i][o] += r.y_dist[o];
     }
 }
 
@@ -186,7 +188,8 @@ TEST_P(ClosedLoopRun, ControlsInBoundsStatusesValidPlanConsistent) {
                 worst = std::max(worst, std::fabs(r.plan_x[i][a] - x[i][a]) / std::max(1.0, std::fabs(x[i][a])));
         // the observer's one-step prediction (x(k), y(k-1), u(k)) is the plan's stage 0 evaluated again
         for (int o = 0; o < HCCI_NY; ++o)
-            worst_obs = std::max(worst_obs, std::fabs(r.y_obs_pred[o] - r.y_pred[o]) / std::max(1.0, std::fabs(r.y_pred[o])));
+            worst_obs = std::max(worst_obs, std::fabs(r.y_obs_pred[o] - (r.y_pred[o] - r.y_dist[o])) /
+                                                std::max(1.0, std::fabs(r.y_pred[o] - r.y_dist[o])));
     }
     EXPECT_LE(worst, 1e-9) << "the solver's predicted outputs/states (get_plan) differ from the model's forward "
                               "simulation of its plan from the measured z0 (relative; absolute below 1)";
@@ -244,6 +247,123 @@ TEST(RtiStep, PreparesAtTheModelsResponseToTheAppliedInput) {
         for (int a = 0; a < HCCI_NX; ++a) EXPECT_EQ(s->work.z0_lin[a], px[1][a]) << "cycle " << k << " LSTM state " << a;
         for (int j = 0; j < HCCI_NU; ++j) EXPECT_EQ(s->work.z0_lin[HCCI_NX + HCCI_NF + j], pu[0][j]) << "cycle " << k << " input " << j;
         hcci_solver_get_control(s.get(), u);
+    }
+}
+
+// ---------------------------------------------------------------- offset-free tracking (mpc.disturbance)
+
+// The estimate's update inside set_initial_state: y_dist += gain (y_meas - (y_model + y_dist)), y_model
+// the model's prediction of that measurement from the previous z_0 and the applied input, computed here
+// with the model alone. The spec gives every HCCI output the gain 0.2.
+TEST(Disturbance, UpdateIsTheFilteredPredictionError) {
+    auto s = std::make_unique<hcci_solver>();
+    hcci_solver_init(s.get());
+    for (int o = 0; o < HCCI_NY; ++o) {
+        EXPECT_EQ(s->dist_gain[o], 0.2) << "specs/hcci.json: mpc.disturbance gain of output " << o;
+        EXPECT_EQ(s->y_dist[o], 0.0);
+    }
+    hcci_model m;
+    hcci_model_init(&m);
+    const hcci_real u0[HCCI_NU] = {0.6, 0.5, 226.0}, u1[HCCI_NU] = {0.7, 0.4, 220.0};
+    hcci_real y0[HCCI_NY] = {2.0, 6.0, 10.0, 2.0};
+    hcci_solver_set_initial_state(s.get(), m.x, y0, u0);
+    for (int o = 0; o < HCCI_NY; ++o) EXPECT_EQ(s->y_dist[o], 0.0) << "no previous z_0: no update";
+    // the model's prediction of the next cycle from z_0 = (x, y0, u0) with u1 applied
+    hcci_real v[HCCI_NV], xn[HCCI_NX], y_model[HCCI_NY];
+    hcci_model_network_input(u1, y0, v);
+    hcci_model_step(m.x, v, xn, y_model);
+    const hcci_real y1[HCCI_NY] = {y_model[0] + 0.5, y_model[1] - 1.0, y_model[2] + 40.0, y_model[3]};
+    hcci_solver_set_initial_state(s.get(), xn, y1, u1);
+    for (int o = 0; o < HCCI_NY; ++o)
+        EXPECT_NEAR(s->y_dist[o], 0.2 * (y1[o] - y_model[o]), 1e-12 * std::max(1.0, std::fabs(y1[o]))) << o;
+    // the estimate moves every predicted output of the plan by itself
+    hcci_solver_solve(s.get());
+    hcci_real pu[HCCI_N][HCCI_NU], py[HCCI_N][HCCI_NY];
+    hcci_solver_get_plan(s.get(), pu, py, nullptr);
+    hcci_real yp[HCCI_NY], x[HCCI_NX], x_next[HCCI_NX];
+    std::copy(xn, xn + HCCI_NX, x);
+    std::copy(y1, y1 + HCCI_NY, yp);
+    for (int i = 0; i < HCCI_N; ++i) {
+        hcci_real y[HCCI_NY];
+        hcci_model_network_input(pu[i], yp, v);
+        hcci_model_step(x, v, x_next, y);
+        for (int o = 0; o < HCCI_NY; ++o) EXPECT_NEAR(py[i][o], y[o] + s->y_dist[o], 1e-9 * std::max(1.0, std::fabs(y[o]))) << i;
+        std::copy(y, y + HCCI_NY, yp);
+        std::copy(x_next, x_next + HCCI_NX, x);
+    }
+}
+
+hcci_cl::Result full_run(hcci_cl::Config cfg) { return hcci_cl::run_closed_loop(cfg, spec()); }
+
+// Cycles in which a measured output left its constraint (IMEP 1-6 bar, CA50 0-17 CAD, NOx <= 300 ppm,
+// MPRR <= 15 bar/CAD), and misfire or partial-burn cycles.
+struct Excursions {
+    int outputs = 0, misfires = 0;
+};
+Excursions excursions(const hcci_cl::Result& r) {
+    Excursions e;
+    for (const auto& c : r.cycles) {
+        bool out = false;
+        for (const auto& oc : hcci_cl::output_constraints())
+            out |= c.y_meas[oc.index] < oc.lower || c.y_meas[oc.index] > oc.upper;
+        e.outputs += out;
+        e.misfires += c.misfire;
+    }
+    return e;
+}
+double rmse(const hcci_cl::Result& r, int o) {
+    double se = 0;
+    for (const auto& c : r.cycles) se += std::pow(c.y_meas[o] - (o == HCCI_Y_IMEP ? c.imep_ref : c.ca50_ref), 2);
+    return std::sqrt(se / static_cast<double>(r.cycles.size()));
+}
+
+// The fuel injector delivering 5 % more than commanded shifts the engine map: without the estimate the
+// IMEP RMSE is 0.179 bar (seed 1; the paper's goal is 0.133), with it the loop meets the goals (0.08-0.09
+// bar). The bound 0.133 is the goal itself; the margin to both measured values is > 0.04 bar.
+TEST(Disturbance, OffsetFreeOnTheFuelInjectorMismatch) {
+    hcci_cl::Config cfg;
+    cfg.mismatch = "fuel_injector_plus5";
+    const hcci_cl::Result with = full_run(cfg);
+    cfg.disturbance = false;
+    const hcci_cl::Result without = full_run(cfg);
+    EXPECT_LE(rmse(with, HCCI_Y_IMEP), hcci_cl::PaperFigures::imep_rmse_bar);
+    EXPECT_LE(rmse(with, HCCI_Y_CA50), hcci_cl::PaperFigures::ca50_rmse_cad);
+    EXPECT_GT(rmse(without, HCCI_Y_IMEP), hcci_cl::PaperFigures::imep_rmse_bar);
+    // the IMEP estimate settles near the map shift: ~+0.2 bar at 5 bar (4.2 bar/ms x 5 % of ~1.3 ms)
+    EXPECT_GT(with.cycles.back().y_dist[HCCI_Y_IMEP], 0.0);
+    for (const auto& c : without.cycles)
+        for (int o = 0; o < HCCI_NY; ++o) ASSERT_EQ(c.y_dist[o], 0.0) << "gains 0: the estimate stays 0";
+}
+
+// ---------------------------------------------------------------- start-up and RTI
+
+// Start-up from hcci_solver_init with a cold observer: one warm-up cycle only (the observer's LSTM state
+// has seen one measurement). No misfire and no measured output outside its constraint over the 650
+// cycles, seeds 1-3 (measured: worst IMEP 1.11 bar, worst CA50 1.55 CAD in the first cycles).
+TEST(StartUp, ColdObserverOneWarmupCycle) {
+    for (std::uint64_t seed : {1u, 2u, 3u}) {
+        hcci_cl::Config cfg;
+        cfg.warmup_cycles = 1;
+        cfg.seed = seed;
+        const Excursions e = excursions(full_run(cfg));
+        EXPECT_EQ(e.misfires, 0) << "seed " << seed;
+        EXPECT_EQ(e.outputs, 0) << "seed " << seed;
+    }
+}
+
+// RTI alone (the spec's step limit, no line search) on the noise-free nominal plant, with and without
+// the disturbance estimate: no misfire, no output outside its constraint.
+TEST(Rti, NoiseFreeNominalWithAndWithoutEstimate) {
+    for (bool dist : {true, false}) {
+        hcci_cl::Config cfg;
+        cfg.mode = hcci_cl::Mode::rti;
+        cfg.noise = false;
+        cfg.disturbance = dist;
+        const hcci_cl::Result r = full_run(cfg);
+        const Excursions e = excursions(r);
+        EXPECT_EQ(e.misfires, 0) << "estimate " << dist;
+        EXPECT_EQ(e.outputs, 0) << "estimate " << dist;
+        EXPECT_LE(rmse(r, HCCI_Y_CA50), hcci_cl::PaperFigures::ca50_rmse_cad) << "estimate " << dist;
     }
 }
 
@@ -343,7 +463,13 @@ TEST(ClosedLoopBinary, AllMismatchPrintsOneTable) {
     }
     EXPECT_NE(slurp(t / "log").find("met goal"), std::string::npos);
     const json all = json::parse(slurp(out / "mismatch_summary.json"));
-    EXPECT_EQ(all.size(), hcci::mismatch_case_names().size());
+    EXPECT_EQ(all["cases"].size(), hcci::mismatch_case_names().size());
+    EXPECT_EQ(all["case_count"].get<size_t>(), hcci::mismatch_case_names().size());
+    // 20 cycles (all at 2 bar): the count is whatever the rows say, and the table states it
+    int met = 0;
+    for (const auto& [name, c] : all["cases"].items()) met += c["goal_met"].get<bool>() ? 1 : 0;
+    EXPECT_EQ(all["goals_met"].get<int>(), met);
+    EXPECT_NE(table.find(std::to_string(met) + " of 16 goals met"), std::string::npos) << table;
 }
 
 // Bad input: a message naming the flag, nonzero exit, nothing written.

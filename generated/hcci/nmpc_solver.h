@@ -85,6 +85,14 @@ typedef struct {
     nmpc_real terminal_weight;
     nmpc_real g_lower[NMPC_NG], g_upper[NMPC_NG]; /* row bounds, physical (rows: <NAME>_ROW_*) */
     nmpc_real zl[NMPC_NG], zu[NMPC_NG], Zl[NMPC_NG], Zu[NMPC_NG]; /* soft rows' penalties */
+    /* Offset-free tracking (spec mpc.disturbance; docs/formulation.md, "Offset-free tracking"): y_dist is
+     * the output-disturbance estimate, physical units, added to every predicted output (cost and output
+     * rows; the fed-back network inputs stay the model's). set_initial_state updates it from the
+     * measured outputs it is given: y_dist += dist_gain (y_meas - (y_model + y_dist)), where y_model is
+     * the model's prediction of that measurement from the previous z_0 and the applied inputs. A gain of
+     * 0 leaves that output's estimate alone; set y_dist to 0 to restart the estimate. */
+    nmpc_real dist_gain[NMPC_NY];
+    nmpc_real y_dist[NMPC_NY];
     nmpc_options opt;
     /* ---- statistics of the last solve: nmpc_solver_get_stats ---- */
     nmpc_stats stats;
@@ -95,8 +103,8 @@ typedef struct {
 /* Defaults from the spec; plan = hold (set by the first set_initial_state). Returns 0. */
 int nmpc_solver_init(nmpc_solver *s);
 
-/* z_0 of this cycle: the observer's LSTM state x, the last cycle's measured outputs (only the fed-back
- * ones are used) and the inputs applied in the last cycle. */
+/* z_0 of this cycle: the observer's LSTM state x, the last cycle's measured outputs (the fed-back ones
+ * enter z_0; all of them update y_dist where dist_gain > 0) and the inputs applied in the last cycle. */
 void nmpc_solver_set_initial_state(nmpc_solver *s, const nmpc_real x[NMPC_NX], const nmpc_real y_prev[NMPC_NY],
                                    const nmpc_real u_prev[NMPC_NU]);
 

@@ -196,6 +196,14 @@ static nmpc_jac_cache *cache_of(nmpc_solver *s)
     return s->opt.jacobian_cache ? &s->work.jac_cache : NULL;
 }
 
+/* the output-disturbance estimate added to a stage's model outputs (nmpc_solver.y_dist) */
+static void add_disturbance(const nmpc_solver *s, nmpc_real y[NMPC_NY])
+{
+    int o;
+    for (o = 0; o < NMPC_NY; ++o)
+        y[o] += s->y_dist[o];
+}
+
 /* ---- forward simulation and merit ---- */
 
 /* z_1..z_N, y_0..y_{N-1} (and y_N for the terminal cost) from z_0 and du; row values too. With jac, also the
@@ -216,6 +224,7 @@ static int simulate(nmpc_solver *s, nmpc_real (*du)[NMPC_NU], nmpc_real (*z)[NMP
             got = stage_eval(cache_of(s), z[i], du[i], z[i + 1], y[i], s->work.qp.A[i], s->work.qp.B[i], s->work.Yz[i], s->work.Yu[i], if_cached);
         else
             stage_eval(NULL, z[i], du[i], z[i + 1], y[i], NULL, NULL, NULL, NULL, 0);
+        add_disturbance(s, y[i]);
         rows(z[i], du[i], y[i], row[i]);
         if (if_cached)
             missing[i] = (unsigned char)!got;
@@ -231,6 +240,7 @@ static int simulate(nmpc_solver *s, nmpc_real (*du)[NMPC_NU], nmpc_real (*z)[NMP
         } else {
             stage_eval(NULL, z[NMPC_N], zero, zt, y[NMPC_N], NULL, NULL, NULL, NULL, 0);
         }
+        add_disturbance(s, y[NMPC_N]);
         if (if_cached)
             missing[NMPC_N] = (unsigned char)!got;
         n_missing += !got;
@@ -344,6 +354,7 @@ static nmpc_real linearize_at_iterate(nmpc_solver *s)
     int i, a;
     for (i = 0; i < NMPC_N; ++i) {
         stage_eval(cache_of(s), s->work.z[i], s->work.du[i], znext, s->work.y[i], s->work.qp.A[i], s->work.qp.B[i], s->work.Yz[i], s->work.Yu[i], 0);
+        add_disturbance(s, s->work.y[i]);
         rows(s->work.z[i], s->work.du[i], s->work.y[i], s->work.row[i]);
         for (a = 0; a < NMPC_NZ; ++a) {
             const nmpc_real d = znext[a] - s->work.z[i + 1][a];
@@ -356,6 +367,7 @@ static nmpc_real linearize_at_iterate(nmpc_solver *s)
     {
         nmpc_real Fz[NMPC_NZ][NMPC_NZ], Fu[NMPC_NZ][NMPC_NU], zero[NMPC_NU] = {0};
         stage_eval(cache_of(s), s->work.z[NMPC_N], zero, znext, s->work.y[NMPC_N], Fz, Fu, s->work.Yz[NMPC_N], s->work.Yu[NMPC_N], 0);
+        add_disturbance(s, s->work.y[NMPC_N]);
     }
 #endif
     return defect;
@@ -1046,6 +1058,10 @@ int nmpc_solver_init(nmpc_solver *s)
         s->Zl[j] = default_Zl[j];
         s->Zu[j] = default_Zu[j];
     }
+    for (j = 0; j < NMPC_NY; ++j) {
+        s->dist_gain[j] = default_dist_gain[j];
+        s->y_dist[j] = 0;
+    }
     s->terminal_weight = NMPC_DEFAULT_TERMINAL_WEIGHT;
 #if NMPC_QP_METHOD == NMPC_QP_ACTIVE_SET
     s->work.qp.active_set.n_active = s->work.qp.condensing.n_soft = 0; /* no last active set for the QP's hot start yet */
@@ -1067,6 +1083,7 @@ int nmpc_solver_init(nmpc_solver *s)
     nmpc_jac_cache_init(&s->work.jac_cache);
     for (i = 0; i < NMPC_NZ; ++i)
         s->work.z0[i] = s->work.z0_lin[i] = 0;
+    s->work.has_z0_prev = 0;
     for (i = 0; i < NMPC_N; ++i)
         for (j = 0; j < NMPC_NU; ++j)
             s->work.u[i][j] = s->work.du[i][j] = 0;
@@ -1082,16 +1099,39 @@ int nmpc_solver_init(nmpc_solver *s)
     return 0;
 }
 
+/* Offset-free tracking: y_dist += dist_gain (y_meas - (y_model + y_dist)), y_model the model's output
+ * from the previous z_0 (still in work.z0) with the inputs applied since (u_prev); one model evaluation, only when an
+ * output has a gain. A non-finite measurement or prediction leaves that output's estimate alone. */
+static void update_disturbance(nmpc_solver *s, const nmpc_real y_meas[NMPC_NY], const nmpc_real u_prev[NMPC_NU])
+{
+    nmpc_real du[NMPC_NU], zn[NMPC_NZ], y[NMPC_NY];
+    int o, j, any = 0;
+    for (o = 0; o < NMPC_NY; ++o)
+        any |= s->dist_gain[o] > 0;
+    if (!any || !s->work.has_z0_prev)
+        return;
+    for (j = 0; j < NMPC_NU; ++j)
+        du[j] = u_prev[j] - s->work.z0[NMPC_IU + j];
+    stage_eval(NULL, s->work.z0, du, zn, y, NULL, NULL, NULL, NULL, 0);
+    for (o = 0; o < NMPC_NY; ++o) {
+        const nmpc_real e = y_meas[o] - (y[o] + s->y_dist[o]);
+        if (s->dist_gain[o] > 0 && is_finite(e))
+            s->y_dist[o] += s->dist_gain[o] * e;
+    }
+}
+
 void nmpc_solver_set_initial_state(nmpc_solver *s, const nmpc_real x[NMPC_NX],
                                        const nmpc_real y_prev[NMPC_NY], const nmpc_real u_prev[NMPC_NU])
 {
     int i;
+    update_disturbance(s, y_prev, u_prev);
     for (i = 0; i < NMPC_NX; ++i)
         s->work.z0[i] = x[i];
     for (i = 0; i < NMPC_NF; ++i)
         s->work.z0[NMPC_NX + i] = y_prev[fb_output[i]];
     for (i = 0; i < NMPC_NU; ++i)
         s->work.z0[NMPC_IU + i] = u_prev[i];
+    s->work.has_z0_prev = 1;
 }
 
 void nmpc_solver_set_reference(nmpc_solver *s, int stage, const nmpc_real y_ref[NMPC_NY])
@@ -1169,6 +1209,7 @@ void nmpc_solver_get_plan(const nmpc_solver *s, nmpc_real u[][NMPC_NU], nmpc_rea
             for (j = 0; j < NMPC_NU; ++j)
                 du[j] = s->work.u[i][j] - (i == 0 ? z[0][NMPC_IU + j] : s->work.u[i - 1][j]);
             stage_eval(NULL, z[i], du, z[i + 1], yy[i], NULL, NULL, NULL, NULL, 0);
+            add_disturbance(s, yy[i]);
         }
     }
     for (i = 0; i <= NMPC_N; ++i) {

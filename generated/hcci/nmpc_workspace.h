@@ -10,6 +10,7 @@ typedef struct {
     /* ---- measured initial state and the plan ---- */
     nmpc_real z0[NMPC_NZ];
     nmpc_real z0_lin[NMPC_NZ];            /* RTI: z_0 the QP was linearised at */
+    int has_z0_prev;                      /* z0 holds a previous set_initial_state's (disturbance update) */
     nmpc_real u[NMPC_N][NMPC_NU];         /* plan: absolute inputs of stages 0..N-1 */
     nmpc_real du[NMPC_N][NMPC_NU];        /* current iterate */
     nmpc_real z[NMPC_N + 1][NMPC_NZ];     /* states of the current iterate */
