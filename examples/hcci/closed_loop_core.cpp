@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -132,6 +133,57 @@ std::string spec_hash_of_text(const std::string& text) {
     return buf;
 }
 
+namespace {
+void hash_walk(const json& v, std::string& out) {
+    if (v.is_object()) {  // nlohmann keeps keys sorted
+        out += 'o';
+        for (const auto& [k, e] : v.items()) {
+            out += 'k';
+            out += k;
+            out += '\0';
+            hash_walk(e, out);
+        }
+        out += '}';
+    } else if (v.is_array()) {
+        out += 'a';
+        for (const json& e : v) hash_walk(e, out);
+        out += ']';
+    } else if (v.is_boolean()) {
+        out += v.get<bool>() ? 't' : 'f';
+    } else if (v.is_number()) {
+        const double d = v.get<double>();
+        unsigned char b[8];
+        std::uint64_t bits;
+        std::memcpy(&bits, &d, 8);
+        for (int i = 0; i < 8; ++i) b[i] = static_cast<unsigned char>(bits >> (8 * i));  // little endian
+        out += 'n';
+        out.append(reinterpret_cast<const char*>(b), 8);
+    } else if (v.is_string()) {
+        out += 's';
+        out += v.get<std::string>();
+        out += '\0';
+    } else {
+        out += 'z';
+    }
+}
+}  // namespace
+
+std::string network_hash(const json& spec) {
+    json part = json::object();
+    for (const char* k : {"inputs", "outputs", "network", "test_vectors"})
+        if (spec.contains(k)) part[k] = spec[k];
+    std::string bytes;
+    hash_walk(part, bytes);
+    unsigned long long h = 1469598103934665603ULL;
+    for (unsigned char c : bytes) {
+        h ^= c;
+        h *= 1099511628211ULL;
+    }
+    char buf[17];
+    std::snprintf(buf, sizeof buf, "%016llx", h);
+    return buf;
+}
+
 SpecInfo load_spec_info(const std::string& path) {
     SpecInfo info;
     info.path = path;
@@ -140,6 +192,7 @@ SpecInfo load_spec_info(const std::string& path) {
     try {
         j = json::parse(text);
         info.hash = spec_hash_of_text(text);
+        info.network_hash = network_hash(j);
     } catch (const json::exception& e) {
         throw std::runtime_error("'" + path + "' is not valid JSON: " + e.what());
     }
@@ -415,7 +468,7 @@ json violation_entry(const Result& res, const OutputConstraint& c) {
     return e;
 }
 
-json model_accuracy(const json& report, const std::string& spec_hash) {
+json model_accuracy(const json& report, const std::string& network_hash) {
     if (report.is_null() || !report.contains("table1")) return nullptr;
     json out = json::object();
     for (const auto& [name, entry] : report["table1"].items()) {
@@ -425,14 +478,11 @@ json model_accuracy(const json& report, const std::string& spec_hash) {
         if (entry.contains("unit")) e["unit"] = entry["unit"];
         out[name] = e;
     }
-    // train.py records "nmpcgen check" output, which names the spec hash: tells whether the report
-    // belongs to the spec in use
+    // train.py records the hash of the spec's network part (network_hash.py): tells whether the report
+    // belongs to the network in use, whatever the spec's mpc section says since; unknown without it
     json result = {{"table1", out}, {"for_this_spec", nullptr}};
-    if (report.contains("nmpcgen_check") && report["nmpcgen_check"].is_string()) {
-        const std::string chk = report["nmpcgen_check"].get<std::string>();
-        const auto p = chk.find("spec hash ");
-        if (p != std::string::npos) result["for_this_spec"] = chk.substr(p + 10, 16) == spec_hash;
-    }
+    if (report.contains("network_hash") && report["network_hash"].is_string())
+        result["for_this_spec"] = report["network_hash"].get<std::string>() == network_hash;
     return result;
 }
 
@@ -522,7 +572,7 @@ json summarize(const Result& res, const json& training_report) {
                      s["ca50_rmse_cad"].get<double>() <= PaperFigures::ca50_rmse_cad && viol["nox"]["count"].get<int>() == 0;
     s["goal"] = {{"imep_rmse_bar_max", PaperFigures::imep_rmse_bar}, {"ca50_rmse_cad_max", PaperFigures::ca50_rmse_cad},
                  {"nox_cycles_above_300_max", 0}, {"met", met}};
-    s["model_accuracy"] = model_accuracy(training_report, res.spec.hash);
+    s["model_accuracy"] = model_accuracy(training_report, res.spec.network_hash);
     s["paper"] = {{"imep_rmse_bar", PaperFigures::imep_rmse_bar},
                   {"ca50_rmse_cad", PaperFigures::ca50_rmse_cad},
                   {"nox_violations", PaperFigures::nox_violations},

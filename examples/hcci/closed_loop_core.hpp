@@ -68,6 +68,7 @@ struct PaperFigures {
 struct SpecInfo {
     std::string path;
     std::string hash;         // FNV-1a 64 of the canonical JSON, as nmpcgen computes it
+    std::string network_hash; // network_hash() of the spec: its signals, network and test vectors
     std::string description;
     bool trained = false;     // false when the description contains "UNTRAINED"
     std::array<double, HCCI_NU> u_lower{}, u_upper{};  // hardware bounds (the spec's mpc.inputs)
@@ -76,6 +77,9 @@ struct SpecInfo {
     std::vector<std::string> state_names;  // HCCI_NX names: c0.., h0.. per LSTM layer (c before h)
 };
 std::string spec_hash_of_text(const std::string& json_text);
+// Hash of the spec's network part (inputs, outputs, network, test_vectors), independent of number
+// formatting; examples/hcci/training/network_hash.py computes the same for the training report.
+std::string network_hash(const nlohmann::json& spec);
 SpecInfo load_spec_info(const std::string& path);
 
 // ---- one run ----

@@ -121,6 +121,23 @@ TEST(SpecInfo, MatchesTheLinkedSolver) {
     EXPECT_EQ(s.input_names[HCCI_U_NVO], "nvo");
 }
 
+// The training report's network is recognised by the hash of the spec's network part: an mpc change
+// keeps it, a changed weight does not. "08ee97ae9df07093" is network_hash.py's value for specs/hcci.json
+// (the same walk in Python), recorded in examples/hcci/training/training_report.json.
+TEST(SpecInfo, NetworkHashIgnoresTheMpcSection) {
+    const auto s = spec();
+    std::ifstream f(s.path);
+    std::stringstream text;
+    text << f.rdbuf();
+    json j = json::parse(text.str());
+    EXPECT_EQ(hcci_cl::network_hash(j), s.network_hash);
+    EXPECT_EQ(s.network_hash, "08ee97ae9df07093");
+    j["mpc"]["horizon"] = 7;
+    EXPECT_EQ(hcci_cl::network_hash(j), s.network_hash);
+    j["network"]["layers"][0]["bias"][0] = j["network"]["layers"][0]["bias"][0].get<double>() + 1e-12;
+    EXPECT_NE(hcci_cl::network_hash(j), s.network_hash);
+}
+
 // ---------------------------------------------------------------- short closed-loop runs
 
 struct RunCase {

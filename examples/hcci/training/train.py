@@ -35,6 +35,7 @@ sys.path.insert(0, str(HERE))
 from torch_to_spec import (HCCI_INPUTS, HCCI_NETWORK_INPUTS, HCCI_OUTPUTS,  # noqa: E402
                            export_spec, hcci_network)
 from mpc_section import hcci_mpc_section  # noqa: E402
+from network_hash import network_hash  # noqa: E402
 
 N_PARAMS = 2260
 INPUT_COLUMNS = ["doi_fuel_ms", "doi_water_ms", "nvo_cad"]              # spec inputs, in order
@@ -396,6 +397,9 @@ def main(argv=None):
             "table1": t1,
             "noise_floor": floor,
             "nmpcgen_check": check,
+            # the network part of the spec (network_hash.py): still this report's network after the
+            # spec's mpc section changed
+            "network_hash": network_hash(spec),
             "total_seconds": time.monotonic() - t_start,
             "history": res["history"],
         }
