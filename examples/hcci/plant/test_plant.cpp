@@ -110,17 +110,17 @@ TEST(OperatingBand, NvoForCa50Of6MatchesDesignTableFrom06To15ms) {
     }
 }
 
-// Departure from the design: at DOI_f = 0.4 ms (water 0) the design finds NVO 266 CAD. This plant
-// runs about 6 K colder at IVC there (T_IVC 532 K at NVO 266 against the design's 538 K) and its
-// earliest noise-free steady-state CA50 on the autoignition branch is about 7.5 CAD (at NVO ~276,
-// just before air starvation). The test records that behaviour.
+// Departure from the design: at DOI_f = 0.4 ms (water 0) the design finds NVO 266 CAD. This plant's
+// steady state (wall settled) has T_IVC 532 K at NVO 266 (the design's table, 538 K, was taken before its
+// wall had settled) and its earliest noise-free steady-state CA50 on the autoignition branch is 7.0 CAD
+// (at NVO 277, just before air starvation). The test records that behaviour.
 TEST(OperatingBand, LowLoadEdgeAt04msCannotReachCa50Of6) {
     const NvoSolution s = nvo_for_ca50(0.4, 0.0, 6.0);
     EXPECT_FALSE(s.found);
     double best = 1e9;
     for (double nvo = 260; nvo <= 280; nvo += 2) best = std::min(best, steady_state({0.4, 0.0, nvo}).output.ca50_true_cad);
     EXPECT_GT(best, 6.5);
-    EXPECT_LT(best, 8.5);  // still a usable operating point: CA50 ~7.5, IMEP ~1.23 bar
+    EXPECT_LT(best, 8.5);  // still a usable operating point: CA50 ~7.0, IMEP ~1.23 bar
     const CycleOutput at266 = steady_state({0.4, 0.0, 266}).output;
     EXPECT_NEAR(at266.imep_true_bar, 1.24, 0.05);  // design table IMEP at 0.4 ms
     EXPECT_NEAR(at266.lambda, 1.9, 0.1);
