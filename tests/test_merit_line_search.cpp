@@ -27,13 +27,29 @@ using namespace nmpcgen;
 
 namespace {
 
+// specs/hcci.json with its former mpc tuning (until 2026-12-23): the soft NOx >= 0 bound, which the
+// network's negative low-load NOx predictions keep active, NOx weight 0.05, CA50 weight 0.5, no
+// disturbance estimate. Those active soft bounds made the line search's hard cases, which these tests
+// count; the current spec has almost none of them.
 const Spec& trained_spec() {
     static const Spec spec = [] {
         std::ifstream f(NMPCGEN_SOURCE_DIR "/specs/hcci.json");
         std::stringstream ss;
         ss << f.rdbuf();
+        nlohmann::json j = nlohmann::json::parse(ss.str());
+        j["mpc"].erase("disturbance");
+        for (auto& o : j["mpc"]["outputs"]) {
+            if (o["signal"] == "ca50") o["weight"] = 0.5;
+            if (o["signal"] == "nox") {
+                o["weight"] = 0.05;
+                o["lower"] = 0.0;
+                o["upper"] = 300.0;
+                o["zl"] = 10.0;
+                o["Zl"] = 100.0;
+            }
+        }
         Diagnostics d;
-        auto s = load_spec_text(ss.str(), d);
+        auto s = load_spec_text(j.dump(), d);
         if (!s) throw std::runtime_error(d.text());
         return *s;
     }();
