@@ -138,7 +138,8 @@ TEST(Server, AnswersAValidRequest) {
     EXPECT_FALSE(r.h.flags & NMPC_REP_FALLBACK);
     EXPECT_GE(r.st.solver_status, 0);
     EXPECT_GE(r.st.sqp_iterations, 1);
-    EXPECT_GE(r.st.qp_iterations, 1);
+    // (qp_iterations counts the active set's changes: 0 when no bound is active at the solution, as
+    // with the HCCI spec at this request since it has no NOx lower bound)
     for (double v : r.u) EXPECT_TRUE(std::isfinite(v));
     EXPECT_EQ(sv.c().replies, 1u);
     EXPECT_EQ(sv.c().restarts, 1u);
@@ -357,7 +358,11 @@ TEST(Server, SolverFailureIsFlagged) {
     Server sv(o);
     int failures = 0;
     for (uint32_t k = 1; k <= 5; ++k) {
-        const auto r = send(sv, Request(sv.L, k).bytes(sv.L));
+        // an IMEP reference above the 6 bar soft bound, so that the QP must change its active set more
+        // than once (at the plain request no bound is active and one change is enough)
+        Request q(sv.L, k);
+        for (size_t i = 0; i < q.r.size(); i += static_cast<size_t>(sv.L.ny)) q.r[i] = 8.0;
+        const auto r = send(sv, q.bytes(sv.L));
         ASSERT_GT(r.n, 0u);
         const bool fail = r.h.flags & NMPC_REP_SOLVER_FAIL;
         EXPECT_EQ(fail, (r.h.flags & NMPC_REP_FALLBACK) != 0);

@@ -143,18 +143,22 @@ set_tests_properties(loop_driver_smoke PROPERTIES ENVIRONMENT "BUILD=${PROJECT_B
 # RTI's input step limit (mpc.solver.rti_input_step_limit, 0.2 of the range): IMEP steps between 3 and
 # 5 bar. Without the limit every seed lost the plant for tens of cycles (settled IMEP RMSE 1.0-1.7 bar,
 # the fuel at a bound in 50-128 of 1000 cycles); with it 0.045-0.050 bar, against 0.028-0.040 by SQP.
-# Bound 0.1 bar. Double with the spec's QP method (the active set) and float with the Riccati method.
+# Since the spec's NOx weight is 0.9 (was 0.05; docs/hcci.md section 4) the optimum itself trades IMEP
+# for NOx at 5 bar: 0.139-0.140 bar settled on every seed and method, the same in double and float, a
+# property of the cost and not a lost loop. Bound 0.2 bar (a lost loop: 1.0-1.7). Double with the spec's
+# QP method (the active set) and float with the Riccati method.
 add_test(NAME loop_holds_rti_imep_3_to_5
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.1 995 "1 2 3 4" 1000 1)
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.2 995 "1 2 3 4" 1000 1)
 add_test(NAME loop_holds_float_riccati_rti_imep_3_to_5
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.1 995 "1 2 3 4" --precision float --qp-method riccati 1000 1)
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.2 995 "1 2 3 4" --precision float --qp-method riccati 1000 1)
 set_tests_properties(loop_holds_rti_imep_3_to_5 loop_holds_float_riccati_rti_imep_3_to_5 PROPERTIES
                      ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR};LOOP_DRIVER_IMEP=3.0 5.0" TIMEOUT 300)
+# (default IMEP levels: 0.037-0.038 bar settled with NOx weight 0.9, the same cost trade-off; bound 0.05)
 foreach(method riccati condensed)
   add_test(NAME loop_holds_float_${method}_rti
-           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.02 995 "1 2 3 4" --precision float --qp-method ${method} 1000 1)
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.05 995 "1 2 3 4" --precision float --qp-method ${method} 1000 1)
   add_test(NAME loop_holds_float_${method}_sqp
-           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.02 950 "1 2 3 4" --precision float --qp-method ${method} 1000 0)
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.05 950 "1 2 3 4" --precision float --qp-method ${method} 1000 0)
   set_tests_properties(loop_holds_float_${method}_rti loop_holds_float_${method}_sqp PROPERTIES
                        ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}" TIMEOUT 300)
 endforeach()
