@@ -59,6 +59,10 @@ int run(int argc, char** argv) {
     verify->add_flag("-v,--verbose", vopt.verbose, "print every closed-loop cycle");
     verify->add_option("--seed", vopt.seed, "seed of the scenarios")->capture_default_str();
     verify->add_option("--scenarios", vopt.scenarios, "random scenarios")->capture_default_str()->check(CLI::Range(1, 10000));
+    verify->add_option("--ocp", vopt.ocp_states,
+                       "only the converged-OCP check: this many states, every QP method, 50 SQP iterations against the "
+                       "reference solver's multi-start (docs/formulation.md, \"Globalisation\")")
+        ->check(CLI::Range(1, 10000));
     verify->add_option("--cycles", vopt.closed_loop_cycles, "closed-loop cycles on the model")->capture_default_str()->check(CLI::Range(100, 100000));
 
     CLI11_PARSE(app, argc, argv);

@@ -9,10 +9,12 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <random>
 #include <sstream>
 #include <stdexcept>
 
+#include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -50,6 +52,9 @@ public:
         }
         close(to_child[0]);
         close(from_child[1]);
+        // not inherited by later drivers: a child that held another's stdin open would never see EOF
+        fcntl(to_child[1], F_SETFD, FD_CLOEXEC);
+        fcntl(from_child[0], F_SETFD, FD_CLOEXEC);
         out_ = fdopen(to_child[1], "w");
         in_ = fdopen(from_child[0], "r");
     }
@@ -145,6 +150,207 @@ struct Scenario {
     MatrixXd ref;  // (N+1) x NY
 };
 
+
+// The converged-OCP check (nmpcgen verify --ocp K; docs/formulation.md, "Globalisation"): the generated
+// solver of every QP method, in converged mode (50 SQP iterations, merit backtracking, a cold start),
+// from K states, against the reference solver run to convergence from several starts. Half the states are
+// a warmed-up observer with references inside and beyond the output ranges, half adversarial: random
+// LSTM states, inputs at their bounds, random output history, reference steps. Per solve it asserts:
+//   - status not MINSTEP, and not QP_FAILURE / NAN_DETECTED / INFEASIBLE unless every reference start
+//     failed too (MAXITER is counted and judged by its objective);
+//   - the plan inside its input and rate bounds exactly, in the spec's precision;
+//   - hard output rows violated by at most the reference's best plan's violation + 1e-6 (float 1e-4);
+//   - the objective J + soft penalties of the plan (the reference evaluates it in double) at most
+//     1 % + 1e-8 (float 1e-5) x (1 + best) above the best reference objective, unless the reference
+//     started from the generated plan stays within 1 % of it: another local minimum (counted).
+// The reference runs 200 SQP iterations with 30 line-search trials from the hold plan and from a random
+// plan (the generated plan's local-minimum test is a third start).
+int run_ocp_check(const Spec& spec, const VerifyOptions& opt) {
+    const bool is_float = spec.precision == Precision::Float;
+    const TemporaryFolder work_folder((fs::temp_directory_path() / "nmpcgen_verify_ocp_").string());
+    if (work_folder.path().empty()) {
+        std::cerr << "verify: cannot create a temporary folder: " << work_folder.error() << "\n";
+        return 2;
+    }
+    const fs::path& work = work_folder.path();
+    using QM = SolverOptions::QpMethod;
+    const std::pair<QM, const char*> methods[] = {{QM::Riccati, "riccati"}, {QM::Condensed, "condensed"}, {QM::ActiveSet, "active_set"}};
+    std::vector<std::unique_ptr<Driver>> drivers;
+    for (const auto& [m, mname] : methods) {
+        Spec s2 = spec;
+        s2.mpc->solver.qp_method = m;
+        const fs::path dir = work / mname;
+        fs::create_directories(dir);
+        for (const auto& [name, text] : generate_files(s2)) std::ofstream(dir / name, std::ios::binary) << text;
+        const ModelIR ir = build_model_ir(s2);
+        kainjow::mustache::data d = common_data(ir, EmitInfo{kGeneratorVersion, s2.hash});
+        std::ofstream(dir / "verify_driver.c") << render_template("verify_driver.c.mustache", d);
+        // -O0: this check runs on hundreds of specs; IEEE arithmetic gives the same numbers at any level
+        std::string cmd = opt.c_compiler + " -std=c99 -O0 -o " + (dir / "driver").string() + " " + (dir / "verify_driver.c").string();
+        for (const std::string& f : compiled_sources(s2.name, true)) cmd += " " + (dir / f).string();
+        cmd += " -lm 2>&1";
+        if (std::system(cmd.c_str()) != 0) {
+            std::cerr << "verify: the generated sources (" << mname << ") do not compile with " << opt.c_compiler << "\n";
+            return 2;
+        }
+        drivers.push_back(std::make_unique<Driver>((dir / "driver").string()));
+    }
+    ReferenceModel model(spec);
+    ReferenceSolver ref(spec);
+    const int NX = model.nx(), NY = model.ny(), NU = model.nu(), N = ref.N();
+    const Mpc& mpc = *spec.mpc;
+    std::mt19937 rng(opt.seed);
+    std::uniform_real_distribution<double> U01(0, 1);
+    auto fl = [&](double x) { return is_float ? static_cast<double>(static_cast<float>(x)) : x; };
+    const double tol_hard = is_float ? 1e-4 : 1e-6, tol_abs = is_float ? 1e-5 : 1e-8;
+    int n_solves = 0, n_success = 0, n_maxiter = 0, n_minstep = 0, n_failed = 0, n_bad = 0, n_other_min = 0, n_ref_failed = 0;
+    double worst_excess = -INFINITY;
+    for (int k = 0; k < opt.ocp_states; ++k) {
+        Scenario sc;
+        VectorXd x = VectorXd::Zero(NX), yprev = Eigen::Map<const VectorXd>(spec.output_scaling.offset.data(), NY), u(NU);
+        if (k % 2 == 0) {  // a warmed-up observer
+            for (int c = 0; c < 15; ++c) {
+                for (const MpcInput& mi : mpc.inputs) u(mi.index) = mi.lower + (mi.upper - mi.lower) * (0.2 + 0.6 * U01(rng));
+                VectorXd xn, y;
+                model.step<double>(x, model.network_input(u, yprev), xn, y);
+                x = xn;
+                yprev = y;
+            }
+        } else {  // adversarial: random LSTM state and output history, inputs at a bound or anywhere
+            for (int i = 0; i < NX; ++i) x(i) = 1.8 * U01(rng) - 0.9;
+            for (int o = 0; o < NY; ++o) yprev(o) = spec.outputs[o].min + (spec.outputs[o].max - spec.outputs[o].min) * U01(rng);
+            for (const MpcInput& mi : mpc.inputs) {
+                const double r = U01(rng);
+                u(mi.index) = r < 0.35 ? mi.lower : r > 0.65 ? mi.upper : mi.lower + (mi.upper - mi.lower) * U01(rng);
+            }
+        }
+        for (int i = 0; i < NU; ++i) u(i) = fl(u(i));
+        sc.x = x;
+        sc.y_prev = yprev;
+        sc.u_prev = u;
+        sc.ref = MatrixXd::Zero(N + 1, NY);
+        for (int o = 0; o < NY; ++o) {
+            const double lo = spec.outputs[o].min, hi = spec.outputs[o].max;
+            const double beyond = (k % 3 == 2) ? 0.5 * (hi - lo) : 0.0;
+            const double r = lo - beyond + (hi - lo + 2 * beyond) * U01(rng);
+            const double r2 = lo + (hi - lo) * U01(rng);
+            for (int i = 0; i <= N; ++i) sc.ref(i, o) = (k % 4 == 1 && i > N / 2) ? r2 : r;  // some reference steps
+        }
+        Out st;
+        st.vec(sc.x).vec(sc.y_prev).vec(sc.u_prev).mat(sc.ref);
+        auto setup = [&](ReferenceSolver& r) {
+            r.options.max_sqp_iterations = 200;
+            r.options.qp_max_iterations = std::max(200, r.options.qp_max_iterations);
+            r.options.globalization = SolverOptions::Globalization::MeritBacktracking;
+            r.options.max_line_search_steps = 30;
+            r.options.mode = SolverOptions::Mode::Sqp;
+            r.set_initial_state(sc.x, sc.y_prev, sc.u_prev);
+            for (int i = 0; i <= N; ++i) r.set_reference(i, sc.ref.row(i).transpose());
+        };
+        // the objective and the hard output rows' violation of a plan, by the reference in double
+        auto judge = [&](const MatrixXd& plan, double& obj, double& viol) {
+            ReferenceSolver r(spec);
+            setup(r);
+            const MatrixXd dU = r.plan_to_du(plan, sc.u_prev);
+            MatrixXd Z, Y;
+            r.simulate(r.z0(), dU, Z, Y);
+            obj = r.cost(dU, Z) + r.soft_penalty(dU, Z);
+            viol = r.max_hard_violation(dU, Z);
+        };
+        // from a plan (solve() starts from the shifted previous plan: adopt it one stage later)
+        auto ref_from = [&](const MatrixXd* plan) {
+            ReferenceSolver r(spec);
+            setup(r);
+            if (plan) {
+                MatrixXd pre(N, NU);
+                for (int i = 0; i < N; ++i) pre.row(i) = plan->row(i > 0 ? i - 1 : 0);
+                r.adopt_plan(pre);
+            }
+            return r.solve();
+        };
+        double best = INFINITY, best_viol = INFINITY;
+        bool ref_ok = false;
+        {
+            MatrixXd rnd(N, NU);
+            for (int i = 0; i < N; ++i)
+                for (const MpcInput& mi : mpc.inputs) rnd(i, mi.index) = mi.lower + (mi.upper - mi.lower) * U01(rng);
+            for (const MatrixXd* start : {static_cast<const MatrixXd*>(nullptr), static_cast<const MatrixXd*>(&rnd)}) {
+                const RefResult rr = ref_from(start);
+                if (rr.status == RefStatus::QpFailure || rr.status == RefStatus::NanDetected || rr.status == RefStatus::Infeasible) continue;
+                double o, v;
+                judge(rr.u, o, v);
+                ref_ok = true;
+                if (v < best_viol - tol_hard || (v <= best_viol + tol_hard && o < best)) {
+                    best = o;
+                    best_viol = v;
+                }
+            }
+        }
+        if (!ref_ok) ++n_ref_failed;
+        for (size_t m = 0; m < drivers.size(); ++m) {
+            drivers[m]->ask("R");
+            const auto a = drivers[m]->ask("S 50 1" + st.str());
+            size_t pos = 5;
+            MatrixXd plan(N, NU);
+            for (int i = 0; i < N; ++i) plan.row(i) = take(a, pos, NU).transpose();
+            const int status = a.empty() ? -1 : static_cast<int>(a[0]);
+            ++n_solves;
+            std::string why;
+            if (status == 0) ++n_success;
+            else if (status == 2) ++n_maxiter;
+            else if (status == 3) { ++n_minstep; why = "MINSTEP"; }
+            else { ++n_failed; if (ref_ok) why = "status " + std::to_string(status); }
+            // input and rate bounds, exactly in the spec's precision
+            for (int i = 0; i < N; ++i)
+                for (const MpcInput& mi : mpc.inputs) {
+                    const int j = mi.index;
+                    const double v = plan(i, j), prev = i == 0 ? sc.u_prev(j) : plan(i - 1, j);
+                    const double d = is_float ? static_cast<double>(static_cast<float>(v) - static_cast<float>(prev)) : v - prev;
+                    if (!(v >= fl(mi.lower) && v <= fl(mi.upper))) why += " input bound";
+                    char buf[160];
+                    if ((mi.rate_lower && !(d >= fl(*mi.rate_lower))) || (mi.rate_upper && !(d <= fl(*mi.rate_upper)))) {
+                        std::snprintf(buf, sizeof buf, " rate bound (stage %d input %d: %.9g - %.9g = %.9g, bounds %.9g %.9g)", i, j, v, prev, d,
+                                      mi.rate_lower ? fl(*mi.rate_lower) : -INFINITY, mi.rate_upper ? fl(*mi.rate_upper) : INFINITY);
+                        why += buf;
+                    }
+                }
+            double obj = NAN, viol = NAN;
+            judge(plan, obj, viol);
+            if (ref_ok && status != 1 && status != 4 && status != 7) {
+                if (!(viol <= best_viol + tol_hard)) why += " hard rows";
+                const double excess = (obj - best) / (1 + std::abs(best));
+                const bool above = !(obj <= best * 1.01 + tol_abs * (1 + std::abs(best)));
+                bool other_min = false;
+                if (above) {
+                    const RefResult rr = ref_from(&plan);
+                    double o2, v2;
+                    judge(rr.u, o2, v2);
+                    other_min = o2 >= obj / 1.01 - tol_abs * (1 + std::abs(obj));
+                    if (other_min) ++n_other_min;
+                    else why += " objective";
+                } else {
+                    worst_excess = std::max(worst_excess, excess);
+                }
+                if (opt.verbose || !why.empty())
+                    std::printf("state %d %s: status %d after %g iterations, objective %.9g (reference best %.9g), hard rows %.2e (%.2e)%s%s\n",
+                                k, methods[m].second, status, a.size() > 1 ? a[1] : -1.0, obj, best, viol, best_viol,
+                                other_min ? ", another local minimum" : "", why.empty() ? "" : (": FAIL" + why).c_str());
+            } else if (!why.empty()) {
+                std::printf("state %d %s: status %d: FAIL%s\n", k, methods[m].second, status, why.c_str());
+            }
+            if (!why.empty()) ++n_bad;
+        }
+    }
+    std::printf("ocp: %d solves (%d states x %zu QP methods, 50 iterations): SUCCESS %d, MAXITER %d, MINSTEP %d, failed %d; "
+                "other local minima %d; largest objective excess over the reference %.3e (relative to 1 + |best|); "
+                "reference failed at %d states\n",
+                n_solves, opt.ocp_states, drivers.size(), n_success, n_maxiter, n_minstep, n_failed, n_other_min,
+                worst_excess, n_ref_failed);
+    if (n_bad == 0) std::printf("verify: PASS\n");
+    else std::printf("verify: FAIL ocp (%d solves)\n", n_bad);
+    return n_bad == 0 ? 0 : 1;
+}
+
 }  // namespace
 
 int run_verify(const VerifyOptions& opt) {
@@ -156,6 +362,13 @@ int run_verify(const VerifyOptions& opt) {
     }
     const Spec& spec = *loaded;
     const bool has_mpc = spec.mpc.has_value();
+    if (opt.ocp_states > 0) {
+        if (!has_mpc) {
+            std::cerr << "verify: --ocp needs an mpc section\n";
+            return 1;
+        }
+        return run_ocp_check(spec, opt);
+    }
     const bool is_float = spec.precision == Precision::Float;
 
     // 1. sources: the given folder (checked against a fresh generation) or a fresh generation, copied

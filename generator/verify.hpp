@@ -15,6 +15,8 @@ struct VerifyOptions {
     int scenarios = 20;
     int closed_loop_cycles = 120;
     bool verbose = false;
+    // > 0: only the converged-OCP check (verify.cpp, run_ocp_check) on this many states per QP method
+    int ocp_states = 0;
 };
 
 // Returns the process exit code: 0 PASS, 1 FAIL or a spec error, 2 when the driver cannot be built.

@@ -28,12 +28,24 @@ extern "C" {
 typedef enum {
     NMPC_SUCCESS = 0,      /* converged to the tolerances (or no resolvable merit decrease left) */
     NMPC_NAN_DETECTED = 1, /* non-finite number; fallback plan returned */
-    NMPC_MAXITER = 2,      /* iteration limit before the tolerances; valid plan */
-    NMPC_MINSTEP = 3,      /* line search found no predicted decrease; last accepted plan */
+    NMPC_MAXITER = 2,      /* iteration limit or deadline before the tolerances; valid plan */
+    NMPC_MINSTEP = 3,      /* no merit decrease found in the last iteration allowed; last accepted plan */
     NMPC_QP_FAILURE = 4,   /* QP did not converge; fallback plan returned */
     NMPC_READY = 5,        /* RTI preparation done */
     NMPC_INFEASIBLE = 7    /* hard constraints cannot be met; fallback plan returned */
 } nmpc_status;
+
+/* Why a solve stopped (stats.stop_reason); docs/formulation.md, "Convergence and statistics" */
+typedef enum {
+    NMPC_STOP_CONVERGED = 0,   /* tolerances met, or no merit decrease resolvable at the precision */
+    NMPC_STOP_ITERATIONS = 1,  /* max_sqp_iterations QPs solved */
+    NMPC_STOP_DEADLINE = 2,    /* opt.deadline_us would have been passed by one more iteration */
+    NMPC_STOP_NO_DECREASE = 3, /* the last iteration allowed found no merit decrease (MINSTEP) */
+    NMPC_STOP_FAILURE = 4      /* QP failure, NaN or infeasibility: the fallback plan */
+} nmpc_stop_reason;
+
+/* A caller's clock for the time-bounded mode: microseconds from any fixed origin, non-decreasing. */
+typedef long (*nmpc_clock_us)(void *context);
 
 /* Solver options; nmpc_solver_init sets the spec's values, the caller may change them at run time. */
 typedef struct {
@@ -57,6 +69,15 @@ typedef struct {
     nmpc_real rti_input_step_limit;
     int jacobian_cache; /* 1: model Jacobians through the cache (the same numbers, fewer operations when
                          * a block's ReLU pattern repeats), 0: step_jac every time */
+    /* Time-bounded mode (docs/formulation.md, "Time-bounded mode"): > 0: solve() starts no further SQP
+     * iteration when, by the clock, the time since its start plus its longest iteration so far would
+     * exceed deadline_us microseconds (the first iteration always runs; max_sqp_iterations still caps),
+     * and returns the best plan so far with stats.stop_reason NMPC_STOP_DEADLINE. The clock: clock_us
+     * (called with clock_context) if set, else the build's NMPC_CLOCK_SECONDS / NMPC_POSIX_CLOCK if any;
+     * with neither, deadline_us is ignored. 0: no deadline. */
+    long deadline_us;
+    nmpc_clock_us clock_us;
+    void *clock_context;
 } nmpc_options;
 
 /* Statistics of the last solve (or feedback). Times are 0 unless a clock is configured (the generated
@@ -67,6 +88,9 @@ typedef struct {
     int qp_iterations;     /* summed over the SQP iterations */
     int qp_iterations_max; /* largest of one QP */
     int line_search_steps; /* step halvings, summed */
+    int stop_reason;       /* nmpc_stop_reason */
+    int qp_retries;        /* QPs solved again after a failure (cold start, more regularisation) */
+    int damped_qps;        /* QPs solved with Levenberg-Marquardt damping after a line search failed */
     int qp_status;         /* nmpc_qp_status of the last QP */
     nmpc_real kkt_stationarity; /* ||H d||_inf of the last QP = NLP stationarity at its iterate */
     nmpc_real kkt_constraint;   /* largest hard-row violation (normalised) + largest defect */

@@ -16,6 +16,8 @@
 #undef nmpc_qp_best_iterate
 #undef nmpc_status
 #undef nmpc_options
+#undef nmpc_stop_reason
+#undef nmpc_clock_us
 #undef nmpc_stats
 #undef nmpc_workspace
 #undef nmpc_solver
@@ -65,6 +67,11 @@
 #undef NMPC_NAN_DETECTED
 #undef NMPC_MAXITER
 #undef NMPC_MINSTEP
+#undef NMPC_STOP_CONVERGED
+#undef NMPC_STOP_ITERATIONS
+#undef NMPC_STOP_DEADLINE
+#undef NMPC_STOP_NO_DECREASE
+#undef NMPC_STOP_FAILURE
 #undef NMPC_QP_FAILURE
 #undef NMPC_READY
 #undef NMPC_INFEASIBLE

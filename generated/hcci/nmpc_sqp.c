@@ -44,12 +44,36 @@ static double clock_seconds(void)
 
 #define NMPC_IU (NMPC_NX + NMPC_NF) /* offset of up in z */
 
+/* Levenberg-Marquardt damping after a failed line search, in units of the largest curvature of the
+ * QP's Hessian in du (docs/formulation.md, "Globalisation"): the first damped QP adds 0.1 of it to the
+ * du diagonal, each further failure 100 times more; past NMPC_DAMPING_MAX the iterate is converged */
+#define NMPC_DAMPING_START ((nmpc_real)1 / 10)
+#define NMPC_DAMPING_MAX ((nmpc_real)1e5)
+
+#ifdef NMPC_CLOCK_SECONDS
+#define NMPC_HAVE_CLOCK 1
+#else
+#define NMPC_HAVE_CLOCK 0
+#endif
+
 /* unit roundoff of nmpc_real: the line search's limit of resolution is 1000 of it, relative to phi */
 static const nmpc_real real_epsilon = sizeof(nmpc_real) == sizeof(float) ? (nmpc_real)1.1920929e-7 : (nmpc_real)2.220446049250313e-16;
 
 static int is_finite(nmpc_real x)
 {
     return x == x && x - x == 0; /* false for NaN and +-inf, without isfinite (C99 macro on real floating types) */
+}
+
+/* the time-bounded mode's clock in microseconds: the caller's, else the build's (nmpc_options.deadline_us) */
+static long long now_us(const nmpc_solver *s)
+{
+    if (s->opt.clock_us != NULL)
+        return (long long)s->opt.clock_us(s->opt.clock_context);
+#ifdef NMPC_CLOCK_SECONDS
+    return (long long)(NMPC_CLOCK_SECONDS() * 1e6);
+#else
+    return 0;
+#endif
 }
 
 static nmpc_real clamp_to(nmpc_real x, nmpc_real lo, nmpc_real hi)
@@ -305,20 +329,29 @@ static nmpc_real merit(const nmpc_solver *s, nmpc_real (*du)[NMPC_NU], nmpc_real
     return phi;
 }
 
-/* largest violation of the hard rows (normalised) along the current iterate */
+/* largest violation of the hard rows (normalised) along the current iterate. Input and rate rows count
+ * only beyond the rounding of the sums u_i = u_prev + du_0 + ... + du_i that form them (100 (N + 1) units
+ * of rounding of the bound's size): finish() clamps the returned plan to them exactly, and in float that
+ * rounding alone (1e-5 of a bound of size 1) is above a tol_constraint of 1e-6. */
 static nmpc_real hard_violation(const nmpc_solver *s)
 {
     int i, g;
     nmpc_real v = 0;
     for (i = 0; i < NMPC_N; ++i)
         for (g = 0; g < NMPC_NG; ++g) {
-            const nmpc_real sc = row_scale(g);
+            const nmpc_real sc = row_scale(g), lo = s->g_lower[g] / sc, hi = s->g_upper[g] / sc;
+            nmpc_real vl = lo - s->work.row[i][g], vu = s->work.row[i][g] - hi;
             if (row_soft[g])
                 continue;
-            if (row_has_lower[g] && s->g_lower[g] / sc - s->work.row[i][g] > v)
-                v = s->g_lower[g] / sc - s->work.row[i][g];
-            if (row_has_upper[g] && s->work.row[i][g] - s->g_upper[g] / sc > v)
-                v = s->work.row[i][g] - s->g_upper[g] / sc;
+            if (row_kind[g] != NMPC_ROW_OUTPUT) {
+                const nmpc_real slack = 100 * (NMPC_N + 1) * real_epsilon;
+                vl -= slack * (1 + NMPC_FABS(lo));
+                vu -= slack * (1 + NMPC_FABS(hi));
+            }
+            if (row_has_lower[g] && vl > v)
+                v = vl;
+            if (row_has_upper[g] && vu > v)
+                v = vu;
         }
     return v;
 }
@@ -597,6 +630,52 @@ static int plan_finite(const nmpc_solver *s)
     return 1;
 }
 
+/* prev + d, moved inwards where its rounding puts (result - prev) beyond d on the side sign (1: d is an
+ * upper bound, -1: a lower one): by the excess e plus about one unit of rounding of u, since u - prev
+ * moves in units of u's rounding, which can be coarser than e (u near 1.1 and d near 0.34 in float) */
+static nmpc_real step_within(nmpc_real prev, nmpc_real d, int sign)
+{
+    nmpc_real u = prev + d;
+    int k;
+    for (k = 0; k < 3; ++k) {
+        const nmpc_real e = (u - prev) - d;
+        if (!(sign * e > 0))
+            break;
+        u -= e + (nmpc_real)sign * real_epsilon * NMPC_FABS(u);
+    }
+    return u;
+}
+
+/* Stage i of the plan (its inputs already within their bounds) into its rate bounds relative to stage
+ * i - 1 (u_prev at i = 0), without leaving the input bounds: where both cannot hold, the hardware's
+ * input bounds win. The QP meets the rate rows only to its tolerance (and float rounding of the sums
+ * u_prev + du_0 + ... adds more); the returned plan meets them exactly, as it meets the input bounds.
+ * Returns 1 when it changed the plan. */
+static int clamp_rates(nmpc_solver *s, int i)
+{
+    int g, changed = 0;
+    for (g = 0; g < NMPC_NG; ++g) {
+        const int k = row_index[g];
+        nmpc_real prev, u;
+        if (row_kind[g] != NMPC_ROW_RATE)
+            continue;
+        prev = i == 0 ? s->work.z0[NMPC_IU + k] : s->work.u[i - 1][k];
+        u = s->work.u[i][k];
+        if (!is_finite(prev))
+            continue;
+        if (row_has_lower[g] && u - prev < s->g_lower[g])
+            u = step_within(prev, s->g_lower[g], -1);
+        if (row_has_upper[g] && u - prev > s->g_upper[g])
+            u = step_within(prev, s->g_upper[g], 1);
+        u = clamp_to(u, s->g_lower[k], s->g_upper[k]); /* row k is input k's row */
+        if (!(u == s->work.u[i][k])) {
+            s->work.u[i][k] = u;
+            changed = 1;
+        }
+    }
+    return changed;
+}
+
 /* What z, y, row hold when finish() is called */
 enum {
     NMPC_TRAJ_STALE = 0,     /* not the plan's: simulate it */
@@ -617,7 +696,7 @@ static int finish(nmpc_solver *s, int status, const nmpc_real fallback[NMPC_N][N
     changed = failed || traj == NMPC_TRAJ_STALE;
     if (!failed)
         plan_from_du(s);
-    for (i = 0; i < NMPC_N; ++i)
+    for (i = 0; i < NMPC_N; ++i) {
         for (j = 0; j < NMPC_NU; ++j) {
             nmpc_real u = s->work.u[i][j];
             if (failed || !is_finite(u))
@@ -627,6 +706,10 @@ static int finish(nmpc_solver *s, int status, const nmpc_real fallback[NMPC_N][N
                 changed = 1;
             s->work.u[i][j] = u;
         }
+        if (clamp_rates(s, i))
+            changed = 1;
+    }
+
     if (linear)
         changed = 0; /* the prediction stays the QP's (clamping moves an input by the QP's tolerance at
                       * most); get_plan() and prepare() simulate the clamped plan */
@@ -650,6 +733,8 @@ static int finish(nmpc_solver *s, int status, const nmpc_real fallback[NMPC_N][N
     s->stats.cost = merit(s, s->work.du, s->work.z,
                                    s->work.y, s->work.row);
     s->stats.status = status;
+    if (status == NMPC_NAN_DETECTED || status == NMPC_QP_FAILURE || status == NMPC_INFEASIBLE)
+        s->stats.stop_reason = NMPC_STOP_FAILURE;
     s->work.has_plan = 1;
     s->work.plan_simulated = !linear;
     return status;
@@ -712,8 +797,70 @@ static void reset_stats(nmpc_solver *s)
 {
     nmpc_stats *t = &s->stats;
     t->status = t->sqp_iterations = t->qp_iterations = t->qp_iterations_max = t->line_search_steps = t->qp_status = 0;
+    t->stop_reason = NMPC_STOP_ITERATIONS;
+    t->qp_retries = t->damped_qps = 0;
     t->kkt_stationarity = t->kkt_constraint = t->defect = t->cost = 0;
     t->time_total = t->time_linearize = t->time_qp = t->time_line_search = t->time_feedback = 0;
+}
+
+/* The largest diagonal entry of the QP's Hessian in du (Rd + Lu'Lu), in the inputs' normalised units
+ * (times s_u^2): the scale of the damping and regularisation below; 1 where it is 0 */
+static nmpc_real input_curvature(const nmpc_solver *s)
+{
+    const nmpc_qp *qp = &s->work.qp;
+    nmpc_real m = 0;
+    int i, j, k;
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NU; ++j) {
+            nmpc_real h = qp->Rd[i][j][j];
+            for (k = 0; k < NMPC_QP_NL; ++k)
+                h += qp->Lu[i][k][j] * qp->Lu[i][k][j];
+            h *= s_u[j] * s_u[j];
+            m = h > m ? h : m;
+        }
+    return m > 0 ? m : 1;
+}
+
+/* adds f x input_curvature to the Hessian's du diagonal (in the normalised units of each input): the
+ * Levenberg-Marquardt damping of a step after a failed line search, and the regularisation of a QP
+ * whose factorisation failed */
+static void damp_inputs(nmpc_solver *s, nmpc_real f)
+{
+    const nmpc_real h = f * input_curvature(s);
+    int i, j;
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NU; ++j)
+            s->work.qp.Rd[i][j][j] += h / (s_u[j] * s_u[j]);
+}
+
+/* Solves the assembled QP; where it fails (not solved, not nearly, not infeasible), solves it again
+ * before the SQP gives up: cold if it was warm-started (an interior point's warm start can cycle, mu
+ * alternating between two values to the iteration limit), then up to three times with the Hessian's
+ * du diagonal raised by 1e-6, 1e-4, 1e-2 of its largest entry (a factorisation that failed: an input
+ * without weight leaves a pivot at the regularisation, below float's resolution). A solvable QP costs
+ * nothing more. Returns the accepted QP status; accounts the statistics of every attempt. */
+static int solve_qp_retrying(nmpc_solver *s)
+{
+    const int attempts = 4 + (s->work.qp.warm_start != 0);
+    nmpc_real f = (nmpc_real)1e-6;
+    int st, attempt;
+    for (attempt = 1;; ++attempt) {
+        st = nmpc_qp_solve(&s->work.qp);
+        s->stats.qp_status = st;
+        s->stats.qp_iterations += s->work.qp.iterations;
+        if (s->work.qp.iterations > s->stats.qp_iterations_max)
+            s->stats.qp_iterations_max = s->work.qp.iterations;
+        st = qp_accepted_status(&s->work.qp, st);
+        if (st == NMPC_QP_SUCCESS || st == NMPC_QP_INFEASIBLE || attempt == attempts)
+            return st;
+        ++s->stats.qp_retries;
+        if (s->work.qp.warm_start) {
+            s->work.qp.warm_start = 0;
+            continue;
+        }
+        damp_inputs(s, f);
+        f *= 100;
+    }
 }
 
 /* one QP at the current iterate: linearise (unless the line search's accepted trial already did), assemble,
@@ -742,27 +889,54 @@ static int solve_qp_at_iterate(nmpc_solver *s, int it)
     if (it == 0)
         s->work.qp.warm_start = s->opt.qp_warm_start && s->work.qp_solved;
 #endif
-    st = nmpc_qp_solve(&s->work.qp);
+    if (s->work.damping > 0) {
+        damp_inputs(s, s->work.damping);
+        ++s->stats.damped_qps;
+    }
+    st = solve_qp_retrying(s);
     NMPC_TIMED(s->stats.time_qp += NMPC_CLOCK_SECONDS() - t1;)
-    s->stats.qp_status = st;
-    s->stats.qp_iterations += s->work.qp.iterations;
-    if (s->work.qp.iterations > s->stats.qp_iterations_max)
-        s->stats.qp_iterations_max = s->work.qp.iterations;
-    st = qp_accepted_status(&s->work.qp, st);
     s->work.qp_solved = st == NMPC_QP_SUCCESS;
     return qp_status_to_solver(st);
 }
 
+/* the status of an iterate where no resolvable merit decrease is left: SUCCESS if the hard rows hold */
+static int converged_status(const nmpc_solver *s)
+{
+    return s->stats.kkt_constraint <= s->opt.tol_constraint ? NMPC_SUCCESS : NMPC_MINSTEP;
+}
+
+/* trials of the line search beyond max_line_search_steps, accepted on any resolvable decrease of phi */
+#define NMPC_LS_EXTRA_TRIALS 4
+
+/* What line_search() did */
+enum {
+    NMPC_LS_CONVERGED = 0, /* no step: nothing resolvable left to gain (*status SUCCESS, or MINSTEP with
+                            * the hard rows violated) */
+    NMPC_LS_STEP = 1,      /* a step was taken */
+    NMPC_LS_NO_DECREASE = 2, /* no trial decreased phi (*status MINSTEP unless the solve goes on) */
+    NMPC_LS_STALLED = 3      /* a step of the extra trials, decreasing phi by less than NMPC_LS_STALL
+                              * of it: the iterate sits on a kink that the QP's one-sided
+                              * linearisation cannot see past (*status as for CONVERGED) */
+};
+
+/* relative decrease of phi below which a step of the extra trials ends the solve (double 1e-6, float
+ * 2.2e-3, twice the float merit's resolution of 1000 units of rounding) */
+#define NMPC_LS_STALL ((nmpc_real)1e-6 + 20000 * real_epsilon)
+
 /* Merit backtracking along the QP's du from the current iterate (docs/formulation.md, "Globalisation").
- * Returns 1 when a step was taken; else 0 with *status the solve's final status: SUCCESS when the
- * predicted reduction is below the merit's resolution (the iterate is converged), MINSTEP when no trial
- * decreased phi. last: this is the solve's last iteration (no linearisation follows). */
+ * Trials alpha = 1, 1/2, ...: the first max_line_search_steps accepted by the Armijo test on the
+ * predicted reduction pred, then NMPC_LS_EXTRA_TRIALS more accepted on any decrease of phi beyond its
+ * resolution (on a kink of the model, a ReLU or a soft bound, pred is the one-sided model of the step's
+ * side and can overstate the decrease that any alpha achieves). pred below minus the resolution is the
+ * QP's own inaccuracy (a step leaving soft rows violated by less than its tolerance): the full step is
+ * tried on plain decrease, and the iterate is converged if it fails. last: this is the solve's last
+ * iteration (no linearisation follows). Returns NMPC_LS_*. */
 static int line_search(nmpc_solver *s, int last, int *status)
 {
     nmpc_real du_try[NMPC_N][NMPC_NU], z_try[NMPC_N + 1][NMPC_NZ], y_try[NMPC_N + 1][NMPC_NY];
     nmpc_real row_try[NMPC_N][NMPC_NG];
-    nmpc_real phi0, pred, alpha = 1;
-    int i, j, a, g, ls;
+    nmpc_real phi0, pred, resolution, alpha = 1;
+    int i, j, a, g, ls, trials, probe = 0;
     /* penalty on hard output rows: above 1.1 x their largest multiplier, never decreasing within a solve */
     for (i = 0; i < NMPC_N; ++i)
         for (g = 0; g < NMPC_NG; ++g)
@@ -779,12 +953,17 @@ static int line_search(nmpc_solver *s, int last, int *status)
     }
     phi0 = s->work.merit_cur;
     pred = predicted_decrease(s);
-    if (pred <= 1000 * real_epsilon * phi0) {
-        /* nothing the merit could resolve is left to gain (pred < 0: only the QP's own inaccuracy) */
-        *status = s->stats.kkt_constraint <= s->opt.tol_constraint ? NMPC_SUCCESS : NMPC_MINSTEP;
-        return 0;
+    resolution = 1000 * real_epsilon * phi0;
+    if (pred <= resolution) {
+        /* nothing the merit could resolve is left to gain, unless the QP's inaccuracy hides it */
+        if (!(pred < -resolution)) {
+            *status = converged_status(s);
+            return NMPC_LS_CONVERGED;
+        }
+        probe = 1;
     }
-    for (ls = 0; ls < s->opt.max_line_search_steps; ++ls) {
+    trials = probe ? 1 : s->opt.max_line_search_steps + NMPC_LS_EXTRA_TRIALS;
+    for (ls = 0; ls < trials; ++ls) {
         /* The full step is usually accepted, and the next iteration linearises where it ends: its simulation
          * takes the Jacobians too (into the QP's A, B and Yz, Yu, which this QP no longer needs), those the
          * Jacobian cache has at once and the others only if the step is kept. After a reference step the
@@ -803,7 +982,7 @@ static int line_search(nmpc_solver *s, int last, int *status)
         s->work.lin_valid = 0;
         phi = merit(s, du_try, z_try,
                              y_try, row_try);
-        if (phi <= phi0 - alpha * pred / 10000) {
+        if (!probe && ls < s->opt.max_line_search_steps ? phi <= phi0 - alpha * pred / 10000 : phi < phi0 - resolution) {
             for (i = 0; i <= NMPC_N; ++i) {
                 for (a = 0; a < NMPC_NZ; ++a)
                     s->work.z[i][a] = z_try[i][a];
@@ -820,13 +999,21 @@ static int line_search(nmpc_solver *s, int last, int *status)
                 jacobians_of_missing(s, missing);
             s->work.lin_valid = jac;
             s->work.merit_cur = phi;
-            return 1;
+            if (!probe && ls >= s->opt.max_line_search_steps && phi0 - phi <= NMPC_LS_STALL * phi0) {
+                *status = converged_status(s);
+                return NMPC_LS_STALLED;
+            }
+            return NMPC_LS_STEP;
         }
         alpha /= 2;
         ++s->stats.line_search_steps;
     }
+    if (probe) {
+        *status = converged_status(s);
+        return NMPC_LS_CONVERGED;
+    }
     *status = NMPC_MINSTEP;
-    return 0;
+    return NMPC_LS_NO_DECREASE;
 }
 
 /* RTI's prediction of its step from the linearisation (z, y, row at z0_lin and the shifted plan; A, B in the
@@ -881,7 +1068,9 @@ int nmpc_solver_solve(nmpc_solver *s)
 {
     nmpc_real fallback[NMPC_N][NMPC_NU];
     NMPC_TIMED(const double t_start = NMPC_CLOCK_SECONDS();)
-    int it, i, j, a, simulated = 0, status = NMPC_MAXITER;
+    int it, i, j, a, simulated = 0, status = NMPC_MAXITER, stop = NMPC_STOP_ITERATIONS;
+    const int bounded = s->opt.deadline_us > 0 && (s->opt.clock_us != NULL || NMPC_HAVE_CLOCK);
+    long long c_start = 0, c_iter = 0, longest = 0;
     if (s->opt.rti) {
         nmpc_solver_prepare(s);
         return nmpc_solver_feedback(s);
@@ -898,8 +1087,22 @@ int nmpc_solver_solve(nmpc_solver *s)
     s->work.mu_merit = 10;
     s->work.merit_mu = -1; /* phi of the iterate not known */
     s->work.lin_valid = 0;
+    s->work.damping = 0;
+    if (bounded)
+        c_start = c_iter = now_us(s);
     for (it = 0; it < s->opt.max_sqp_iterations; ++it) {
-        int qs;
+        int qs, ls;
+        if (bounded && it > 0) {
+            /* time-bounded mode: no iteration that the longest one so far says would end past the deadline */
+            const long long c = now_us(s);
+            if (c - c_iter > longest)
+                longest = c - c_iter;
+            c_iter = c;
+            if (c - c_start + longest > (long long)s->opt.deadline_us) {
+                stop = NMPC_STOP_DEADLINE;
+                break;
+            }
+        }
         s->stats.sqp_iterations = it + 1;
         qs = solve_qp_at_iterate(s, it);
         simulated = s->opt.line_search; /* merit_backtracking: z is the simulation of du from here on */
@@ -911,6 +1114,7 @@ int nmpc_solver_solve(nmpc_solver *s)
         s->stats.kkt_constraint = hard_violation(s) + s->stats.defect;
         if (s->stats.kkt_stationarity <= s->opt.tol_stationarity && s->stats.kkt_constraint <= s->opt.tol_constraint) {
             status = NMPC_SUCCESS;
+            stop = NMPC_STOP_CONVERGED;
             break;
         }
         if (!s->opt.line_search) {
@@ -926,11 +1130,33 @@ int nmpc_solver_solve(nmpc_solver *s)
         }
         {
             NMPC_TIMED(const double t_ls = NMPC_CLOCK_SECONDS();)
-            const int stepped = line_search(s, it + 1 == s->opt.max_sqp_iterations, &status);
+            ls = line_search(s, it + 1 == s->opt.max_sqp_iterations, &status);
             NMPC_TIMED(s->stats.time_line_search += NMPC_CLOCK_SECONDS() - t_ls;)
-            if (!stepped)
-                break;
         }
+        if (ls == NMPC_LS_STEP) {
+            /* a damped step was accepted: the next QP is damped less, and undamped below the start */
+            s->work.damping = s->work.damping > NMPC_DAMPING_START ? s->work.damping / 100 : 0;
+            continue;
+        }
+        if (ls == NMPC_LS_CONVERGED || ls == NMPC_LS_STALLED) {
+            stop = status == NMPC_SUCCESS ? NMPC_STOP_CONVERGED : NMPC_STOP_NO_DECREASE;
+            break;
+        }
+        /* No trial decreased phi. With iterations left the solve does not end here: the same iterate's
+         * QP again, Levenberg-Marquardt damped (its step shorter and turned towards steepest descent),
+         * damping x100 per failure. A step that the most damped QP cannot improve on, by any trial, is
+         * below what phi resolves: the iterate is a minimum at the merit's resolution (a kink). */
+        if (s->work.damping >= NMPC_DAMPING_MAX) {
+            status = converged_status(s);
+            stop = status == NMPC_SUCCESS ? NMPC_STOP_CONVERGED : NMPC_STOP_NO_DECREASE;
+            break;
+        }
+        if (it + 1 == s->opt.max_sqp_iterations) {
+            stop = NMPC_STOP_NO_DECREASE;
+            break;
+        }
+        s->work.damping = s->work.damping > 0 ? 100 * s->work.damping : NMPC_DAMPING_START;
+        status = NMPC_MAXITER;
     }
     if (!s->opt.line_search && status != NMPC_SUCCESS && status == NMPC_MAXITER) {
         /* defect of the last full-step iterate, reported before the re-simulation in finish() */
@@ -945,6 +1171,7 @@ int nmpc_solver_solve(nmpc_solver *s)
             }
         }
     }
+    s->stats.stop_reason = stop;
     status = finish(s, status, (const nmpc_real (*)[NMPC_NU])fallback,
                              simulated ? NMPC_TRAJ_SIMULATED : NMPC_TRAJ_STALE);
     NMPC_TIMED(s->stats.time_total = NMPC_CLOCK_SECONDS() - t_start;)
@@ -1064,6 +1291,9 @@ int nmpc_solver_init(nmpc_solver *s)
     s->opt.qp_warm_start = NMPC_DEFAULT_QP_WARM_START;
     s->opt.warm_start = 1;
     s->opt.jacobian_cache = NMPC_DEFAULT_JACOBIAN_CACHE;
+    s->opt.deadline_us = 0;
+    s->opt.clock_us = NULL;
+    s->opt.clock_context = NULL;
     nmpc_jac_cache_init(&s->work.jac_cache);
     for (i = 0; i < NMPC_NZ; ++i)
         s->work.z0[i] = s->work.z0_lin[i] = 0;
@@ -1077,6 +1307,7 @@ int nmpc_solver_init(nmpc_solver *s)
     s->work.mu_merit = 10;
     s->work.merit_mu = -1;
     s->work.lin_valid = 0;
+    s->work.damping = 0;
     reset_stats(s);
     residual_weights(s);
     return 0;

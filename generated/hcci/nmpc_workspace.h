@@ -31,6 +31,7 @@ typedef struct {
     nmpc_real mu_merit;                   /* penalty on hard output rows in the merit */
     nmpc_real merit_cur, merit_mu;        /* merit of the current iterate, at penalty merit_mu */
     nmpc_real qp_model;                   /* g'd + d'Hd/2 of the last QP step d */
+    nmpc_real damping;                    /* Levenberg-Marquardt factor of the next QP (0: none) */
     nmpc_qp qp;
     nmpc_jac_cache jac_cache;             /* used when opt.jacobian_cache; emptied by init */
 } nmpc_workspace;
