@@ -564,9 +564,12 @@ Eigen::MatrixXd ReferenceSolver::start_plan(const Eigen::VectorXd& u_prev) const
 // The returned plan: clamped to the hardware bounds (a no-op up to the QP tolerance, since input rows
 // are linear and hard), then re-simulated from z_0. It becomes the plan the next solve shifts.
 void ReferenceSolver::finish(RefResult& res, const Eigen::MatrixXd& plan_in, const Eigen::VectorXd& z0) {
+    // the hardware bounds, then (stage by stage) the rate bounds without leaving them, as the generated
+    // solver's finish() does
     Eigen::MatrixXd plan = plan_in;
     for (int i = 0; i < N_; ++i)
         for (int j = 0; j < nu_; ++j) plan(i, j) = std::clamp(plan(i, j), u_lo_(j), u_hi_(j));
+    plan = clamp_plan(plan, up_of(z0));
     res.u = plan;
     res.du = plan_to_du(plan, up_of(z0));
     simulate(z0, res.du, res.z, res.y);
@@ -604,12 +607,25 @@ RefResult ReferenceSolver::solve() {
     const bool merit_mode = options.globalization == SolverOptions::Globalization::MeritBacktracking;
     double mu_h = 0;
     RefStatus status = RefStatus::MaxIter;
+    // Levenberg-Marquardt factor of the next QP (0: none), after a line search without decrease
+    const double damping_start = 0.1, damping_max = 1e5;
+    const double eps = merit_resolution(1.0) / 1000, stall = 1e-6 + 20000 * eps;
+    double damping = 0;
     for (int k = 0; k < options.max_sqp_iterations; ++k) {
         if (!finite(Z) || !finite(dU)) { fallback(res, RefStatus::NanDetected, z0); return res; }
         RefIteration it;
         it.dU = dU;
         it.Z = Z;
         it.qp = build_qp(dU, Z);
+        if (damping > 0) {
+            // + damping x the largest diagonal entry of the Hessian in Δu (normalised units) on every Δu
+            double h = 0;
+            for (int i = 0; i < N_; ++i)
+                for (int j = 0; j < nu_; ++j) h = std::max(h, it.qp.R[i](j, j) * s_u_(j) * s_u_(j));
+            if (!(h > 0)) h = 1;
+            for (int i = 0; i < N_; ++i)
+                for (int j = 0; j < nu_; ++j) it.qp.R[i](j, j) += damping * h / (s_u_(j) * s_u_(j));
+        }
         if (!qp_finite(it.qp)) { fallback(res, RefStatus::NanDetected, z0); return res; }
         it.qp_solution = solve_reference_qp(it.qp, options.qp_tolerance, options.qp_max_iterations, options.qp_complementarity_tolerance);
         res.qp_iterations += it.qp_solution.iterations;
@@ -646,19 +662,26 @@ RefResult ReferenceSolver::solve() {
             rec.predicted_decrease = predicted_merit_decrease(it.qp, d, mu_h);
             rec.merit_0 = merit(dU, mu_h);
             rec.merit_accepted = rec.merit_0;
-            if (rec.predicted_decrease <= merit_resolution(rec.merit_0)) {
-                // converged: no decrease of φ the line search could resolve is predicted
-                status = it.constraint_residual <= options.tol_constraint ? RefStatus::Success : RefStatus::MinStep;
-                break;
+            const RefStatus converged = it.constraint_residual <= options.tol_constraint ? RefStatus::Success : RefStatus::MinStep;
+            const double res_phi = merit_resolution(rec.merit_0);
+            bool probe = false;
+            if (rec.predicted_decrease <= res_phi) {
+                // converged: no decrease of φ the line search could resolve is predicted, unless pred
+                // is below −resolution (the QP's inaccuracy): then the full step on plain decrease
+                if (!(rec.predicted_decrease < -res_phi)) { status = converged; break; }
+                probe = true;
             }
             double alpha = 1.0;
-            bool accepted = false;
-            for (int t = 0; t < options.max_line_search_steps; ++t, alpha *= 0.5) {
+            bool accepted = false, stalled = false;
+            const int trials = probe ? 1 : options.max_line_search_steps + 4;
+            for (int t = 0; t < trials; ++t, alpha *= 0.5) {
                 const Eigen::MatrixXd trial = dU + alpha * step;
                 const double phi = merit(trial, mu_h);
                 rec.line_search_trials = t + 1;
-                if (std::isfinite(phi) && phi <= rec.merit_0 - 1e-4 * alpha * rec.predicted_decrease) {
+                const bool armijo = !probe && t < options.max_line_search_steps;
+                if (std::isfinite(phi) && (armijo ? phi <= rec.merit_0 - 1e-4 * alpha * rec.predicted_decrease : phi < rec.merit_0 - res_phi)) {
                     accepted = true;
+                    stalled = !armijo && !probe && rec.merit_0 - phi <= stall * rec.merit_0;
                     rec.alpha = alpha;
                     rec.merit_accepted = phi;
                     dU = trial;
@@ -668,7 +691,16 @@ RefResult ReferenceSolver::solve() {
             }
             rec.dU_after = dU;
             rec.Z_after = Z;
-            if (!accepted) { status = RefStatus::MinStep; break; }
+            if (probe && !accepted) { status = converged; break; }
+            if (stalled) { status = converged; break; }
+            if (accepted) {
+                damping = damping > damping_start ? damping / 100 : 0;
+                continue;
+            }
+            // no decrease: the same iterate's QP again, damped; a minimum at φ's resolution past damping_max
+            if (damping >= damping_max) { status = converged; break; }
+            if (k + 1 == options.max_sqp_iterations) { status = RefStatus::MinStep; break; }
+            damping = damping > 0 ? 100 * damping : damping_start;
         } else {
             // full step on (Δu, z); z_0 stays the measurement (dz_0 = 0)
             dU += step;

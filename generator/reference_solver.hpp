@@ -33,10 +33,18 @@
 //     pred ≤ 1000·ε·φ(0) (ε the unit roundoff of the spec's precision; pred < 0 only from the QP's own
 //     inaccuracy) ends the solve without a step: SUCCESS when the constraint residual is within
 //     tol_constraint, else MINSTEP. Otherwise α = 1, ½, … until φ(α) ≤ φ(0) − 10⁻⁴·α·pred.
-//     A trial with a non-finite φ is rejected like one without decrease.
+//     A trial with a non-finite φ is rejected like one without decrease. After max_line_search_steps
+//     trials, 4 more halvings accept φ(α) < φ(0) − resolution; pred < −resolution tries only α = 1 on
+//     that test (converged if it fails). No decrease with iterations left: the same iterate's QP again
+//     with damping·h_max/s_u,j² on every R_i(j,j) (h_max = max R_i(j,j)·s_u,j²), damping 0.1, ×100 per
+//     failure, ÷100 after a step (0 below 0.1); converged past 1e5, and after an extra-trial step that
+//     lowers φ by ≤ (1e-6 + 20000·ε)·φ(0). MINSTEP only when the last iteration allowed fails. (The
+//     generated solver's QP retries after a failure and its rounding allowance on input/rate rows in the
+//     constraint residual have no counterpart: the reference's QP is exact and its arithmetic double.)
 //   - Warm start: the shifted plan is clamped like the fallback (rate bounds relative to the previous
 //     input, then hardware bounds). The first solve holds u_prev unclamped (Δu = 0), as specified.
-//   - Returned plans are clamped to the hardware bounds (a no-op up to the QP tolerance) before the
+//   - Returned plans are clamped to the hardware bounds, then stage by stage to the rate bounds without
+//     leaving the hardware bounds (a no-op up to the QP tolerance), before the
 //     re-simulation; reported stationarity / constraint residual are those of the last QP solved.
 //   - RTI feedback returns SUCCESS when its QP succeeds (one iteration, no convergence test).
 #pragma once

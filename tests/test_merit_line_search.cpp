@@ -120,9 +120,11 @@ LoopCounts closed_loop(int max_iterations, int cycles, bool allow_minstep, int l
                 continue;
             }
             ++n.steps;
-            EXPECT_GT(it.predicted_decrease, s.merit_resolution(it.merit_0));
-            EXPECT_LT(it.merit_accepted, it.merit_0);
-            EXPECT_LE(it.merit_accepted, it.merit_0 - 1e-4 * it.alpha * it.predicted_decrease);
+            EXPECT_LT(it.merit_accepted, it.merit_0 - s.merit_resolution(it.merit_0));
+            // the Armijo test holds for the first max_line_search_steps trials; the extra trials (kinks)
+            // and the full-step probe of a prediction below minus the resolution take plain decrease
+            if (it.line_search_trials <= s.options.max_line_search_steps && it.predicted_decrease > s.merit_resolution(it.merit_0))
+                EXPECT_LE(it.merit_accepted, it.merit_0 - 1e-4 * it.alpha * it.predicted_decrease);
         }
         // so the returned plan is no worse than the one the solve started from (all output rows are
         // soft, so the cost is φ); 1e-12 relative for the clamping and re-simulation of the returned plan

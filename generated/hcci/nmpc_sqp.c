@@ -919,8 +919,9 @@ enum {
                               * linearisation cannot see past (*status as for CONVERGED) */
 };
 
-/* relative decrease of phi below which a step of the extra trials ends the solve (double 1e-6, float
- * 2.2e-3, twice the float merit's resolution of 1000 units of rounding) */
+/* relative decrease of phi below which a step of the extra trials ends the solve: double 1e-6, float
+ * 2.4e-3 (20 x the float merit's resolution of 1000 units of rounding, which the kinks' plain-decrease
+ * steps reach at every iteration without getting anywhere) */
 #define NMPC_LS_STALL ((nmpc_real)1e-6 + 20000 * real_epsilon)
 
 /* Merit backtracking along the QP's du from the current iterate (docs/formulation.md, "Globalisation").
@@ -1226,6 +1227,13 @@ int nmpc_solver_feedback(nmpc_solver *s)
     s->work.qp.warm_start = s->opt.qp_warm_start && s->work.qp_solved;
 #endif
     qs = nmpc_qp_solve_prepared(&s->work.qp);
+    if (s->work.qp.warm_start && qp_accepted_status(&s->work.qp, qs) != NMPC_QP_SUCCESS && qs != NMPC_QP_INFEASIBLE) {
+        /* a warm start that cycles: once more cold (solve_qp_retrying, without its regularisation
+         * steps, which would need the condensing again after the measurement) */
+        s->work.qp.warm_start = 0;
+        ++s->stats.qp_retries;
+        qs = nmpc_qp_solve_prepared(&s->work.qp);
+    }
     NMPC_TIMED(t1 = NMPC_CLOCK_SECONDS(); s->stats.time_qp = t1 - t0;)
     s->stats.qp_status = qs;
     s->stats.qp_iterations = s->stats.qp_iterations_max = s->work.qp.iterations;
