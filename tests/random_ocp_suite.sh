@@ -22,7 +22,7 @@ while [ "$seed" -le "$last" ]; do
         out=$("$nmpcgen" verify "$spec" --ocp "$states" --seed "$seed" 2>&1)
         specs=$((specs + 1))
         if printf '%s\n' "$out" | grep -q "^verify: PASS"; then
-            printf 'seed %s %s N=%s: %s\n' "$seed" $precision $horizon "$(printf '%s\n' "$out" | grep '^ocp:' | cut -d: -f2 | cut -d';' -f1)"
+            printf 'seed %s %s N=%s:%s\n' "$seed" $precision $horizon "$(printf '%s\n' "$out" | grep '^ocp:' | cut -d: -f2- | cut -d';' -f1-2)"
         else
             failed=$((failed + 1))
             printf 'seed %s %s N=%s: FAIL\n%s\n' "$seed" $precision $horizon "$out"
