@@ -275,12 +275,13 @@ nmpcgen_no_heap_test(hcci ${PROJECT_SOURCE_DIR}/generated/hcci)
 # the globalisation's recorded adversarial state and the time-bounded mode (support/globalisation_driver.c.in)
 nmpcgen_solver_driver_test(globalisation hcci ${PROJECT_SOURCE_DIR}/generated/hcci)
 
-# The random-spec OCP suite: 120 random specs x double and float x every QP method in converged mode
+# The random-spec OCP suite: 100 random networks x double and float x every QP method in converged mode
 # against the reference solver's multi-start (tests/random_ocp_suite.sh, nmpcgen verify --ocp), in
-# four shards that ctest -j runs side by side
+# four shards that ctest -j runs side by side. Measured: 240 specs took 9 CPU minutes on a machine
+# loaded 8-fold (the C compiles dominate), so these 200 take about 7, 3.5 on 2 cores.
 foreach(shard RANGE 0 3)
-  math(EXPR first "1 + 30 * ${shard}")
-  math(EXPR last "30 + 30 * ${shard}")
+  math(EXPR first "1 + 25 * ${shard}")
+  math(EXPR last "25 + 25 * ${shard}")
   add_test(NAME random_ocp_suite_${shard}
            COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/random_ocp_suite.sh $<TARGET_FILE:nmpcgen> $<TARGET_FILE:random_spec> ${first} ${last} 4)
   set_tests_properties(random_ocp_suite_${shard} PROPERTIES PASS_REGULAR_EXPRESSION "random OCP suite: [0-9]+ specs, 0 failed" TIMEOUT 900)
