@@ -26,9 +26,9 @@ target_link_libraries(bench_spec_variant PRIVATE nlohmann_json::nlohmann_json)
 set(BENCH_ADAPTERS "")
 set(BENCH_LIBS "")
 # bench_variant(<name> <spec> [HORIZON n] [METHOD m] [PRECISION p] [QP_MAX_ITERATIONS k] [LINE_SEARCH_STEPS k]
-# [NO_JACOBIAN_CACHE]): a generated solver in nmpc_bench
+# [WIDE D:H] [NO_JACOBIAN_CACHE]): a generated solver in nmpc_bench
 function(bench_variant name)
-  cmake_parse_arguments(A "NO_JACOBIAN_CACHE" "SPEC;HORIZON;METHOD;PRECISION;QP_MAX_ITERATIONS;LINE_SEARCH_STEPS" "" ${ARGN})
+  cmake_parse_arguments(A "NO_JACOBIAN_CACHE" "SPEC;HORIZON;METHOD;PRECISION;QP_MAX_ITERATIONS;LINE_SEARCH_STEPS;WIDE" "" ${ARGN})
   if(A_SPEC)
     set(spec ${A_SPEC})
   else()
@@ -52,6 +52,9 @@ function(bench_variant name)
     if(A_LINE_SEARCH_STEPS)
       list(APPEND args --max-line-search-steps ${A_LINE_SEARCH_STEPS})
     endif()
+    if(A_WIDE)
+      list(APPEND args --wide ${A_WIDE})
+    endif()
     add_custom_command(OUTPUT ${spec} COMMAND bench_spec_variant ${args} DEPENDS bench_spec_variant ${HCCI_SPEC} VERBATIM)
   endif()
   nmpcgen_add_solver(bench_${name} SPEC ${spec} NAME ${name})
@@ -61,6 +64,12 @@ function(bench_variant name)
   endif()
   string(TOUPPER ${name} NAME_UPPER)
   set(NAME ${name})
+  set(SPEC_PATH ${spec})
+  if(A_WIDE)
+    set(OWN_LOOP true)
+  else()
+    set(OWN_LOOP false)
+  endif()
   configure_file(${CMAKE_CURRENT_SOURCE_DIR}/bench_adapter.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}.cpp @ONLY)
   file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_objects.h
        CONTENT "#define ${NAME_UPPER}_BENCH_OBJECTS \"$<JOIN:$<TARGET_OBJECTS:bench_${name}>,;>\"\n")
@@ -80,6 +89,9 @@ bench_variant(hcci_rf3 HORIZON 3 METHOD riccati PRECISION float)
 bench_variant(hcci_cf3 HORIZON 3 METHOD condensed PRECISION float)
 bench_variant(hcci_a3 HORIZON 3 METHOD active_set)
 bench_variant(hcci_af3 HORIZON 3 METHOD active_set PRECISION float)
+# a bigger network (issue 22, target 4): dense 64 -> LSTM(16) -> dense 64 -> 4 outputs, seeded weights,
+# HCCI's interface, N = 10; its loops are recorded with itself (nmpc_bench.cpp, scenario_for)
+bench_variant(wide64 HORIZON 10 WIDE 64:16)
 # time against the horizon
 foreach(n IN ITEMS 5 10 20 30 50 100)
   bench_variant(hcci_r${n} HORIZON ${n} METHOD riccati)
@@ -93,7 +105,7 @@ endforeach()
 
 # operation counts: C++ copies of the generated code with counting reals (flop_count.hpp)
 set(BENCH_FLOP_SOURCES "")
-foreach(name IN ITEMS hcci_r3 hcci_c3 hcci_a3)
+foreach(name IN ITEMS hcci_r3 hcci_c3 hcci_a3 wide64)
   set(gen ${CMAKE_CURRENT_BINARY_DIR}/nmpcgen_bench_${name})
   set(out ${CMAKE_CURRENT_BINARY_DIR}/flop/${name})
   add_custom_command(OUTPUT ${out}/${name}flop_model.cpp ${out}/${name}flop_qp.cpp ${out}/${name}flop_solver.cpp
@@ -125,6 +137,13 @@ file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/adapters/bench_config.h CONTENT
 #define NMPCGEN_BENCH_C_FLAGS_TEXT \"${bench_c_flags_text}\"
 #define NMPCGEN_BENCH_CXX_FLAGS_TEXT \"${bench_cxx_flags_text}\"
 ")
+
+# the bigger network's generated solver against the reference (nmpcgen verify) at N = 3: PASS. At the
+# benchmark's N = 10 its model and Jacobians agree to 4e-14 but its QP solutions differ from the
+# reference's interior point by 8e-5 (interior points) / 2e-3 (active set), over verify's 1e-5 (tuned on
+# N = 3); HCCI's own network at N = 10 fails verify's closed-loop test as well (5.6e-4 > 2e-4).
+add_test(NAME verify_wide64_n3 COMMAND sh -c "'$<TARGET_FILE:bench_spec_variant>' --in '${HCCI_SPEC}' --out '${CMAKE_CURRENT_BINARY_DIR}/specs/wide64_n3.json' --name wide64_n3 --wide 64:16 && '$<TARGET_FILE:nmpcgen>' verify '${CMAKE_CURRENT_BINARY_DIR}/specs/wide64_n3.json' --scenarios 4")
+set_tests_properties(verify_wide64_n3 PROPERTIES PASS_REGULAR_EXPRESSION "verify: PASS" TIMEOUT 300)
 
 add_test(NAME nmpc_bench_smoke COMMAND nmpc_bench --smoke --benchmark_min_time=0.001)
 set_tests_properties(nmpc_bench_smoke PROPERTIES TIMEOUT 600)

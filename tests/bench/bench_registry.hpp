@@ -71,6 +71,8 @@ public:
 struct Variant {
     std::string name;       // the spec's name (C prefix)
     std::string qp_method;  // the method the generator chose ("riccati" / "condensed")
+    std::string spec;       // the spec it was generated from
+    bool own_loop = false;  // another network than HCCI's: its scenarios are recorded with itself
     int N = 0, nz = 0, nu = 0, ng = 0, nx = 0, ny = 0;
     bool is_float = false;
     size_t solver_bytes = 0, qp_bytes = 0;

@@ -72,7 +72,7 @@ const nb::Variant* find_variant(const std::string& name) {
 // ---------------------------------------------------------------- the recorded closed loop
 
 struct SpecInfo {
-    std::vector<double> y_lo, y_hi;
+    std::vector<double> y_lo, y_hi, u_lo, u_hi;
     std::vector<std::string> y_names;
 };
 
@@ -84,6 +84,10 @@ SpecInfo read_spec_info(const std::string& path) {
         s.y_names.push_back(o["name"].get<std::string>());
         s.y_lo.push_back(o["range"][0].get<double>());
         s.y_hi.push_back(o["range"][1].get<double>());
+    }
+    for (const auto& i : j["inputs"]) {
+        s.u_lo.push_back(i["range"][0].get<double>());
+        s.u_hi.push_back(i["range"][1].get<double>());
     }
     return s;
 }
@@ -211,6 +215,59 @@ void print_dist_row(const std::string& what, const Dist& d) {
 void print_dist_header(const std::string& title, size_t n) {
     std::printf("\n%s (%zu samples, microseconds)\n", title.c_str(), n);
     std::printf("  %-34s %9s %9s %9s %9s %9s %9s\n", "", "min", "median", "p99", "p99.9", "max", "mean");
+}
+
+// ---------------------------------------------------------------- the scenarios of each variant
+
+nb::Scenario* g_scenario = nullptr;      // the loop closed by full SQP solves
+nb::Scenario* g_rti_scenario = nullptr;  // the loop closed by real-time iterations
+unsigned g_seed = 12345;
+
+// HCCI's network: the loops recorded with the primary; another network (own_loop): its own loops, closed
+// the same way by itself on itself, recorded when first needed
+const nb::Scenario& scenario_for(const nb::Variant& v, bool rti) {
+    if (!v.own_loop) return rti ? *g_rti_scenario : *g_scenario;
+    static std::map<std::pair<std::string, bool>, std::unique_ptr<nb::Scenario>> own;
+    auto& slot = own[{v.name, rti}];
+    if (!slot) slot.reset(new nb::Scenario(record_scenario(v, read_spec_info(v.spec), g_scenario->cycles, g_seed, rti)));
+    return *slot;
+}
+
+// The double variant a float one is compared with: its name without the precision letter (hcci_rf3 ->
+// hcci_r3, hcci_f -> hcci), the same QP method and horizon
+const nb::Variant* double_counterpart(const nb::Variant& v) {
+    std::string n = v.name;
+    const auto f = n.find('f', n.find('_') == std::string::npos ? 0 : n.find('_'));
+    if (f == std::string::npos) return nullptr;
+    n.erase(f, 1);
+    if (!n.empty() && n.back() == '_') n.pop_back();
+    const nb::Variant* d = find_variant(n);
+    return d && !d->is_float && d->N == v.N && d->qp_method == v.qp_method ? d : nullptr;
+}
+
+// float against double on the recorded loop: both replay every cycle of the scenario (the same observer
+// data and references); per cycle the largest difference of the first control over the inputs, in % of
+// each input's range
+void print_float_accuracy(const nb::Variant& vf, const nb::Scenario& sc) {
+    const nb::Variant* vd = double_counterpart(vf);
+    if (!vd) return;
+    const SpecInfo si = read_spec_info(vf.spec);
+    auto a = vf.make(), b = vd->make();
+    Dist d;
+    std::vector<double> uf(static_cast<size_t>(sc.nu)), ud(static_cast<size_t>(sc.nu));
+    for (int k = 0; k < sc.cycles; ++k) {
+        a->cycle(sc, k);
+        b->cycle(sc, k);
+        a->control(uf.data());
+        b->control(ud.data());
+        double e = 0;
+        for (int j = 0; j < sc.nu; ++j)
+            e = std::max(e, 100.0 * std::fabs(uf[static_cast<size_t>(j)] - ud[static_cast<size_t>(j)]) /
+                                (si.u_hi[static_cast<size_t>(j)] - si.u_lo[static_cast<size_t>(j)]));
+        d.v.push_back(e);
+    }
+    std::printf("  first control against %s (double), %d cycles of the recorded loop, %% of the input range: median %.2e, p99 %.2e, max %.2e\n",
+                vd->name.c_str(), sc.cycles, d.median(), d.q(0.99), d.max());
 }
 
 // ---------------------------------------------------------------- latency mode
@@ -454,7 +511,7 @@ void print_noise_floor(long n, double target_seconds) {
                 (d.q(0.99) - d.median()) * 1e6, (d.q(0.999) - d.median()) * 1e6);
 }
 
-void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, const std::vector<std::string>& names) {
+void latency_report(long n, const std::vector<std::string>& names) {
     std::vector<const nb::Variant*> vs;
     if (names.empty()) vs = primary_variants();
     for (const auto& name : names) {
@@ -465,6 +522,9 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
     for (const nb::Variant* v : vs) {
         std::printf("\n==== %s: N = %d, NZ = %d, NU = %d, NG = %d, %s, QP %s ====\n", v->name.c_str(), v->N, v->nz, v->nu,
                     v->ng, v->is_float ? "float" : "double", v->qp_method.c_str());
+        const nb::Scenario& sc = scenario_for(*v, false);
+        const nb::Scenario& sc_rti = scenario_for(*v, true);
+        if (v->own_loop) std::printf("  (its own network: the loops recorded with %s itself, %s)\n", v->name.c_str(), v->spec.c_str());
         const LatencyResult r = run_full(*v, sc, n);
         print_dist_header("full NMPC cycle: observer update + solve (" + std::to_string(static_cast<int>(r.sqp_iter.max())) +
                               " SQP iterations at most)", r.total.v.size());
@@ -497,6 +557,7 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
         std::printf("  status counts:");
         for (const auto& [st, c] : r.status) std::printf(" %d: %ld", st, c);
         std::printf("\n");
+        if (v->is_float) print_float_accuracy(*v, sc);
         if (r.cache_lookups > 0)
             std::printf("  Jacobian cache: %.1f %% of %lu block lookups hit (%.1f lookups per cycle)\n",
                         100.0 * static_cast<double>(r.cache_hits) / static_cast<double>(r.cache_lookups), r.cache_lookups,
@@ -545,7 +606,7 @@ void latency_report(const nb::Scenario& sc, const nb::Scenario& sc_rti, long n, 
 
 // ---------------------------------------------------------------- time against N
 
-void scaling_report(const nb::Scenario& sc, long n, const std::string& csv) {
+void scaling_report(long n, const std::string& csv) {
     std::vector<const nb::Variant*> vs;
     for (const auto& v : nb::variants()) vs.push_back(&v);
     std::sort(vs.begin(), vs.end(), [](const nb::Variant* a, const nb::Variant* b) {
@@ -561,6 +622,7 @@ void scaling_report(const nb::Scenario& sc, long n, const std::string& csv) {
     std::printf("  %-14s %-6s %-9s %4s %10s %10s %10s %8s %10s %12s %10s\n", "variant", "prec", "qp", "N", "solve med", "solve p99",
                 "QP med", "IPM it", "us/it", "us/it/stage", "lin med");
     for (const nb::Variant* v : vs) {
+        const nb::Scenario& sc = scenario_for(*v, false);
         const LatencyResult r = run_full(*v, sc, n);
         auto inst = qp_instance(*v, sc, 256);
         // not cached, as docs/performance_scaling.csv was measured (before the in-cache mode existed)
@@ -707,7 +769,7 @@ double scalar_peak_gflops() {
     return best;
 }
 
-void info_report(const nb::Scenario& sc, bool timing_of_tools) {
+void info_report(bool timing_of_tools) {
     std::printf("==== machine and build ====\n");
     std::printf("  CPU: %s\n", cpu_model().c_str());
     std::printf("  compiler: %s\n", NMPCGEN_BENCH_COMPILER);
@@ -775,6 +837,7 @@ void info_report(const nb::Scenario& sc, bool timing_of_tools) {
     for (const auto& fr : nb::flop_reporters()) {
         const nb::Variant* v = find_variant(fr.name);
         if (!v) continue;
+        const nb::Scenario& sc = scenario_for(*v, false);
         const int k = std::min(sc.cycles - 1, 200);
         const nb::FlopReport r = fr.report(sc, k);
         const Dist tj = run_model(*v, sc, 20000, 0), tf = run_model(*v, sc, 20000, 1);
@@ -795,16 +858,13 @@ void info_report(const nb::Scenario& sc, bool timing_of_tools) {
 
 // ---------------------------------------------------------------- Google Benchmark
 
-nb::Scenario* g_scenario = nullptr;      // the loop closed by full SQP solves
-nb::Scenario* g_rti_scenario = nullptr;  // the loop closed by real-time iterations
-
 void register_benchmarks() {
     for (const auto& vref : nb::variants()) {
         const nb::Variant* v = &vref;
         const std::string tag = v->name;
         benchmark::RegisterBenchmark(("nmpc_cycle/" + tag).c_str(), [v](benchmark::State& state) {
             auto inst = v->make();
-            const nb::Scenario& sc = *g_scenario;
+            const nb::Scenario& sc = scenario_for(*v, false);
             int k = 0;
             double lin = 0, qp = 0, it = 0;
             for (auto _ : state) {
@@ -826,7 +886,7 @@ void register_benchmarks() {
             state.counters["ipm_it"] = it / n;
         })->Unit(benchmark::kMicrosecond);
         benchmark::RegisterBenchmark(("qp/" + tag).c_str(), [v](benchmark::State& state) {
-            auto inst = qp_instance(*v, *g_scenario, 256);
+            auto inst = qp_instance(*v, scenario_for(*v, false), 256);
             size_t j = 0;
             double it = 0;
             for (auto _ : state) {  // the struct in the cache, as in run_qp()
@@ -848,9 +908,10 @@ void register_benchmarks() {
                 auto inst = v->make();
                 int k = 0;
                 for (auto _ : state) {
-                    ((*inst).*call)(*g_scenario, k);
+                    const nb::Scenario& sc = scenario_for(*v, false);
+                    ((*inst).*call)(sc, k);
                     benchmark::ClobberMemory();
-                    k = (k + 1) % g_scenario->cycles;
+                    k = (k + 1) % sc.cycles;
                 }
             })->Unit(benchmark::kMicrosecond);
         // RTI phases, timed by hand (manual time): preparation, feedback, both
@@ -858,7 +919,7 @@ void register_benchmarks() {
             static const char* names[] = {"rti_prepare/", "rti_feedback/", "rti_step/"};
             benchmark::RegisterBenchmark((names[phase] + tag).c_str(), [v, phase](benchmark::State& state) {
                 auto inst = v->make();
-                const nb::Scenario& sc = *g_rti_scenario;
+                const nb::Scenario& sc = scenario_for(*v, true);
                 int k = 0;
                 for (auto _ : state) {
                     if (k == 0) {
@@ -979,8 +1040,8 @@ int main(int argc, char** argv) {
     const nb::Variant* primary = find_variant(kPrimary);
     if (!primary) { std::fprintf(stderr, "nmpc_bench: variant %s not compiled in\n", kPrimary); return 2; }
     const SpecInfo si = read_spec_info(NMPCGEN_BENCH_SPEC);
-    nb::Scenario sc = record_scenario(*primary, si, cycles, 12345, false);
-    nb::Scenario sc_rti = record_scenario(*primary, si, cycles, 12345, true);
+    nb::Scenario sc = record_scenario(*primary, si, cycles, g_seed, false);
+    nb::Scenario sc_rti = record_scenario(*primary, si, cycles, g_seed, true);
     g_scenario = &sc;
     g_rti_scenario = &sc_rti;
     std::printf("nmpc_bench: scenarios of %d closed-loop cycles recorded with %s (%s), one closed by SQP solves, one by RTI\n",
@@ -990,9 +1051,9 @@ int main(int argc, char** argv) {
         return 2;
     }
     std::printf("nmpc_bench: subnormal numbers %s\n", ftz ? "flushed to zero (--flush-subnormals)" : "as IEEE 754 (the default)");
-    if (info) info_report(sc, true);
-    if (latency > 0) latency_report(sc, sc_rti, latency, names);
-    if (scaling > 0) scaling_report(sc, scaling, csv);
+    if (info) info_report(true);
+    if (latency > 0) latency_report(latency, names);
+    if (scaling > 0) scaling_report(scaling, csv);
     if (gbench || smoke) {
         register_benchmarks();
         benchmark::RunSpecifiedBenchmarks();

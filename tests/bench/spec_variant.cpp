@@ -1,10 +1,14 @@
 // Writes a variant of a spec for the benchmark: another name, horizon, QP method, precision, Jacobian cache or
-// line-search limit, the network and everything else unchanged.
+// line-search limit, the network and everything else unchanged; or, with --wide D:H, the network replaced by
+// dense D (ReLU) -> LSTM(H) -> dense D (ReLU) -> linear outputs with seeded uniform (Glorot) weights, its
+// interface (network inputs, scalings) kept: a larger network of the same plant, for timing only.
 //   spec_variant --in SPEC --out FILE --name NAME [--horizon N] [--qp-method auto|riccati|condensed|active_set]
 //                [--qp-max-iterations n] [--max-line-search-steps n]
-//                [--precision double|float] [--jacobian-cache true|false]
+//                [--precision double|float] [--jacobian-cache true|false] [--wide D:H]
 #include <fstream>
+#include <cmath>
 #include <iostream>
+#include <random>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -12,7 +16,7 @@
 using json = nlohmann::json;
 
 int main(int argc, char** argv) {
-    std::string in, out, name, method, precision, jacobian_cache;
+    std::string in, out, name, method, precision, jacobian_cache, wide;
     int horizon = 0, qp_max_iterations = 0, max_line_search_steps = 0;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string k = argv[i], v = argv[i + 1];
@@ -25,6 +29,7 @@ int main(int argc, char** argv) {
         else if (k == "--qp-max-iterations") qp_max_iterations = std::stoi(v);
         else if (k == "--jacobian-cache") jacobian_cache = v;
         else if (k == "--max-line-search-steps") max_line_search_steps = std::stoi(v);
+        else if (k == "--wide") wide = v;
         else { std::cerr << "spec_variant: unknown option " << k << "\n"; return 2; }
     }
     if (in.empty() || out.empty() || name.empty()) {
@@ -53,6 +58,39 @@ int main(int argc, char** argv) {
         // a double spec's QP tolerance (HCCI: 1e-8) is below float's reach: float takes the validator's
         // float default (docs/spec.md, qp.tolerance)
         if (precision == "float") mpc["solver"]["qp"].erase("tolerance");
+    }
+    if (!wide.empty()) {
+        const auto colon = wide.find(':');
+        const int d = std::stoi(wide.substr(0, colon)), h = std::stoi(wide.substr(colon + 1));
+        const int nv = static_cast<int>(spec["network"]["inputs"].size()), ny = static_cast<int>(spec["outputs"].size());
+        std::mt19937 rng(20261223u);
+        auto matrix = [&](int r, int c) {
+            const double a = std::sqrt(6.0 / (r + c));
+            std::uniform_real_distribution<double> u(-a, a);
+            json data = json::array();
+            for (int i = 0; i < r; ++i) {
+                json row = json::array();
+                for (int j = 0; j < c; ++j) row.push_back(u(rng));
+                data.push_back(row);
+            }
+            return json{{"shape", {r, c}}, {"data", data}};
+        };
+        auto bias = [&](int n) {
+            std::uniform_real_distribution<double> u(-0.1, 0.1);
+            json b = json::array();
+            for (int i = 0; i < n; ++i) b.push_back(u(rng));
+            return b;
+        };
+        json layers = json::array();
+        layers.push_back({{"type", "dense"}, {"weights", matrix(d, nv)}, {"bias", bias(d)}, {"activation", "relu"}});
+        layers.push_back({{"type", "lstm"}, {"units", h}, {"gate_order", {"input", "forget", "cell", "output"}},
+                          {"input_weights", matrix(4 * h, d)}, {"recurrent_weights", matrix(4 * h, h)}, {"bias", bias(4 * h)},
+                          {"output", "updated_hidden"}});
+        layers.push_back({{"type", "dense"}, {"weights", matrix(d, h)}, {"bias", bias(d)}, {"activation", "relu"}});
+        layers.push_back({{"type", "dense"}, {"weights", matrix(ny, d)}, {"bias", bias(ny)}, {"activation", "linear"}});
+        spec["network"]["layers"] = layers;
+        spec.erase("test_vectors");  // the outputs of the old weights
+        spec["description"] = "benchmark network " + wide + " with seeded random weights, interface of " + in;
     }
     std::ofstream o(out);
     o << spec.dump(1) << "\n";
