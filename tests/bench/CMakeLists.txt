@@ -92,6 +92,7 @@ bench_variant(hcci_af3 HORIZON 3 METHOD active_set PRECISION float)
 # a bigger network (issue 22, target 4): dense 64 -> LSTM(16) -> dense 64 -> 4 outputs, seeded weights,
 # HCCI's interface, N = 10; its loops are recorded with itself (nmpc_bench.cpp, scenario_for)
 bench_variant(wide64 HORIZON 10 WIDE 64:16)
+bench_variant(wide64_ls8 HORIZON 10 WIDE 64:16 LINE_SEARCH_STEPS 8)  # 8 line-search trials: MINSTEP 47 % -> 20 % of its solves
 # time against the horizon
 foreach(n IN ITEMS 5 10 20 30 50 100)
   bench_variant(hcci_r${n} HORIZON ${n} METHOD riccati)
