@@ -130,7 +130,7 @@ TEST(GenerateCommand, HelpExplainsTheCommands) {
 
 TEST(GenerateCommand, AutoPicksTheQpMethodFromTheSizeAndTheSoftPenalties) {
     // auto: the active set when the condensed QP has N NU <= 40 unknowns and every soft side has Z > 0
-    // (with its own default iteration limit, 2 x (sides + soft sides): HCCI 2 x (42 + 24)); the
+    // (with its own default iteration limit, 2 x (sides + soft sides): HCCI 2 x (39 + 21)); the
     // condensed interior point when a soft side lacks Z; Riccati above 40 unknowns
     const fs::path d = temp_dir("auto");
     auto method_of = [&](const nlohmann::json& spec, const std::string& tag) {
@@ -142,11 +142,11 @@ TEST(GenerateCommand, AutoPicksTheQpMethodFromTheSizeAndTheSoftPenalties) {
         const std::string key = "#define HCCI_QP_METHOD_NAME \"";
         const auto p = h.find(key);
         const std::string method = p == std::string::npos ? "" : h.substr(p + key.size(), h.find('"', p + key.size()) - p - key.size());
-        const bool limit132 = c.find("#define NMPC_DEFAULT_QP_MAX_ITERATIONS 132\n") != std::string::npos;
-        return method + (limit132 ? " 132" : "");
+        const bool limit120 = c.find("#define NMPC_DEFAULT_QP_MAX_ITERATIONS 120\n") != std::string::npos;
+        return method + (limit120 ? " 120" : "");
     };
     nlohmann::json spec = nlohmann::json::parse(read(kHcci));
-    EXPECT_EQ(method_of(spec, "as_is"), "active_set 132");
+    EXPECT_EQ(method_of(spec, "as_is"), "active_set 120");
     nlohmann::json linear_only = spec;
     linear_only["mpc"]["outputs"][0]["Zl"] = 0.0;
     EXPECT_EQ(method_of(linear_only, "no_Zl"), "condensed");

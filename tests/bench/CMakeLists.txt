@@ -173,7 +173,7 @@ add_test(NAME loop_holds_float_riccati_rti_imep_3_to_5
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.2 995 "1 2 3 4" --precision float --qp-method riccati 1000 1)
 set_tests_properties(loop_holds_rti_imep_3_to_5 loop_holds_float_riccati_rti_imep_3_to_5 PROPERTIES
                      ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR};LOOP_DRIVER_IMEP=3.0 5.0" TIMEOUT 300)
-# (default IMEP levels: 0.037-0.038 bar settled with NOx weight 0.9, the same cost trade-off; bound 0.05)
+# (default IMEP levels: settled 0.037-0.038 bar with the NOx weight of 0.9-1.0, the same cost trade-off; bound 0.05)
 foreach(method riccati condensed)
   add_test(NAME loop_holds_float_${method}_rti
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.05 995 "1 2 3 4" --precision float --qp-method ${method} 1000 1)

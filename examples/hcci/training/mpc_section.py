@@ -16,7 +16,7 @@ def hcci_mpc_section():
             {"signal": "ca50", "weight": 1.0, "reference": 6.0, "lower": 0.0, "upper": 17.0, **soft},
             # no lower bound (a NOx >= 0 bound only penalises negative predictions at low load); the
             # upper bound is a 50 ppm back-off below the experiment's 300 ppm (docs/hcci.md, section 4)
-            {"signal": "nox", "weight": 0.9, "reference": 0.0, "upper": 250.0,
+            {"signal": "nox", "weight": 1.0, "reference": 0.0, "upper": 250.0,
              "soft": True, "zu": 10.0, "Zu": 100.0},
             # MPRR is only a constraint (not in the paper's cost)
             {"signal": "mprr", "upper": 15.0, "lower": 0.0, **soft},
