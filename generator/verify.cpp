@@ -118,6 +118,21 @@ VectorXd take(const std::vector<double>& v, size_t& pos, int n) {
     return x;
 }
 
+// A warmed-up observer: 15 cycles of the model on random inputs inside the middle 60 % of their ranges,
+// from the state x and the outputs yprev given; leaves the state, the last outputs and the last inputs in
+// x, yprev and u.
+void warm_up_observer(const ReferenceModel& model, const Mpc& mpc, std::mt19937& rng, VectorXd& x, VectorXd& yprev,
+                      VectorXd& u) {
+    std::uniform_real_distribution<double> U01(0, 1);
+    for (int c = 0; c < 15; ++c) {
+        for (const MpcInput& mi : mpc.inputs) u(mi.index) = mi.lower + (mi.upper - mi.lower) * (0.2 + 0.6 * U01(rng));
+        VectorXd xn, y;
+        model.step<double>(x, model.network_input(u, yprev), xn, y);
+        x = xn;
+        yprev = y;
+    }
+}
+
 std::string qp_command(const RefQp& q) {
     Out o;
     o << "Q";
@@ -208,14 +223,8 @@ int run_ocp_check(const Spec& spec, const VerifyOptions& opt) {
     for (int k = 0; k < opt.ocp_states; ++k) {
         Scenario sc;
         VectorXd x = VectorXd::Zero(NX), yprev = Eigen::Map<const VectorXd>(spec.output_scaling.offset.data(), NY), u(NU);
-        if (k % 2 == 0) {  // a warmed-up observer
-            for (int c = 0; c < 15; ++c) {
-                for (const MpcInput& mi : mpc.inputs) u(mi.index) = mi.lower + (mi.upper - mi.lower) * (0.2 + 0.6 * U01(rng));
-                VectorXd xn, y;
-                model.step<double>(x, model.network_input(u, yprev), xn, y);
-                x = xn;
-                yprev = y;
-            }
+        if (k % 2 == 0) {
+            warm_up_observer(model, mpc, rng, x, yprev, u);
         } else {  // adversarial: random LSTM state and output history, inputs at a bound or anywhere
             for (int i = 0; i < NX; ++i) x(i) = 1.8 * U01(rng) - 0.9;
             for (int o = 0; o < NY; ++o) yprev(o) = spec.outputs[o].min + (spec.outputs[o].max - spec.outputs[o].min) * U01(rng);
@@ -512,13 +521,7 @@ int run_verify(const VerifyOptions& opt) {
     auto random_scenario = [&](int k) {
         Scenario sc;
         VectorXd x = VectorXd::Zero(NX), yprev = Eigen::Map<const VectorXd>(spec.output_scaling.offset.data(), NY), u(NU);
-        for (int c = 0; c < 15; ++c) {
-            for (const MpcInput& mi : mpc.inputs) u(mi.index) = mi.lower + (mi.upper - mi.lower) * (0.2 + 0.6 * U01(rng));
-            VectorXd xn, y;
-            model.step<double>(x, model.network_input(u, yprev), xn, y);
-            x = xn;
-            yprev = y;
-        }
+        warm_up_observer(model, mpc, rng, x, yprev, u);
         sc.x = x;
         sc.y_prev = yprev;
         sc.u_prev = u;
