@@ -37,8 +37,10 @@ static double clock_seconds(void)
 #define NMPC_CLOCK_SECONDS() clock_seconds()
 #endif
 #ifdef NMPC_CLOCK_SECONDS
+#define NMPC_HAVE_CLOCK 1
 #define NMPC_TIMED(...) __VA_ARGS__
 #else
+#define NMPC_HAVE_CLOCK 0
 #define NMPC_TIMED(...) /* no clock: the times stay at reset_stats' 0 */
 #endif
 
@@ -49,12 +51,6 @@ static double clock_seconds(void)
  * du diagonal, each further failure 100 times more; past NMPC_DAMPING_MAX the iterate is converged */
 #define NMPC_DAMPING_START ((nmpc_real)1 / 10)
 #define NMPC_DAMPING_MAX ((nmpc_real)1e5)
-
-#ifdef NMPC_CLOCK_SECONDS
-#define NMPC_HAVE_CLOCK 1
-#else
-#define NMPC_HAVE_CLOCK 0
-#endif
 
 /* unit roundoff of nmpc_real: the line search's limit of resolution is 1000 of it, relative to phi */
 static const nmpc_real real_epsilon = sizeof(nmpc_real) == sizeof(float) ? (nmpc_real)1.1920929e-7 : (nmpc_real)2.220446049250313e-16;
