@@ -778,6 +778,41 @@ RefResult ReferenceSolver::feedback() {
     if (d.status != REF_QP_SUCCESS) { fallback(res, RefStatus::QpFailure, z0); return res; }
     res.status = RefStatus::Success;
     res.max_defect = max_defect(dU, Z);
+    if (options.globalization == SolverOptions::Globalization::MeritBacktracking) {
+        // the acceptance test: du + alpha d.du from the measured z_0, alpha = 1, 1/2, ...
+        // (max_line_search_steps trials, at least one), kept at the first alpha whose φ is no larger
+        // than the prepared plan's (alpha = 0, from the same z_0), else the prepared plan
+        RefIteration& rec = res.iterations.back();
+        double lam_hard = 0;
+        for (int i = 0; i < N_; ++i)
+            for (int r = 0; r < ng(); ++r)
+                if (rows_[r].kind == Row::Kind::Output && !rows_[r].soft) lam_hard = std::max({lam_hard, d.lam_lg[i](r), d.lam_ug[i](r)});
+        rec.mu_h = std::max(10.0, 1.1 * lam_hard);
+        rec.merit_0 = merit(rti_dU_, rec.mu_h);
+        rec.merit_accepted = rec.merit_0;
+        rec.alpha = 0;
+        Eigen::MatrixXd step(N_, nu_);
+        for (int i = 0; i < N_; ++i) step.row(i) = d.du[i].transpose();
+        const int trials = std::max(1, options.max_line_search_steps);
+        double alpha = 1.0;
+        dU = rti_dU_;
+        for (int t = 0; t < trials; ++t, alpha *= 0.5) {
+            const Eigen::MatrixXd trial = rti_dU_ + alpha * step;
+            const double phi = merit(trial, rec.mu_h);
+            rec.line_search_trials = t + 1;
+            if (phi <= rec.merit_0) {
+                rec.alpha = alpha;
+                rec.merit_accepted = phi;
+                dU = trial;
+                break;
+            }
+        }
+        Eigen::MatrixXd Y;
+        simulate(z0, dU, Z, Y);
+        rec.dU_after = dU;
+        rec.Z_after = Z;
+        res.max_defect = 0;
+    }
     finish(res, du_to_plan(dU, up_of(z0)), z0);
     return res;
 }

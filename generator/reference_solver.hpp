@@ -85,8 +85,9 @@ struct RefIteration {
     double model_decrease = 0;       // gᵀd + ½dᵀHd (least-squares part of the QP model only)
     double predicted_decrease = 0;   // predicted reduction of φ by the QP step (see the choices above)
     int line_search_trials = 0;      // φ evaluations
-    double alpha = 0;                // step taken: 1 in fixed_step and RTI, a power of ½ in merit;
-                                     // 0 when the iterate converged or no step was accepted
+    double alpha = 0;                // step taken: 1 in fixed_step (RTI too), a power of ½ in merit (RTI's
+                                     // acceptance test too); 0 when the iterate converged or no step
+                                     // was accepted (RTI: the prepared plan kept)
     Eigen::MatrixXd dU_after;      // the iterate after this iteration (= dU when no step was taken)
     Eigen::MatrixXd Z_after;       // fixed_step: the (Δu, z) iterate after the full step; merit: simulated
 };

@@ -109,8 +109,9 @@ struct SolverOptions {
     bool qp_warm_start = true;   // SQP iterations after the first start the QP from the previous multipliers
     bool jacobian_cache = true;  // model Jacobians through the cache of piecewise-linear blocks (opt.jacobian_cache)
     // RTI: the feedback moves each planned input by at most this fraction of its range from the plan it
-    // was prepared at (0: no limit); its one full Gauss-Newton step has no line search (docs/formulation.md)
-    double rti_input_step_limit = 0.2;
+    // was prepared at (0: no limit): the trust region of its one Gauss-Newton step, which with
+    // merit_backtracking the acceptance test then shortens or rejects (docs/formulation.md)
+    double rti_input_step_limit = 0.25;
 };
 
 // mpc.disturbance (offset-free MPC): an output-disturbance estimate d, updated every cycle from the

@@ -197,7 +197,7 @@ TEST(SpecValidation, RtiInputStepLimitIsAFractionOfTheRange) {
     j["mpc"]["solver"]["rti_input_step_limit"] = 0;
     EXPECT_EQ(solver_options_of(j).rti_input_step_limit, 0.0);
     j["mpc"]["solver"].erase("rti_input_step_limit");
-    EXPECT_EQ(solver_options_of(j).rti_input_step_limit, 0.2);
+    EXPECT_EQ(solver_options_of(j).rti_input_step_limit, 0.25);
 }
 
 TEST(SpecValidation, ComplementarityToleranceMustBePositiveAndReachableInFloat) {

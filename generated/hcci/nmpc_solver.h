@@ -52,7 +52,8 @@ typedef struct {
     int rti;                 /* 0: full SQP per solve, 1: real-time iteration (prepare/feedback) */
     int max_sqp_iterations;
     nmpc_real tol_stationarity, tol_constraint;
-    int line_search;         /* 1: merit backtracking with forward simulation, 0: full steps */
+    int line_search;         /* 1: merit backtracking with forward simulation (RTI: its acceptance
+                              * test), 0: full steps */
     int max_line_search_steps;
     nmpc_real regularization; /* added to the Gauss-Newton Hessian's diagonal */
     int qp_max_iterations;
@@ -63,9 +64,10 @@ typedef struct {
                         * QP when the previous QP was solved (docs/formulation.md, "Warm start and shift") */
     int warm_start;    /* 1: start from the shifted previous plan, 0: hold the last input */
     /* RTI: the feedback moves each planned input u_i by at most this fraction of the input's range
-     * (upper - lower) from the plan prepare() linearised at; 0: no limit. RTI's one full Gauss-Newton
-     * step has no line search, and on a strongly nonlinear network a large step leaves the region where
-     * the linearisation holds (docs/formulation.md, "Warm start and shift") */
+     * (upper - lower) from the plan prepare() linearised at; 0: no limit. The trust region of RTI's one
+     * Gauss-Newton step: on a strongly nonlinear network a large step leaves the region where the
+     * linearisation holds; with line_search the feedback's acceptance test then shortens or rejects
+     * the step (docs/formulation.md, "Warm start and shift") */
     nmpc_real rti_input_step_limit;
     int jacobian_cache; /* 1: model Jacobians through the cache (the same numbers, fewer operations when
                          * a block's ReLU pattern repeats), 0: step_jac every time */
@@ -87,7 +89,7 @@ typedef struct {
     int sqp_iterations;
     int qp_iterations;     /* summed over the SQP iterations */
     int qp_iterations_max; /* largest of one QP */
-    int line_search_steps; /* step halvings, summed */
+    int line_search_steps; /* step halvings, summed (RTI: trials its acceptance test rejected) */
     int stop_reason;       /* nmpc_stop_reason */
     int qp_retries;        /* QPs solved again after a failure (cold start, more regularisation) */
     int damped_qps;        /* QPs solved with Levenberg-Marquardt damping after a line search failed */
@@ -95,7 +97,8 @@ typedef struct {
     nmpc_real kkt_stationarity; /* ||H d||_inf of the last QP = NLP stationarity at its iterate */
     nmpc_real kkt_constraint;   /* largest hard-row violation (normalised) + largest defect */
     nmpc_real defect;           /* largest |F(z_i, du_i) - z_{i+1}| of the last iterate (0 with line search) */
-    nmpc_real cost;             /* merit function of the returned plan (RTI: of its linearised prediction) */
+    nmpc_real cost;             /* merit function of the returned plan (RTI without line_search: of its
+                                 * linearised prediction) */
     /* seconds; the line search's full-step trial also evaluates the Jacobians of the next QP (except in
      * the last iteration): that model time counts in time_line_search, not in time_linearize */
     double time_total, time_linearize, time_qp, time_line_search, time_feedback;

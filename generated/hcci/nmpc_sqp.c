@@ -932,6 +932,20 @@ enum {
  * steps reach at every iteration without getting anywhere) */
 #define NMPC_LS_STALL ((nmpc_real)1e-6 + 20000 * real_epsilon)
 
+/* penalty on hard output rows: above 1.1 x their largest multiplier in the last QP, never decreasing
+ * within a solve */
+static void raise_merit_penalty(nmpc_solver *s)
+{
+    int i, g;
+    for (i = 0; i < NMPC_N; ++i)
+        for (g = 0; g < NMPC_NG; ++g)
+            if (row_kind[g] == NMPC_ROW_OUTPUT && !row_soft[g]) {
+                const nmpc_real lam = s->work.qp.lam_lg[i][g] > s->work.qp.lam_ug[i][g] ? s->work.qp.lam_lg[i][g] : s->work.qp.lam_ug[i][g];
+                if (11 * lam / 10 > s->work.mu_merit)
+                    s->work.mu_merit = 11 * lam / 10;
+            }
+}
+
 /* Merit backtracking along the QP's du from the current iterate (docs/formulation.md, "Globalisation").
  * Trials alpha = 1, 1/2, ...: the first max_line_search_steps accepted by the Armijo test on the
  * predicted reduction pred, then NMPC_LS_EXTRA_TRIALS more accepted on any decrease of phi beyond its
@@ -946,14 +960,7 @@ static int line_search(nmpc_solver *s, int last, int *status)
     nmpc_real row_try[NMPC_N][NMPC_NG];
     nmpc_real phi0, pred, resolution, alpha = 1;
     int i, j, a, g, ls, trials, probe = 0;
-    /* penalty on hard output rows: above 1.1 x their largest multiplier, never decreasing within a solve */
-    for (i = 0; i < NMPC_N; ++i)
-        for (g = 0; g < NMPC_NG; ++g)
-            if (row_kind[g] == NMPC_ROW_OUTPUT && !row_soft[g]) {
-                const nmpc_real lam = s->work.qp.lam_lg[i][g] > s->work.qp.lam_ug[i][g] ? s->work.qp.lam_lg[i][g] : s->work.qp.lam_ug[i][g];
-                if (11 * lam / 10 > s->work.mu_merit)
-                    s->work.mu_merit = 11 * lam / 10;
-            }
+    raise_merit_penalty(s);
     /* phi of the iterate: the accepted trial's value, unless the penalty has grown since */
     if (!(s->work.merit_mu == s->work.mu_merit)) {
         s->work.merit_cur = merit(s, s->work.du, s->work.z,
@@ -1069,6 +1076,51 @@ static void plan_next_state(const nmpc_solver *s, nmpc_real z1[NMPC_NZ])
     for (j = 0; j < NMPC_NU; ++j)
         du0[j] = s->work.u[0][j] - s->work.z[0][NMPC_IU + j];
     stage_eval(NULL, s->work.z[0], du0, z1, y0, NULL, NULL, NULL, NULL, 0);
+}
+
+/* RTI's acceptance test (merit_backtracking; docs/formulation.md, "Warm start and shift"): the feedback's
+ * step du + alpha qp.du, alpha = 1, 1/2, ... (max_line_search_steps trials, at least one), simulated from
+ * the measured z_0, is kept at the first alpha whose merit is no larger than that of the prepared plan
+ * (alpha = 0) from the same z_0; if none is, the prepared plan is kept. The QP is linearised at the
+ * predicted z_0, so its predicted decrease is not one from the measured z_0: the test asks for plain
+ * decrease. Leaves z, y, row the simulation of the kept du (plan_simulated). */
+static void rti_accept(nmpc_solver *s)
+{
+    nmpc_real du_try[NMPC_N][NMPC_NU], z_try[NMPC_N + 1][NMPC_NZ], y_try[NMPC_N + 1][NMPC_NY];
+    nmpc_real row_try[NMPC_N][NMPC_NG];
+    nmpc_real phi0, alpha = 1;
+    int i, j, a, g, ls;
+    const int trials = s->opt.max_line_search_steps > 1 ? s->opt.max_line_search_steps : 1;
+    raise_merit_penalty(s);
+    for (a = 0; a < NMPC_NZ; ++a)
+        s->work.z[0][a] = z_try[0][a] = s->work.z0[a];
+    simulate(s, s->work.du, s->work.z, s->work.y, s->work.row, NMPC_SIM_VALUES, NULL);
+    phi0 = merit(s, s->work.du, s->work.z, s->work.y, s->work.row);
+    for (ls = 0; ls < trials; ++ls) {
+        nmpc_real phi;
+        for (i = 0; i < NMPC_N; ++i)
+            for (j = 0; j < NMPC_NU; ++j)
+                du_try[i][j] = s->work.du[i][j] + alpha * s->work.qp.du[i][j];
+        simulate(s, du_try, z_try, y_try, row_try, NMPC_SIM_VALUES, NULL);
+        phi = merit(s, du_try, z_try, y_try, row_try);
+        if (phi <= phi0) {
+            for (i = 0; i <= NMPC_N; ++i) {
+                for (a = 0; a < NMPC_NZ; ++a)
+                    s->work.z[i][a] = z_try[i][a];
+                for (j = 0; j < NMPC_NY; ++j)
+                    s->work.y[i][j] = y_try[i][j];
+                if (i < NMPC_N) {
+                    for (j = 0; j < NMPC_NU; ++j)
+                        s->work.du[i][j] = du_try[i][j];
+                    for (g = 0; g < NMPC_NG; ++g)
+                        s->work.row[i][g] = row_try[i][g];
+                }
+            }
+            return;
+        }
+        alpha /= 2;
+        ++s->stats.line_search_steps;
+    }
 }
 
 /* ---- drivers ---- */
@@ -1208,6 +1260,7 @@ int nmpc_solver_prepare(nmpc_solver *s)
     limit_rti_input_steps(s);
     nmpc_qp_prepare(&s->work.qp); /* the condensed method condenses the matrices here, before the measurement */
     s->stats.defect = 0;
+    s->work.mu_merit = 10; /* the acceptance test's penalty on hard output rows, raised by the feedback's QP */
     s->work.lin_valid = 0; /* the iterate of solve() is not this one */
     NMPC_TIMED(s->stats.time_linearize = NMPC_CLOCK_SECONDS() - t0;)
     s->work.prepared = 1;
@@ -1219,7 +1272,7 @@ int nmpc_solver_feedback(nmpc_solver *s)
 {
     nmpc_real fallback[NMPC_N][NMPC_NU];
     NMPC_TIMED(double t0; double t1;)
-    int i, j, a, status, qs;
+    int i, j, a, status, qs, traj = NMPC_TRAJ_STALE;
     if (!s->work.prepared)
         nmpc_solver_prepare(s);
     NMPC_TIMED(t0 = NMPC_CLOCK_SECONDS();)
@@ -1252,14 +1305,22 @@ int nmpc_solver_feedback(nmpc_solver *s)
     if (status == NMPC_SUCCESS) {
         s->stats.kkt_stationarity = step_products(&s->work.qp, &s->work.qp_model);
         s->stats.kkt_constraint = hard_violation(s) + s->stats.defect;
-        for (i = 0; i < NMPC_N; ++i)
-            for (j = 0; j < NMPC_NU; ++j)
-                s->work.du[i][j] += s->work.qp.du[i][j];
-        /* RTI is one full-step iteration by definition; as in acados a solved QP reports SUCCESS */
-        linear_prediction(s);
+        /* as in acados a solved QP reports SUCCESS, also where the acceptance test keeps the prepared plan */
+        if (s->opt.line_search) {
+            NMPC_TIMED(const double t_ls = NMPC_CLOCK_SECONDS();)
+            rti_accept(s);
+            NMPC_TIMED(s->stats.time_line_search = NMPC_CLOCK_SECONDS() - t_ls;)
+            traj = NMPC_TRAJ_SIMULATED;
+        } else {
+            /* fixed_step: the full step of one Gauss-Newton iteration */
+            for (i = 0; i < NMPC_N; ++i)
+                for (j = 0; j < NMPC_NU; ++j)
+                    s->work.du[i][j] += s->work.qp.du[i][j];
+            linear_prediction(s);
+            traj = NMPC_TRAJ_LINEAR;
+        }
     }
-    status = finish(s, status, (const nmpc_real (*)[NMPC_NU])fallback,
-                             status == NMPC_SUCCESS ? NMPC_TRAJ_LINEAR : NMPC_TRAJ_STALE);
+    status = finish(s, status, (const nmpc_real (*)[NMPC_NU])fallback, traj);
     s->work.prepared = 0;
     NMPC_TIMED(s->stats.time_feedback = NMPC_CLOCK_SECONDS() - t0;
                s->stats.time_total = s->stats.time_linearize + s->stats.time_feedback;)
