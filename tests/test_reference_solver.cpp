@@ -7,6 +7,7 @@
 #include <fstream>
 #include <functional>
 #include <random>
+#include <set>
 
 #include <Eigen/Dense>
 #include <nlohmann/json.hpp>
@@ -887,13 +888,14 @@ Eigen::VectorXd converge_first_cycle(ReferenceSolver& s) {
 }  // namespace
 
 TEST(ReferenceSolver, RtiFeedbackIsOneFullStepOnThePreparedQp) {
-    // Cycle 1 by SQP; cycle 2 by RTI: prepare() shifts and linearises at the predicted state (READY),
-    // feedback() embeds the measured z_0 as dz_0 and takes one full step.
+    // Cycle 1 by SQP; cycle 2 by RTI with fixed_step: prepare() shifts and linearises at the predicted
+    // state (READY), feedback() embeds the measured z_0 as dz_0 and takes one full step.
     ReferenceSolver s = make_solver();
     const Eigen::VectorXd z_pred = converge_first_cycle(s);
 
     ReferenceSolver sqp1 = s;  // for comparison: one fixed-step SQP iteration from the same warm start
     s.options.mode = SolverOptions::Mode::Rti;
+    s.options.globalization = SolverOptions::Globalization::FixedStep;  // no acceptance test (tested below)
     s.options.rti_input_step_limit = 0;  // SQP has no such limit (the next test covers it)
     EXPECT_EQ(s.prepare(), RefStatus::Ready);
     const ReferenceSolver prepared = s;
@@ -941,15 +943,16 @@ TEST(ReferenceSolver, RtiFeedbackIsOneFullStepOnThePreparedQp) {
 
 TEST(ReferenceSolver, RtiFeedbackMovesNoInputFurtherThanItsStepLimit) {
     // Cycle 1 converged at a fuel reference of 1.3; then the fuel reference jumps to 0.1 with a heavy
-    // weight. Without a limit RTI's full step moves the fuel by more than 0.2 of its range; with the
-    // spec's limit 0.2 every planned input stays within 0.2 of its range of the prepared plan (to 1e-9:
-    // the QP tolerance of 1e-10 in normalised units), and the fuel of the first stage reaches it.
+    // weight. Without a limit RTI's full step (fixed_step) moves the fuel by more than 0.25 of its range;
+    // with a limit of 0.2 every planned input stays within 0.2 of its range of the prepared plan (to
+    // 1e-9: the QP tolerance of 1e-10 in normalised units), and the fuel of the first stage reaches it.
     ReferenceSolver s = make_solver();
     const Eigen::VectorXd z_pred = converge_first_cycle(s);
     s.set_input_weight(kFuel, 500.0);
     s.set_input_reference(kFuel, 0.1);
     s.options.mode = SolverOptions::Mode::Rti;
-    EXPECT_EQ(s.options.rti_input_step_limit, 0.2);  // the spec's default
+    s.options.globalization = SolverOptions::Globalization::FixedStep;
+    EXPECT_EQ(s.options.rti_input_step_limit, 0.25);  // the spec's default
     Eigen::MatrixXd range(1, s.nu());
     for (const MpcInput& in : hcci_spec().mpc->inputs) range(0, in.index) = in.upper - in.lower;
     auto feedback_moves = [&](double limit) {
@@ -967,6 +970,52 @@ TEST(ReferenceSolver, RtiFeedbackMovesNoInputFurtherThanItsStepLimit) {
     EXPECT_GT(free_move(0, kFuel), 0.25);
     EXPECT_LE(limited_move.maxCoeff(), 0.2 + 1e-9);
     EXPECT_NEAR(limited_move(0, kFuel), 0.2, 1e-9);
+}
+
+TEST(ReferenceSolver, RtiAcceptanceTestKeepsTheFirstStepThatDoesNotRaiseTheMerit) {
+    // merit_backtracking: the feedback simulates du + alpha d from the measured z_0 and keeps the first
+    // alpha = 1, 1/2, ... (max_line_search_steps trials) whose merit is at most the prepared plan's
+    // (alpha = 0), else the prepared plan. Checked against merit() itself after reference jumps from
+    // the converged first cycle, measured on and off the prediction, with and without the limit: the
+    // fuel jump takes the full step, the IMEP and CA50 jumps 1/8 to 1/2 of it.
+    ReferenceSolver s0 = make_solver();
+    const Eigen::VectorXd z_pred = converge_first_cycle(s0);
+    s0.options.mode = SolverOptions::Mode::Rti;
+    ASSERT_EQ(s0.options.globalization, SolverOptions::Globalization::MeritBacktracking);
+    std::mt19937 g(3);
+    Eigen::VectorXd delta = Eigen::VectorXd::Zero(s0.nz());
+    delta.head(8) = 0.3 * randn(g, 8);
+    std::set<double> alphas;
+    for (int scenario = 0; scenario < 3; ++scenario)
+        for (double limit : {0.0, 0.25})
+            for (double off : {0.0, 1.0, -1.0}) {
+                ReferenceSolver t = s0;
+                t.options.rti_input_step_limit = limit;
+                Eigen::VectorXd r = t.references().row(0).transpose();
+                if (scenario == 0) { t.set_input_weight(kFuel, 500.0); t.set_input_reference(kFuel, 0.1); }
+                if (scenario == 1) { r(0) *= 0.3; t.set_output_weight(0, 100.0); }
+                if (scenario == 2) { r(1) += 10; t.set_output_weight(1, 100.0); }
+                t.set_reference_all(r);
+                ASSERT_EQ(t.prepare(), RefStatus::Ready);
+                t.set_initial_z(z_pred + off * delta);
+                const RefResult f = t.feedback();
+                ASSERT_EQ(f.status, RefStatus::Success);
+                const RefIteration& it = f.iterations.at(0);
+                EXPECT_EQ(it.merit_0, t.merit(it.dU, it.mu_h));
+                Eigen::MatrixXd step(t.N(), t.nu());
+                for (int i = 0; i < t.N(); ++i) step.row(i) = it.qp_solution.du[i].transpose();
+                double expected = 0, alpha = 1;
+                for (int k = 0; k < t.options.max_line_search_steps && expected == 0; ++k, alpha /= 2)
+                    if (t.merit(it.dU + alpha * step, it.mu_h) <= it.merit_0) expected = alpha;
+                EXPECT_EQ(it.alpha, expected) << "limit " << limit << " off " << off;
+                EXPECT_EQ(it.dU_after, it.dU + expected * step);
+                EXPECT_LE(it.merit_accepted, it.merit_0);
+                EXPECT_LE((f.du - it.dU_after).cwiseAbs().maxCoeff(), 1e-9);  // finish() clamps to the QP tolerance
+                alphas.insert(it.alpha);
+            }
+    EXPECT_EQ(alphas.count(1.0), 1u) << "some case takes the full step";
+    EXPECT_LT(*alphas.begin(), 1.0) << "some case takes a shortened step";
+    EXPECT_GT(*alphas.begin(), 0.0);
 }
 
 TEST(ReferenceSolver, SettersValidateTheirArguments) {

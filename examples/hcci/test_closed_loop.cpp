@@ -235,35 +235,41 @@ INSTANTIATE_TEST_SUITE_P(Cases, ClosedLoopRun,
                                            RunCase{"sqp_sensor_effects", true, hcci_cl::Mode::sqp, "sensor_effects"}),
                          [](const ::testing::TestParamInfo<RunCase>& i) { return std::string(i.param.name); });
 
-// RTI's feedback returns the control without simulating the plan (it keeps the QP's linearised
-// prediction); the next prepare() must still linearise at the model's exact response to the applied
-// input, the state z_1 that a simulation of the plan gives: bit for bit, since it is the same evaluation.
+// RTI's feedback with fixed_step returns the control without simulating the plan (it keeps the QP's
+// linearised prediction), with merit_backtracking (the spec's) its acceptance test simulates it; either
+// way the next prepare() must linearise at the model's exact response to the applied input, the state
+// z_1 that a simulation of the plan gives: bit for bit, since it is the same evaluation.
 TEST(RtiStep, PreparesAtTheModelsResponseToTheAppliedInput) {
-    auto s = std::make_unique<hcci_solver>();
-    hcci_solver_init(s.get());
-    s->opt.rti = 1;
-    hcci_model m;
-    hcci_model_init(&m);
-    hcci_real u[HCCI_NU];
-    for (int j = 0; j < HCCI_NU; ++j) u[j] = (s->g_lower[j] + s->g_upper[j]) / 2;
-    hcci_real ref[HCCI_NY];
-    for (int o = 0; o < HCCI_NY; ++o) ref[o] = s->y_ref[0][o];
-    for (int k = 0; k < 12; ++k) {
-        hcci_real y_meas[HCCI_NY];
-        hcci_model_observe(&m, u, m.y_prev, y_meas);  // the model is the plant: y = its own prediction
-        for (int o = 0; o < HCCI_NY; ++o) m.y_prev[o] = y_meas[o];
-        hcci_solver_set_initial_state(s.get(), m.x, m.y_prev, u);
-        ref[0] = k < 6 ? 2.5 : 4.5;  // a step, so that the plan moves
-        hcci_solver_set_reference_all(s.get(), ref);
-        hcci_solver_feedback(s.get());
-        ASSERT_EQ(s->stats.status, HCCI_SUCCESS) << "cycle " << k;
-        EXPECT_EQ(s->work.plan_simulated, 0) << "feedback left the simulation out";
-        hcci_real pu[HCCI_N][HCCI_NU], py[HCCI_N][HCCI_NY], px[HCCI_N + 1][HCCI_NX];
-        hcci_solver_get_plan(s.get(), pu, py, px);
-        hcci_solver_prepare(s.get());
-        for (int a = 0; a < HCCI_NX; ++a) EXPECT_EQ(s->work.z0_lin[a], px[1][a]) << "cycle " << k << " LSTM state " << a;
-        for (int j = 0; j < HCCI_NU; ++j) EXPECT_EQ(s->work.z0_lin[HCCI_NX + HCCI_NF + j], pu[0][j]) << "cycle " << k << " input " << j;
-        hcci_solver_get_control(s.get(), u);
+    for (int line_search : {1, 0}) {
+        SCOPED_TRACE(line_search ? "merit_backtracking" : "fixed_step");
+        auto s = std::make_unique<hcci_solver>();
+        hcci_solver_init(s.get());
+        ASSERT_EQ(s->opt.line_search, 1) << "specs/hcci.json: merit_backtracking";
+        s->opt.rti = 1;
+        s->opt.line_search = line_search;
+        hcci_model m;
+        hcci_model_init(&m);
+        hcci_real u[HCCI_NU];
+        for (int j = 0; j < HCCI_NU; ++j) u[j] = (s->g_lower[j] + s->g_upper[j]) / 2;
+        hcci_real ref[HCCI_NY];
+        for (int o = 0; o < HCCI_NY; ++o) ref[o] = s->y_ref[0][o];
+        for (int k = 0; k < 12; ++k) {
+            hcci_real y_meas[HCCI_NY];
+            hcci_model_observe(&m, u, m.y_prev, y_meas);  // the model is the plant: y = its own prediction
+            for (int o = 0; o < HCCI_NY; ++o) m.y_prev[o] = y_meas[o];
+            hcci_solver_set_initial_state(s.get(), m.x, m.y_prev, u);
+            ref[0] = k < 6 ? 2.5 : 4.5;  // a step, so that the plan moves
+            hcci_solver_set_reference_all(s.get(), ref);
+            hcci_solver_feedback(s.get());
+            ASSERT_EQ(s->stats.status, HCCI_SUCCESS) << "cycle " << k;
+            EXPECT_EQ(s->work.plan_simulated, line_search) << "fixed_step: feedback left the simulation out";
+            hcci_real pu[HCCI_N][HCCI_NU], py[HCCI_N][HCCI_NY], px[HCCI_N + 1][HCCI_NX];
+            hcci_solver_get_plan(s.get(), pu, py, px);
+            hcci_solver_prepare(s.get());
+            for (int a = 0; a < HCCI_NX; ++a) EXPECT_EQ(s->work.z0_lin[a], px[1][a]) << "cycle " << k << " LSTM state " << a;
+            for (int j = 0; j < HCCI_NU; ++j) EXPECT_EQ(s->work.z0_lin[HCCI_NX + HCCI_NF + j], pu[0][j]) << "cycle " << k << " input " << j;
+            hcci_solver_get_control(s.get(), u);
+        }
     }
 }
 
@@ -368,8 +374,11 @@ TEST(StartUp, ColdObserverOneWarmupCycle) {
     }
 }
 
-// RTI alone (the spec's step limit, no line search) on the noise-free nominal plant, with and without
-// the disturbance estimate: no misfire, no output outside its constraint.
+// RTI alone (the spec's step limit and its acceptance test) on the noise-free nominal plant, with and
+// without the disturbance estimate: no misfire, no output outside its constraint, and IMEP RMSE 0.135 /
+// 0.136 bar (1.64x the SQP's 0.082; the full step within the same limit, before the acceptance test:
+// 0.146 / 0.147 at a limit of 0.2). Bound 0.140: the run is deterministic, the margin is for the
+// compiler's rounding.
 TEST(Rti, NoiseFreeNominalWithAndWithoutEstimate) {
     for (bool dist : {true, false}) {
         hcci_cl::Config cfg;
@@ -380,8 +389,42 @@ TEST(Rti, NoiseFreeNominalWithAndWithoutEstimate) {
         const Excursions e = excursions(r);
         EXPECT_EQ(e.misfires, 0) << "estimate " << dist;
         EXPECT_EQ(e.outputs, 0) << "estimate " << dist;
+        EXPECT_LE(rmse(r, HCCI_Y_IMEP), 0.140) << "estimate " << dist;
         EXPECT_LE(rmse(r, HCCI_Y_CA50), hcci_cl::PaperFigures::ca50_rmse_cad) << "estimate " << dist;
     }
+}
+
+// RTI in every mismatch case, noise-free, with and without the estimate: no misfire and no measured
+// output outside its constraint in any of the 32 runs (the full step within a limit of 0.2 had 3
+// misfire cycles either way, e.g. intake_temp_plus10 and ignition_fast).
+TEST(Rti, NoiseFreeMismatchCasesWithAndWithoutEstimate) {
+    for (const std::string& m : hcci::mismatch_case_names())
+        for (bool dist : {true, false}) {
+            hcci_cl::Config cfg;
+            cfg.mode = hcci_cl::Mode::rti;
+            cfg.noise = false;
+            cfg.mismatch = m;
+            cfg.disturbance = dist;
+            const Excursions e = excursions(full_run(cfg));
+            EXPECT_EQ(e.misfires, 0) << m << ", estimate " << dist;
+            EXPECT_EQ(e.outputs, 0) << m << ", estimate " << dist;
+        }
+}
+
+// RTI on the noisy nominal plant, seeds 1-5, with and without the estimate: no misfire, no measured
+// output outside its constraint (the full step within a limit of 0.2 lost the engine with the estimate
+// at seeds 1 and 2: 2 and 1 misfire cycles).
+TEST(Rti, NoisySeedsWithAndWithoutEstimate) {
+    for (std::uint64_t seed = 1; seed <= 5; ++seed)
+        for (bool dist : {true, false}) {
+            hcci_cl::Config cfg;
+            cfg.mode = hcci_cl::Mode::rti;
+            cfg.seed = seed;
+            cfg.disturbance = dist;
+            const Excursions e = excursions(full_run(cfg));
+            EXPECT_EQ(e.misfires, 0) << "seed " << seed << ", estimate " << dist;
+            EXPECT_EQ(e.outputs, 0) << "seed " << seed << ", estimate " << dist;
+        }
 }
 
 TEST(ClosedLoopConfig, RejectsBadValues) {
