@@ -160,13 +160,13 @@ set_tests_properties(loop_driver_smoke PROPERTIES ENVIRONMENT "BUILD=${PROJECT_B
 # at the SQP iteration limit) with SUCCESS. With mu's target at the float tolerance of 1e-4 instead of
 # 1e-6, 3 of these 4 RTI seeds lost the plant (docs/performance.md, "float builds"); before the heavy
 # rows entered the Riccati factor orthogonally, 11 of 300 feedbacks failed.
-# RTI's input step limit (mpc.solver.rti_input_step_limit, 0.2 of the range): IMEP steps between 3 and
-# 5 bar. Without the limit every seed lost the plant for tens of cycles (settled IMEP RMSE 1.0-1.7 bar,
-# the fuel at a bound in 50-128 of 1000 cycles); with it 0.045-0.050 bar, against 0.028-0.040 by SQP.
-# Since the spec's NOx weight is 0.9 (was 0.05; docs/hcci.md section 4) the optimum itself trades IMEP
-# for NOx at 5 bar: 0.139-0.140 bar settled on every seed and method, the same in double and float, a
-# property of the cost and not a lost loop. Bound 0.2 bar (a lost loop: 1.0-1.7). Double with the spec's
-# QP method (the active set) and float with the Riccati method.
+# RTI's trust region and acceptance test (mpc.solver.rti_input_step_limit, 0.25 of the range;
+# docs/formulation.md "Warm start and shift"): IMEP steps between 3 and 5 bar. Without the limit and the
+# test every seed lost the plant for tens of cycles (settled IMEP RMSE 1.0-1.7 bar, the fuel at a bound
+# in 50-128 of 1000 cycles). Since the spec's NOx weight is 0.9-1.0 (was 0.05; docs/hcci.md section 4)
+# the optimum itself trades IMEP for NOx at 5 bar: 0.147 bar settled on seeds 1-4 (the limit of 0.2
+# alone: 0.147 too), a property of the cost and not a lost loop. Bound 0.2 bar (a lost loop: 1.0-1.7).
+# Double with the spec's QP method (the active set) and float with the Riccati method.
 add_test(NAME loop_holds_rti_imep_3_to_5
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.2 995 "1 2 3 4" 1000 1)
 add_test(NAME loop_holds_float_riccati_rti_imep_3_to_5
