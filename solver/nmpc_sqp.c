@@ -1107,7 +1107,7 @@ static void rti_accept(nmpc_solver *s)
             for (i = 0; i <= NMPC_N; ++i) {
                 for (a = 0; a < NMPC_NZ; ++a)
                     s->work.z[i][a] = z_try[i][a];
-                for (j = 0; j < NMPC_NY; ++j)
+                for (j = 0; j < NMPC_NY && (i < NMPC_N || NMPC_HAS_TERMINAL); ++j) /* y_N: terminal cost only */
                     s->work.y[i][j] = y_try[i][j];
                 if (i < NMPC_N) {
                     for (j = 0; j < NMPC_NU; ++j)
