@@ -781,13 +781,23 @@ RefResult ReferenceSolver::feedback() {
     if (options.globalization == SolverOptions::Globalization::MeritBacktracking) {
         // the acceptance test: du + alpha d.du from the measured z_0, alpha = 1, 1/2, ...
         // (max_line_search_steps trials, at least one), kept at the first alpha whose φ is no larger
-        // than the prepared plan's (alpha = 0, from the same z_0), else the prepared plan
+        // than the prepared plan's (alpha = 0, from the same z_0), else the prepared plan; the full step
+        // also when its φ is no larger than the QP model's φ of the prepared plan (φ at the
+        // linearisation plus the model's change by dz_0 through A, du = 0)
         RefIteration& rec = res.iterations.back();
         double lam_hard = 0;
         for (int i = 0; i < N_; ++i)
             for (int r = 0; r < ng(); ++r)
                 if (rows_[r].kind == Row::Kind::Output && !rows_[r].soft) lam_hard = std::max({lam_hard, d.lam_lg[i](r), d.lam_ug[i](r)});
         rec.mu_h = std::max(10.0, 1.1 * lam_hard);
+        RefQpSolution d0 = d;
+        d0.dz[0] = it.qp.dz0;
+        for (int i = 0; i < N_; ++i) {
+            d0.du[i].setZero();
+            d0.dz[i + 1] = it.qp.A[i] * d0.dz[i];
+        }
+        rec.merit_model_0 = cost(rti_dU_, rti_Z_) + soft_penalty(rti_dU_, rti_Z_) + rec.mu_h * hard_output_violation(rti_dU_, rti_Z_) -
+                            predicted_merit_decrease(it.qp, d0, rec.mu_h);
         rec.merit_0 = merit(rti_dU_, rec.mu_h);
         rec.merit_accepted = rec.merit_0;
         rec.alpha = 0;
@@ -800,7 +810,7 @@ RefResult ReferenceSolver::feedback() {
             const Eigen::MatrixXd trial = rti_dU_ + alpha * step;
             const double phi = merit(trial, rec.mu_h);
             rec.line_search_trials = t + 1;
-            if (phi <= rec.merit_0) {
+            if (phi <= rec.merit_0 || (t == 0 && phi <= rec.merit_model_0)) {
                 rec.alpha = alpha;
                 rec.merit_accepted = phi;
                 dU = trial;

@@ -82,6 +82,7 @@ struct RefIteration {
     double mu_h = 0;                 // hard-output penalty weight used in φ
     double merit_0 = 0;              // φ at the iterate
     double merit_accepted = 0;       // φ after the accepted step (φ(0) when none was accepted)
+    double merit_model_0 = 0;        // RTI: φ of the prepared plan from the measured z_0 as the QP models it
     double model_decrease = 0;       // gᵀd + ½dᵀHd (least-squares part of the QP model only)
     double predicted_decrease = 0;   // predicted reduction of φ by the QP step (see the choices above)
     int line_search_trials = 0;      // φ evaluations

@@ -1078,36 +1078,85 @@ static void plan_next_state(const nmpc_solver *s, nmpc_real z1[NMPC_NZ])
     stage_eval(NULL, s->work.z[0], du0, z1, y0, NULL, NULL, NULL, NULL, 0);
 }
 
+/* The QP model's change of phi by the step (dz, du) from its linearisation point: g'd + d'Hd/2 plus the
+ * change of the linearised output rows' penalties (predicted_decrease's model at any step, negated) */
+static nmpc_real model_change(const nmpc_solver *s, nmpc_real (*dz)[NMPC_NZ], nmpc_real (*du)[NMPC_NU])
+{
+    const nmpc_qp *qp = &s->work.qp;
+    const nmpc_real zero[NMPC_NU] = {0};
+    nmpc_real m = 0, hz[NMPC_NZ], hu[NMPC_NU];
+    int i, a, g, c;
+    for (i = 0; i <= NMPC_N; ++i) {
+        nmpc_qp_hessian_times(qp, i, dz[i], i < NMPC_N ? du[i] : zero, hz, hu);
+        for (a = 0; a < NMPC_NZ; ++a)
+            m += (qp->q[i][a] + hz[a] / 2) * dz[i][a];
+        for (a = 0; a < NMPC_NU && i < NMPC_N; ++a)
+            m += (qp->r[i][a] + hu[a] / 2) * du[i][a];
+        for (g = 0; g < NMPC_NG && i < NMPC_N; ++g) {
+            nmpc_real d = 0;
+            if (row_kind[g] != NMPC_ROW_OUTPUT)
+                continue; /* as in the merit: input and rate rows are linear and hold */
+            for (c = 0; c < NMPC_NZ; ++c)
+                d += qp->C[i][g][c] * dz[i][c];
+            for (c = 0; c < NMPC_NU; ++c)
+                d += qp->D[i][g][c] * du[i][c];
+            m += row_penalty(s, g, d - qp->lg[i][g], qp->ug[i][g] - d) - row_penalty(s, g, -qp->lg[i][g], qp->ug[i][g]);
+        }
+    }
+    return m;
+}
+
 /* RTI's acceptance test (merit_backtracking; docs/formulation.md, "Warm start and shift"): the feedback's
  * step du + alpha qp.du, alpha = 1, 1/2, ... (max_line_search_steps trials, at least one), simulated from
  * the measured z_0, is kept at the first alpha whose merit is no larger than that of the prepared plan
- * (alpha = 0) from the same z_0; if none is, the prepared plan is kept. The QP is linearised at the
- * predicted z_0, so its predicted decrease is not one from the measured z_0: the test asks for plain
- * decrease. Leaves z, y, row the simulation of the kept du (plan_simulated). */
+ * (alpha = 0) from the same z_0; if none is, the prepared plan is kept. The full step is kept at once,
+ * without simulating the prepared plan, when its merit is no larger than the QP model's prediction of
+ * the prepared plan's: the exact merit at the linearisation plus the model's change by dz_0 (through A,
+ * du = 0), no model evaluation; equal to the exact one when the measurement is the prediction. Leaves
+ * z, y, row the simulation of the kept plan (plan_simulated). */
 static void rti_accept(nmpc_solver *s)
 {
     nmpc_real du_try[NMPC_N][NMPC_NU], z_try[NMPC_N + 1][NMPC_NZ], y_try[NMPC_N + 1][NMPC_NY];
-    nmpc_real row_try[NMPC_N][NMPC_NG];
-    nmpc_real phi0, alpha = 1;
-    int i, j, a, g, ls;
+    nmpc_real row_try[NMPC_N][NMPC_NG], dz0[NMPC_N + 1][NMPC_NZ], du0[NMPC_N][NMPC_NU];
+    nmpc_real phi0 = 0, phi_hat, alpha = 1;
+    int i, j, a, c, g, ls, have_phi0 = 0;
     const int trials = s->opt.max_line_search_steps > 1 ? s->opt.max_line_search_steps : 1;
+    const nmpc_qp *qp = &s->work.qp;
     raise_merit_penalty(s);
     for (a = 0; a < NMPC_NZ; ++a)
-        s->work.z[0][a] = z_try[0][a] = s->work.z0[a];
-    simulate(s, s->work.du, s->work.z, s->work.y, s->work.row, NMPC_SIM_VALUES, NULL);
-    phi0 = merit(s, s->work.du, s->work.z, s->work.y, s->work.row);
+        dz0[0][a] = qp->dz0[a];
+    for (i = 0; i < NMPC_N; ++i) {
+        for (a = 0; a < NMPC_NZ; ++a) {
+            nmpc_real v = 0;
+            for (c = 0; c < NMPC_NZ; ++c)
+                v += qp->A[i][a][c] * dz0[i][c];
+            dz0[i + 1][a] = v;
+        }
+        for (j = 0; j < NMPC_NU; ++j)
+            du0[i][j] = 0;
+    }
+    phi_hat = merit(s, s->work.du, s->work.z, s->work.y, s->work.row) + model_change(s, dz0, du0); /* z, y, row: the linearisation's */
+    for (a = 0; a < NMPC_NZ; ++a)
+        z_try[0][a] = s->work.z0[a];
     for (ls = 0; ls < trials; ++ls) {
         nmpc_real phi;
         for (i = 0; i < NMPC_N; ++i)
             for (j = 0; j < NMPC_NU; ++j)
-                du_try[i][j] = s->work.du[i][j] + alpha * s->work.qp.du[i][j];
+                du_try[i][j] = s->work.du[i][j] + alpha * qp->du[i][j];
         simulate(s, du_try, z_try, y_try, row_try, NMPC_SIM_VALUES, NULL);
         phi = merit(s, du_try, z_try, y_try, row_try);
-        if (phi <= phi0) {
+        if (!(ls == 0 && phi <= phi_hat) && !have_phi0) { /* the prepared plan from the measured z_0 */
+            for (a = 0; a < NMPC_NZ; ++a)
+                s->work.z[0][a] = s->work.z0[a];
+            simulate(s, s->work.du, s->work.z, s->work.y, s->work.row, NMPC_SIM_VALUES, NULL);
+            phi0 = merit(s, s->work.du, s->work.z, s->work.y, s->work.row);
+            have_phi0 = 1;
+        }
+        if ((ls == 0 && phi <= phi_hat) || phi <= phi0) {
             for (i = 0; i <= NMPC_N; ++i) {
                 for (a = 0; a < NMPC_NZ; ++a)
                     s->work.z[i][a] = z_try[i][a];
-                for (j = 0; j < NMPC_NY && (i < NMPC_N || NMPC_HAS_TERMINAL); ++j) /* y_N: terminal cost only */
+                for (j = 0; j < NMPC_NY && (i < NMPC_N || NMPC_HAS_TERMINAL); ++j)
                     s->work.y[i][j] = y_try[i][j];
                 if (i < NMPC_N) {
                     for (j = 0; j < NMPC_NU; ++j)

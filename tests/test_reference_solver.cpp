@@ -975,7 +975,9 @@ TEST(ReferenceSolver, RtiFeedbackMovesNoInputFurtherThanItsStepLimit) {
 TEST(ReferenceSolver, RtiAcceptanceTestKeepsTheFirstStepThatDoesNotRaiseTheMerit) {
     // merit_backtracking: the feedback simulates du + alpha d from the measured z_0 and keeps the first
     // alpha = 1, 1/2, ... (max_line_search_steps trials) whose merit is at most the prepared plan's
-    // (alpha = 0), else the prepared plan. Checked against merit() itself after reference jumps from
+    // (alpha = 0), else the prepared plan; the full step also when its merit is at most the QP model's
+    // merit of the prepared plan, which is the exact one when the measurement is the prediction.
+    // Checked against merit() itself after reference jumps from
     // the converged first cycle, measured on and off the prediction, with and without the limit: the
     // fuel jump takes the full step, the IMEP and CA50 jumps 1/8 to 1/2 of it.
     ReferenceSolver s0 = make_solver();
@@ -1002,14 +1004,17 @@ TEST(ReferenceSolver, RtiAcceptanceTestKeepsTheFirstStepThatDoesNotRaiseTheMerit
                 ASSERT_EQ(f.status, RefStatus::Success);
                 const RefIteration& it = f.iterations.at(0);
                 EXPECT_EQ(it.merit_0, t.merit(it.dU, it.mu_h));
+                if (off == 0) EXPECT_NEAR(it.merit_model_0, it.merit_0, 1e-12 * it.merit_0);
                 Eigen::MatrixXd step(t.N(), t.nu());
                 for (int i = 0; i < t.N(); ++i) step.row(i) = it.qp_solution.du[i].transpose();
                 double expected = 0, alpha = 1;
-                for (int k = 0; k < t.options.max_line_search_steps && expected == 0; ++k, alpha /= 2)
-                    if (t.merit(it.dU + alpha * step, it.mu_h) <= it.merit_0) expected = alpha;
+                for (int k = 0; k < t.options.max_line_search_steps && expected == 0; ++k, alpha /= 2) {
+                    const double phi = t.merit(it.dU + alpha * step, it.mu_h);
+                    if (phi <= it.merit_0 || (k == 0 && phi <= it.merit_model_0)) expected = alpha;
+                }
                 EXPECT_EQ(it.alpha, expected) << "limit " << limit << " off " << off;
                 EXPECT_EQ(it.dU_after, it.dU + expected * step);
-                EXPECT_LE(it.merit_accepted, it.merit_0);
+                EXPECT_LE(it.merit_accepted, std::max(it.merit_0, it.merit_model_0));
                 EXPECT_LE((f.du - it.dU_after).cwiseAbs().maxCoeff(), 1e-9);  // finish() clamps to the QP tolerance
                 alphas.insert(it.alpha);
             }
