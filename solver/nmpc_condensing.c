@@ -180,7 +180,7 @@ static void stage_cost_factored(nmpc_qp *qp, int i)
             continue;
         for (a = 0; a < ncol; ++a) {
             const nmpc_real k = K[l][a];
-            for (c = 0; c < NMPC_QP_NW; ++c)
+            for (c = 0; c <= a; ++c) /* (the lower triangle: mirrored at the end) */
                 qp->condensing.Hc[a][c] += k * K[l][c];
         }
     }
@@ -190,7 +190,7 @@ static void stage_cost_factored(nmpc_qp *qp, int i)
             continue;
         for (a = 0; a < n; ++a) {
             const nmpc_real g = d * qp->condensing.Gam[i][e][a];
-            for (c = 0; c < NMPC_QP_NW; ++c)
+            for (c = 0; c <= a; ++c)
                 qp->condensing.Hc[a][c] += g * qp->condensing.Gam[i][e][c];
         }
     }
