@@ -83,39 +83,24 @@ static void row_kinds(nmpc_qp *qp)
 
 /* out = M Gam over the nonzero entries of M only (M: A, C, and Q or the Hessian factor Lz). The
  * Jacobians of the du augmentation have many exact zeros (the previous-input rows of A, the input rows
- * of C, a terminal Q without state weights), so the product runs over the nonzero entries of each row,
- * whole rows of NMPC_QP_NW entries of Gam. A row without a zero takes the plain loop: counting the
- * zeros vectorises, listing them does not. (m is not const: C99 does not convert a pointer to arrays
- * to one to const arrays.) */
+ * of C, a terminal Q without state weights), so the product skips each zero entry of a row: a branch
+ * that takes the same way for every call at the same row, while the whole rows of NMPC_QP_NW entries of
+ * Gam are vectorised. (m is not const: C99 does not convert a pointer to arrays to one to const
+ * arrays.) */
 static void sparse_times_gam(nmpc_real m[][NMPC_NZ], int rows, nmpc_real gam[NMPC_NZ][NMPC_QP_NW], nmpc_real out[][NMPC_QP_NW])
 {
-    int a, e, k, c, n;
-    int nz[NMPC_NZ];
+    int a, e, c;
     nmpc_real acc[NMPC_QP_NW]; /* a local sum: out may be a neighbour of gam in the struct, which
                                         * keeps the compiler from vectorising a sum into out itself */
     for (a = 0; a < rows; ++a) {
-        n = 0;
-        for (e = 0; e < NMPC_NZ; ++e)
-            n += m[a][e] != 0;
         for (c = 0; c < NMPC_QP_NW; ++c)
             acc[c] = 0;
-        if (n == NMPC_NZ) {
-            for (e = 0; e < NMPC_NZ; ++e) {
-                const nmpc_real v = m[a][e];
-                for (c = 0; c < NMPC_QP_NW; ++c)
-                    acc[c] += v * gam[e][c];
-            }
-        } else {
-            n = 0;
-            for (e = 0; e < NMPC_NZ; ++e) {
-                nz[n] = e;
-                n += m[a][e] != 0;
-            }
-            for (k = 0; k < n; ++k) {
-                const nmpc_real v = m[a][nz[k]];
-                for (c = 0; c < NMPC_QP_NW; ++c)
-                    acc[c] += v * gam[nz[k]][c];
-            }
+        for (e = 0; e < NMPC_NZ; ++e) {
+            const nmpc_real v = m[a][e];
+            if (v == 0)
+                continue;
+            for (c = 0; c < NMPC_QP_NW; ++c)
+                acc[c] += v * gam[e][c];
         }
         for (c = 0; c < NMPC_QP_NW; ++c)
             out[a][c] = acc[c];
@@ -180,7 +165,7 @@ static void stage_cost_factored(nmpc_qp *qp, int i)
             continue;
         for (a = 0; a < ncol; ++a) {
             const nmpc_real k = K[l][a];
-            for (c = 0; c < NMPC_QP_NW; ++c)
+            for (c = 0; c <= a; ++c) /* (the lower triangle: mirrored at the end) */
                 qp->condensing.Hc[a][c] += k * K[l][c];
         }
     }
@@ -190,7 +175,7 @@ static void stage_cost_factored(nmpc_qp *qp, int i)
             continue;
         for (a = 0; a < n; ++a) {
             const nmpc_real g = d * qp->condensing.Gam[i][e][a];
-            for (c = 0; c < NMPC_QP_NW; ++c)
+            for (c = 0; c <= a; ++c)
                 qp->condensing.Hc[a][c] += g * qp->condensing.Gam[i][e][c];
         }
     }
