@@ -104,31 +104,48 @@ foreach(n IN ITEMS 5 10 15 20)
   bench_variant(hcci_a${n} HORIZON ${n} METHOD active_set)
 endforeach()
 
-# operation counts: C++ copies of the generated code with counting reals (flop_count.hpp)
+# operation counts: C++ copies of the generated code with counting reals (flop_count.hpp); and C copies of
+# their QP, compiled as the generated C, whose kernels nmpc_bench --kernels times one by one (both copies
+# end with tests/bench/kernel_hooks.c, the kernels' entry points)
 set(BENCH_FLOP_SOURCES "")
+set(BENCH_KERNEL_LIBS "")
+set(kernel_hooks ${CMAKE_CURRENT_SOURCE_DIR}/kernel_hooks.c)
 foreach(name IN ITEMS hcci_r3 hcci_c3 hcci_a3 wide64)
   set(gen ${CMAKE_CURRENT_BINARY_DIR}/nmpcgen_bench_${name})
   set(out ${CMAKE_CURRENT_BINARY_DIR}/flop/${name})
+  set(kout ${CMAKE_CURRENT_BINARY_DIR}/kern/${name})
   add_custom_command(OUTPUT ${out}/${name}flop_model.cpp ${out}/${name}flop_qp.cpp ${out}/${name}flop_solver.cpp
                             ${out}/${name}flop_model.h ${out}/${name}flop_qp.h ${out}/${name}flop_solver.h
                             ${out}/${name}flop_config.h
-    COMMAND ${CMAKE_COMMAND} -DIN_DIR=${gen} -DNAME=${name} -DOUT_DIR=${out} -P ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
+    COMMAND ${CMAKE_COMMAND} -DIN_DIR=${gen} -DNAME=${name} -DOUT_DIR=${out} -DHOOKS=${kernel_hooks} -P ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
     DEPENDS ${gen}/${name}_model.c ${gen}/${name}_qp.c ${gen}/${name}_solver.c ${gen}/${name}_model.h ${gen}/${name}_qp.h
-            ${gen}/${name}_solver.h ${gen}/${name}_config.h ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
+            ${gen}/${name}_solver.h ${gen}/${name}_config.h ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake ${kernel_hooks}
     COMMENT "operation-counting copy of ${name}" VERBATIM)
+  add_custom_command(OUTPUT ${kout}/${name}kern_qp.c ${kout}/${name}kern_qp.h ${kout}/${name}kern_config.h
+    COMMAND ${CMAKE_COMMAND} -DIN_DIR=${gen} -DNAME=${name} -DOUT_DIR=${kout} -DKIND=kern -DHOOKS=${kernel_hooks} -P ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
+    DEPENDS ${gen}/${name}_qp.c ${gen}/${name}_qp.h ${gen}/${name}_config.h ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake ${kernel_hooks}
+    COMMENT "kernel-timing copy of ${name}'s QP" VERBATIM)
+  add_library(bench_kern_${name} STATIC ${kout}/${name}kern_qp.c)
+  target_include_directories(bench_kern_${name} PRIVATE ${kout} ${gen})
+  set_target_properties(bench_kern_${name} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+  target_compile_options(bench_kern_${name} PRIVATE ${bench_c_flags})
+  add_dependencies(bench_kern_${name} bench_${name})
+  list(APPEND BENCH_KERNEL_LIBS bench_kern_${name})
   string(TOUPPER ${name} NAME_UPPER)
   set(NAME ${name})
   configure_file(${CMAKE_CURRENT_SOURCE_DIR}/flop_adapter.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_flop.cpp @ONLY)
   set(srcs ${out}/${name}flop_model.cpp ${out}/${name}flop_qp.cpp ${out}/${name}flop_solver.cpp ${CMAKE_CURRENT_BINARY_DIR}/adapters/${name}_flop.cpp)
-  set_source_files_properties(${srcs} PROPERTIES INCLUDE_DIRECTORIES "${out};${gen};${CMAKE_CURRENT_SOURCE_DIR}")
+  set_source_files_properties(${srcs} PROPERTIES INCLUDE_DIRECTORIES "${out};${kout};${gen};${CMAKE_CURRENT_SOURCE_DIR}")
   list(APPEND BENCH_FLOP_SOURCES ${srcs})
 endforeach()
-# the copies are C compiled as C++ with a class type: quiet about what is fine there
+# the machine's multiply-add rate, compiled as the generated C is (its flags, no FMA contraction)
+add_library(bench_simd_rate STATIC simd_rate.c)
+target_compile_options(bench_simd_rate PRIVATE ${bench_c_flags} -ffp-contract=off)
 set_source_files_properties(${BENCH_FLOP_SOURCES} PROPERTIES COMPILE_OPTIONS "-O1;-w")
 
 add_executable(nmpc_bench nmpc_bench.cpp ${BENCH_ADAPTERS} ${BENCH_FLOP_SOURCES})
 target_include_directories(nmpc_bench PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/adapters)
-target_link_libraries(nmpc_bench PRIVATE ${BENCH_LIBS} benchmark::benchmark nlohmann_json::nlohmann_json)
+target_link_libraries(nmpc_bench PRIVATE ${BENCH_LIBS} ${BENCH_KERNEL_LIBS} bench_simd_rate benchmark::benchmark nlohmann_json::nlohmann_json)
 # what the benchmark prints about the build (a header: the texts hold parentheses and quotes)
 file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/adapters/bench_config.h CONTENT
 "#define NMPCGEN_BENCH_SPEC \"${HCCI_SPEC}\"

@@ -91,17 +91,30 @@ struct OpCounts {
     long long flops() const { return add + mul + div; }
 };
 
+// One of the QP method's kernels (tests/bench/kernel_hooks.c) on the QP of the report: its operation
+// count, its median time (the timed C copy, compiled as the generated C), the bytes of its operands and
+// the stages it covers (0: not per stage)
+struct KernelRow {
+    std::string name;
+    OpCounts ops;
+    double seconds = 0;
+    long bytes = 0;
+    int stages = 0;
+};
+
 // of one model step with Jacobians, one forward step, one full cycle (observer update + solve) and that
 // cycle's last QP alone, at cycle k of the scenario (cycles 0..k run before, as in the timed loop)
 struct FlopReport {
     OpCounts step_jac, step, cycle, qp;
     OpCounts step_jac_hit;  // step_jac_cached when both blocks hit (the same point a second time)
     int qp_iterations = 0;
+    std::vector<KernelRow> kernels;  // filled when asked for (nmpc_bench --kernels)
 };
 
 struct FlopReporter {
     std::string name;  // the variant counted
-    std::function<FlopReport(const Scenario&, int)> report;
+    // kernels: also count and time the QP method's kernels (FlopReport::kernels)
+    std::function<FlopReport(const Scenario&, int, bool kernels)> report;
 };
 
 inline std::vector<FlopReporter>& flop_reporters() {

@@ -1,26 +1,41 @@
-# cmake -DIN_DIR=<generated dir> -DNAME=<prefix> -DOUT_DIR=<dir> -P flop_transform.cmake
-# Copies the generated C of <NAME> as C++ with <NAME>_real = nmpc_bench::Counted (tests/bench/flop_count.hpp)
-# and the prefix renamed to <NAME>flop, so that the copy links next to the original. The algorithm sources
-# (nmpc_*) are used from IN_DIR as they are: the renamed instantiations give them the new prefix.
+# cmake -DIN_DIR=<generated dir> -DNAME=<prefix> -DOUT_DIR=<dir> [-DKIND=flop|kern] [-DHOOKS=<file>] -P flop_transform.cmake
+# KIND flop (the default): copies the generated C of <NAME> as C++ with <NAME>_real = nmpc_bench::Counted
+# (tests/bench/flop_count.hpp) and the prefix renamed to <NAME>flop, so that the copy links next to the
+# original. KIND kern: the QP part only, as C with its own real type, the prefix renamed to <NAME>kern (the
+# kernels timed one by one). HOOKS: a file #included at the end of the copied <NAME>_qp.c
+# (tests/bench/kernel_hooks.c: entry points to the method's static kernels). The algorithm sources (nmpc_*)
+# are used from IN_DIR as they are: the renamed instantiations give them the new prefix.
+if(NOT KIND)
+  set(KIND flop)
+endif()
 string(TOUPPER ${NAME} UPPER)
+string(TOUPPER ${KIND} KIND_UPPER)
 file(MAKE_DIRECTORY ${OUT_DIR})
-foreach(part config model qp solver)
+if(KIND STREQUAL "flop")
+  set(parts config model qp solver)
+else()
+  set(parts config qp)
+endif()
+foreach(part ${parts})
   foreach(ext h c)
     if(NOT EXISTS ${IN_DIR}/${NAME}_${part}.${ext})
       continue()  # (config has no .c)
     endif()
     file(READ ${IN_DIR}/${NAME}_${part}.${ext} text)
-    if(text MATCHES "typedef (double|float) ${NAME}_real;")
+    if(KIND STREQUAL "flop" AND text MATCHES "typedef (double|float) ${NAME}_real;")
       # (the include goes first: the typedef itself sits inside the header's extern "C" block)
       string(REGEX REPLACE "typedef (double|float) ${NAME}_real;" "typedef nmpc_bench::Counted ${NAME}_real;" text "${text}")
       set(text "#include \"flop_count.hpp\"\n${text}")
     endif()
-    string(REPLACE "${NAME}_" "${NAME}flop_" text "${text}")
-    string(REPLACE "${UPPER}_" "${UPPER}FLOP_" text "${text}")
-    if(ext STREQUAL "c")
-      set(out ${OUT_DIR}/${NAME}flop_${part}.cpp)
+    string(REPLACE "${NAME}_" "${NAME}${KIND}_" text "${text}")
+    string(REPLACE "${UPPER}_" "${UPPER}${KIND_UPPER}_" text "${text}")
+    if(HOOKS AND part STREQUAL "qp" AND ext STREQUAL "c")
+      set(text "${text}\n#include \"${HOOKS}\"\n")
+    endif()
+    if(ext STREQUAL "c" AND KIND STREQUAL "flop")
+      set(out ${OUT_DIR}/${NAME}${KIND}_${part}.cpp)
     else()
-      set(out ${OUT_DIR}/${NAME}flop_${part}.h)
+      set(out ${OUT_DIR}/${NAME}${KIND}_${part}.${ext})
     endif()
     # write only on change, so that the copy is not recompiled needlessly
     set(old "")

@@ -5,6 +5,9 @@
 //   nmpc_bench --scaling M [--csv FILE]   time against the horizon, M solves per variant
 //   nmpc_bench --info                     machine, flags, struct/code/stack sizes, generation and
 //                                         compile times, operation counts and achieved GFLOP/s
+//   nmpc_bench --kernels                  per kernel (model step, condensing, factorisations, Riccati stage,
+//                                         one QP iteration): flops, median time, GFLOP/s against the
+//                                         machine's measured scalar and SIMD multiply-add rate, bytes
 //   nmpc_bench --all N                    --info, --latency N and --scaling N/20: the full report
 //   nmpc_bench --smoke                    everything, briefly (the CTest test: no timing is judged)
 // Options: --variant NAME (latency mode, repeatable; default the N = 3 variants), --cpu K (pin to core K,
@@ -769,6 +772,74 @@ double scalar_peak_gflops() {
     return best;
 }
 
+// the multiply-add rate of the build's ISA (simd_rate.c, compiled as the generated C): 16 independent
+// chains of width-wide vectors, best of 5 runs of 10^7 steps
+extern "C" double nmpc_bench_rate_v2(long n, double a, double b);
+extern "C" double nmpc_bench_rate_v4(long n, double a, double b);
+extern "C" int nmpc_bench_rate_widest(void);
+extern "C" const char* nmpc_bench_rate_isa(void);
+
+double simd_rate_gflops(int width) {
+    volatile double a = 0.999999, b = 1e-7;
+    double best = 0;
+    for (int rep = 0; rep < 5; ++rep) {
+        const long n = 10'000'000;
+        const double t0 = now_s();
+        volatile double r = width == 4 ? nmpc_bench_rate_v4(n, a, b) : nmpc_bench_rate_v2(n, a, b);
+        (void)r;
+        const double t = now_s() - t0;
+        best = std::max(best, 2.0 * 16 * width * static_cast<double>(n) / t / 1e9);
+    }
+    return best;
+}
+
+// One row of the kernel table: flops, median time, the rate achieved, the time at the bound (the flops at
+// the widest measured multiply-add rate) and the ratio to it, the bytes of the operands and the flops per
+// byte; per stage where the kernel runs over the stages
+void print_kernel_row(const std::string& name, const nb::OpCounts& ops, double seconds, long bytes, int stages, double bound_gflops) {
+    const double f = static_cast<double>(ops.flops());
+    const double bound = f / bound_gflops / 1e9;
+    char per_stage[32] = "";
+    if (stages > 0) std::snprintf(per_stage, sizeof per_stage, "%.3f", seconds / stages * 1e6);
+    char intensity[32] = "";
+    if (bytes > 0) std::snprintf(intensity, sizeof intensity, "%.2f", f / static_cast<double>(bytes));
+    char bytes_text[32] = "";
+    if (bytes > 0) std::snprintf(bytes_text, sizeof bytes_text, "%ld", bytes);
+    std::printf("  %-52s %9lld %5lld %9.3f %9s %7.2f %9.3f %6.1f %8s %6s\n", name.c_str(), ops.flops(), ops.sqrt + ops.transcendental,
+                seconds * 1e6, per_stage, f / seconds / 1e9, bound * 1e6, seconds / bound, bytes_text, intensity);
+}
+
+void kernels_report() {
+    const double scalar = scalar_peak_gflops(), v2 = simd_rate_gflops(2);
+    const int widest = nmpc_bench_rate_widest();
+    const double v4 = widest >= 4 ? simd_rate_gflops(4) : 0;
+    const double bound = std::max(v2, v4);
+    std::printf("\n==== kernels: operation counts, time, and the machine's multiply-add rate ====\n");
+    std::printf("  CPU: %s\n", cpu_model().c_str());
+    std::printf("  flags of the generated C: %s (ISA macros: %s)\n", NMPCGEN_BENCH_C_FLAGS_TEXT, nmpc_bench_rate_isa());
+    std::printf("  multiply + add (no FMA), 16 independent chains, measured: scalar %.2f GFLOP/s, 2-wide %.2f GFLOP/s", scalar, v2);
+    if (widest >= 4) std::printf(", 4-wide %.2f GFLOP/s", v4);
+    else std::printf(" (no 4-wide: the build's ISA has no 256-bit vectors)");
+    std::printf("\n  bound: the flops at %.2f GFLOP/s (the widest); one dependent chain runs at a fraction of it (its latency)\n", bound);
+    for (const auto& fr : nb::flop_reporters()) {
+        const nb::Variant* v = find_variant(fr.name);
+        if (!v) continue;
+        const nb::Scenario& sc = scenario_for(*v, false);
+        const int k = std::min(sc.cycles - 1, 200);
+        const nb::FlopReport r = fr.report(sc, k, true);
+        std::printf("\n  %s: N = %d, NZ = %d, NU = %d, NG = %d, QP %s, %s (the QP of cycle %d of the scenario)\n", v->name.c_str(), v->N, v->nz,
+                    v->nu, v->ng, v->qp_method.c_str(), v->is_float ? "float" : "double", k);
+        std::printf("  %-52s %9s %5s %9s %9s %7s %9s %6s %8s %6s\n", "kernel", "flops", "sqrt+", "us", "us/stage", "GFLOP/s", "bound us",
+                    "ratio", "bytes", "flop/B");
+        const Dist tj = run_model(*v, sc, 20000, 0), tf = run_model(*v, sc, 20000, 1);
+        // the model's operands: its weights dominate (read once per step); not counted here, so no intensity
+        print_kernel_row("model step with Jacobians", r.step_jac, tj.median(), 0, 0, bound);
+        print_kernel_row("model step (forward only)", r.step, tf.median(), 0, 0, bound);
+        for (const auto& row : r.kernels) print_kernel_row(row.name, row.ops, row.seconds, row.bytes, row.stages, bound);
+    }
+    std::printf("  (sqrt+: square roots and exp/tanh, not in the flops; bytes: the operands read and written once)\n");
+}
+
 void info_report(bool timing_of_tools) {
     std::printf("==== machine and build ====\n");
     std::printf("  CPU: %s\n", cpu_model().c_str());
@@ -839,7 +910,7 @@ void info_report(bool timing_of_tools) {
         if (!v) continue;
         const nb::Scenario& sc = scenario_for(*v, false);
         const int k = std::min(sc.cycles - 1, 200);
-        const nb::FlopReport r = fr.report(sc, k);
+        const nb::FlopReport r = fr.report(sc, k, false);
         const Dist tj = run_model(*v, sc, 20000, 0), tf = run_model(*v, sc, 20000, 1);
         const double gj = static_cast<double>(r.step_jac.flops()) / tj.median() / 1e9;
         const double gf = static_cast<double>(r.step.flops()) / tf.median() / 1e9;
@@ -988,7 +1059,7 @@ void pin_to(int cpu) {
 int main(int argc, char** argv) {
     benchmark::Initialize(&argc, argv);
     long latency = 0, scaling = 0;
-    bool info = false, smoke = false, gbench = true, ftz = false;
+    bool info = false, kernels = false, smoke = false, gbench = true, ftz = false;
     int cpu = -1, cycles = 2000, rt_priority = 0;
     bool lock_memory = false;
     std::string csv;
@@ -1002,6 +1073,7 @@ int main(int argc, char** argv) {
         if (a == "--latency") { latency = std::stol(next()); gbench = false; }
         else if (a == "--scaling") { scaling = std::stol(next()); gbench = false; }
         else if (a == "--info") { info = true; gbench = false; }
+        else if (a == "--kernels") { kernels = true; gbench = false; }
         else if (a == "--all") { latency = std::stol(next()); scaling = std::max(1000L, latency / 20); info = true; gbench = false; }
         else if (a == "--smoke") { smoke = true; }
         else if (a == "--csv") csv = next();
@@ -1035,6 +1107,7 @@ int main(int argc, char** argv) {
         latency = 2000;
         scaling = 100;
         info = true;
+        kernels = true;
         cycles = std::min(cycles, 300);
     }
     const nb::Variant* primary = find_variant(kPrimary);
@@ -1052,6 +1125,7 @@ int main(int argc, char** argv) {
     }
     std::printf("nmpc_bench: subnormal numbers %s\n", ftz ? "flushed to zero (--flush-subnormals)" : "as IEEE 754 (the default)");
     if (info) info_report(true);
+    if (kernels) kernels_report();
     if (latency > 0) latency_report(latency, names);
     if (scaling > 0) scaling_report(scaling, csv);
     if (gbench || smoke) {
