@@ -121,9 +121,9 @@ foreach(name IN ITEMS hcci_r3 hcci_c3 hcci_a3 wide64)
     DEPENDS ${gen}/${name}_model.c ${gen}/${name}_qp.c ${gen}/${name}_solver.c ${gen}/${name}_model.h ${gen}/${name}_qp.h
             ${gen}/${name}_solver.h ${gen}/${name}_config.h ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake ${kernel_hooks}
     COMMENT "operation-counting copy of ${name}" VERBATIM)
-  add_custom_command(OUTPUT ${kout}/${name}kern_qp.c ${kout}/${name}kern_qp.h ${kout}/${name}kern_config.h
+  add_custom_command(OUTPUT ${kout}/${name}kern_qp.c ${kout}/${name}kern_qp.h ${kout}/${name}kern_config.h ${kout}/${name}kern_model.h
     COMMAND ${CMAKE_COMMAND} -DIN_DIR=${gen} -DNAME=${name} -DOUT_DIR=${kout} -DKIND=kern -DHOOKS=${kernel_hooks} -P ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake
-    DEPENDS ${gen}/${name}_qp.c ${gen}/${name}_qp.h ${gen}/${name}_config.h ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake ${kernel_hooks}
+    DEPENDS ${gen}/${name}_qp.c ${gen}/${name}_qp.h ${gen}/${name}_config.h ${gen}/${name}_model.h ${CMAKE_CURRENT_SOURCE_DIR}/flop_transform.cmake ${kernel_hooks}
     COMMENT "kernel-timing copy of ${name}'s QP" VERBATIM)
   add_library(bench_kern_${name} STATIC ${kout}/${name}kern_qp.c)
   target_include_directories(bench_kern_${name} PRIVATE ${kout} ${gen})

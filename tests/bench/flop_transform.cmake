@@ -1,7 +1,7 @@
 # cmake -DIN_DIR=<generated dir> -DNAME=<prefix> -DOUT_DIR=<dir> [-DKIND=flop|kern] [-DHOOKS=<file>] -P flop_transform.cmake
 # KIND flop (the default): copies the generated C of <NAME> as C++ with <NAME>_real = nmpc_bench::Counted
 # (tests/bench/flop_count.hpp) and the prefix renamed to <NAME>flop, so that the copy links next to the
-# original. KIND kern: the QP part only, as C with its own real type, the prefix renamed to <NAME>kern (the
+# original. KIND kern: the QP part only (and the model's header), as C with its own real type, the prefix renamed to <NAME>kern (the
 # kernels timed one by one). HOOKS: a file #included at the end of the copied <NAME>_qp.c
 # (tests/bench/kernel_hooks.c: entry points to the method's static kernels). The algorithm sources (nmpc_*)
 # are used from IN_DIR as they are: the renamed instantiations give them the new prefix.
@@ -14,11 +14,11 @@ file(MAKE_DIRECTORY ${OUT_DIR})
 if(KIND STREQUAL "flop")
   set(parts config model qp solver)
 else()
-  set(parts config qp)
+  set(parts config model qp)  # (model: its header only, which the config includes)
 endif()
 foreach(part ${parts})
   foreach(ext h c)
-    if(NOT EXISTS ${IN_DIR}/${NAME}_${part}.${ext})
+    if(NOT EXISTS ${IN_DIR}/${NAME}_${part}.${ext} OR (KIND STREQUAL "kern" AND part STREQUAL "model" AND ext STREQUAL "c"))
       continue()  # (config has no .c)
     endif()
     file(READ ${IN_DIR}/${NAME}_${part}.${ext} text)

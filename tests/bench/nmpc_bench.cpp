@@ -772,8 +772,9 @@ double scalar_peak_gflops() {
     return best;
 }
 
-// the multiply-add rate of the build's ISA (simd_rate.c, compiled as the generated C): 16 independent
-// chains of width-wide vectors, best of 5 runs of 10^7 steps
+// the multiply-add rate of the build's ISA (simd_rate.c, compiled as the generated C): 12 independent
+// chains of width-wide vectors (1: scalar), best of 5 runs of 10^7 steps
+extern "C" double nmpc_bench_rate_v1(long n, double a, double b);
 extern "C" double nmpc_bench_rate_v2(long n, double a, double b);
 extern "C" double nmpc_bench_rate_v4(long n, double a, double b);
 extern "C" int nmpc_bench_rate_widest(void);
@@ -785,10 +786,10 @@ double simd_rate_gflops(int width) {
     for (int rep = 0; rep < 5; ++rep) {
         const long n = 10'000'000;
         const double t0 = now_s();
-        volatile double r = width == 4 ? nmpc_bench_rate_v4(n, a, b) : nmpc_bench_rate_v2(n, a, b);
+        volatile double r = width == 4 ? nmpc_bench_rate_v4(n, a, b) : width == 2 ? nmpc_bench_rate_v2(n, a, b) : nmpc_bench_rate_v1(n, a, b);
         (void)r;
         const double t = now_s() - t0;
-        best = std::max(best, 2.0 * 16 * width * static_cast<double>(n) / t / 1e9);
+        best = std::max(best, 2.0 * 12 * width * static_cast<double>(n) / t / 1e9);
     }
     return best;
 }
@@ -810,14 +811,14 @@ void print_kernel_row(const std::string& name, const nb::OpCounts& ops, double s
 }
 
 void kernels_report() {
-    const double scalar = scalar_peak_gflops(), v2 = simd_rate_gflops(2);
+    const double scalar = simd_rate_gflops(1), v2 = simd_rate_gflops(2);
     const int widest = nmpc_bench_rate_widest();
     const double v4 = widest >= 4 ? simd_rate_gflops(4) : 0;
     const double bound = std::max(v2, v4);
     std::printf("\n==== kernels: operation counts, time, and the machine's multiply-add rate ====\n");
     std::printf("  CPU: %s\n", cpu_model().c_str());
     std::printf("  flags of the generated C: %s (ISA macros: %s)\n", NMPCGEN_BENCH_C_FLAGS_TEXT, nmpc_bench_rate_isa());
-    std::printf("  multiply + add (no FMA), 16 independent chains, measured: scalar %.2f GFLOP/s, 2-wide %.2f GFLOP/s", scalar, v2);
+    std::printf("  multiply + add (no FMA), 12 independent chains, measured: scalar %.2f GFLOP/s, 2-wide %.2f GFLOP/s", scalar, v2);
     if (widest >= 4) std::printf(", 4-wide %.2f GFLOP/s", v4);
     else std::printf(" (no 4-wide: the build's ISA has no 256-bit vectors)");
     std::printf("\n  bound: the flops at %.2f GFLOP/s (the widest); one dependent chain runs at a fraction of it (its latency)\n", bound);
