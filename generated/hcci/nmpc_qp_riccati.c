@@ -125,33 +125,29 @@ static int cholesky_upper(nmpc_real M[NMPC_QP_NM][NMPC_QP_NM], int k0, int ncols
 
 static void barrier_weights(nmpc_qp *qp);
 
-/* M += U'U + sum_e dl_e Xl_e' Xl_e (U: NMPC_NZ rows, Xl: nl rows) for the rank updates below: rows
- * 0..ncols-1 of M, the columns c0..width-1 of each, c0 = 0 for the first NMPC_RIC_HALF rows and
- * NMPC_RIC_HALF for the others, so that every inner loop runs a fixed length along a contiguous row
- * (the columns left of the diagonal are summed too and never read: the factor is the upper triangle).
- * Row by row, each row's updates in the order of U's rows and then Xl's (the same sums as one update
- * after the other), so that a row's partial sums can stay in registers over the updates. Zeros are
- * skipped (an input's bounds have two entries). A macro on the local arrays of ipm_factorize: a
- * function's pointers would have to be assumed to overlap, and its loops kept scalar. */
+/* M += w x x' for the rank updates below: rows 0..ncols-1 of M, the columns c0..NM-1 of each, c0 = 0
+ * for the first NMPC_RIC_HALF rows and NMPC_RIC_HALF for the others, so that every inner loop runs a
+ * fixed length along a contiguous row (the columns left of the diagonal are summed too and never read:
+ * the factor is the upper triangle). Zeros of x are skipped (an input's bounds have two entries). A
+ * macro on the local arrays of ipm_factorize: a function's pointers would have to be assumed to
+ * overlap, and its loops kept scalar. */
 #define NMPC_RIC_HALF ((NMPC_QP_NM / 2) & ~1)
-#define NMPC_RIC_ROWS(M, U, Xl, dl, nl, r0, r1, c0, width)                   \
+#define NMPC_RIC_RANK1(M, w, x, ncols, width)                                \
     do {                                                                     \
-        int ra_, re_, rc_;                                                   \
-        for (ra_ = (r0); ra_ < (r1); ++ra_) {                                \
-            for (re_ = 0; re_ < NMPC_NZ; ++re_) {                            \
-                const nmpc_real rf_ = (U)[re_][ra_];                         \
-                if (rf_ == 0)                                                \
-                    continue;                                                \
-                for (rc_ = (c0); rc_ < (width); ++rc_)                       \
-                    (M)[ra_][rc_] += rf_ * (U)[re_][rc_];                    \
-            }                                                                \
-            for (re_ = 0; re_ < (nl); ++re_) {                               \
-                const nmpc_real rf_ = (dl)[re_] * (Xl)[re_][ra_];            \
-                if (rf_ == 0)                                                \
-                    continue;                                                \
-                for (rc_ = (c0); rc_ < (width); ++rc_)                       \
-                    (M)[ra_][rc_] += rf_ * (Xl)[re_][rc_];                   \
-            }                                                                \
+        int ra_, rc_;                                                        \
+        for (ra_ = 0; ra_ < (ncols) && ra_ < NMPC_RIC_HALF; ++ra_) {         \
+            const nmpc_real rf_ = (w) * (x)[ra_];                            \
+            if (rf_ == 0)                                                    \
+                continue;                                                    \
+            for (rc_ = 0; rc_ < (width); ++rc_)                              \
+                (M)[ra_][rc_] += rf_ * (x)[rc_];                             \
+        }                                                                    \
+        for (ra_ = NMPC_RIC_HALF; ra_ < (ncols); ++ra_) {                    \
+            const nmpc_real rf_ = (w) * (x)[ra_];                            \
+            if (rf_ == 0)                                                    \
+                continue;                                                    \
+            for (rc_ = NMPC_RIC_HALF; rc_ < (width); ++rc_)                  \
+                (M)[ra_][rc_] += rf_ * (x)[rc_];                             \
         }                                                                    \
     } while (0)
 
@@ -236,10 +232,15 @@ static int ipm_factorize(nmpc_qp *qp)
         }
         /* M += U'U + the light rows */
         if (i == 0) {
-            NMPC_RIC_ROWS(M, U, Xl, dl, nl, 0, NMPC_NU, 0, NMPC_NU);
+            for (e = 0; e < NMPC_NZ; ++e)
+                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_NU, NMPC_NU);
+            for (e = 0; e < nl; ++e)
+                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_NU, NMPC_NU);
         } else {
-            NMPC_RIC_ROWS(M, U, Xl, dl, nl, 0, NMPC_RIC_HALF, 0, NMPC_QP_NM);
-            NMPC_RIC_ROWS(M, U, Xl, dl, nl, NMPC_RIC_HALF, NMPC_QP_NM, NMPC_RIC_HALF, NMPC_QP_NM);
+            for (e = 0; e < NMPC_NZ; ++e)
+                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_QP_NM, NMPC_QP_NM);
+            for (e = 0; e < nl; ++e)
+                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_QP_NM, NMPC_QP_NM);
         }
         if (!cholesky_upper(M, 0, ncols))
             return 0;
