@@ -773,7 +773,7 @@ double scalar_peak_gflops() {
 }
 
 // the multiply-add rate of the build's ISA (simd_rate.c, compiled as the generated C): 12 independent
-// chains of width-wide vectors (1: scalar), best of 5 runs of 10^7 steps
+// chains of width-wide vectors (1: scalar), best of 20 runs of 5 10^6 steps
 extern "C" double nmpc_bench_rate_v1(long n, double a, double b);
 extern "C" double nmpc_bench_rate_v2(long n, double a, double b);
 extern "C" double nmpc_bench_rate_v4(long n, double a, double b);
@@ -783,8 +783,8 @@ extern "C" const char* nmpc_bench_rate_isa(void);
 double simd_rate_gflops(int width) {
     volatile double a = 0.999999, b = 1e-7;
     double best = 0;
-    for (int rep = 0; rep < 5; ++rep) {
-        const long n = 10'000'000;
+    for (int rep = 0; rep < 20; ++rep) {  // (the best of many short runs: other tenants of the core come and go)
+        const long n = 5'000'000;
         const double t0 = now_s();
         volatile double r = width == 4 ? nmpc_bench_rate_v4(n, a, b) : width == 2 ? nmpc_bench_rate_v2(n, a, b) : nmpc_bench_rate_v1(n, a, b);
         (void)r;
