@@ -258,7 +258,7 @@ static int ipm_factorize(nmpc_qp *qp)
                 qp->riccati.Rm[i][a][c] = M[a][c];
         if (i == 0)
             continue;
-        /* P_i = Rzz'Rzz, by rows of Rzz; row a of P summed over e in order (as U above) */
+        /* P_i = Rzz'Rzz, one row of P at a time, each summed over e in order (no sum reassociated) */
         for (a = 0; a < NMPC_NZ; ++a) {
             for (c = 0; c < NMPC_NZ; ++c)
                 P[a][c] = 0;
