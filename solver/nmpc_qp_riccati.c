@@ -258,16 +258,16 @@ static int ipm_factorize(nmpc_qp *qp)
                 qp->riccati.Rm[i][a][c] = M[a][c];
         if (i == 0)
             continue;
-        /* P_i = Rzz'Rzz, by rows of Rzz */
-        for (a = 0; a < NMPC_NZ; ++a)
+        /* P_i = Rzz'Rzz, one row of P at a time, each summed over e in order (no sum reassociated) */
+        for (a = 0; a < NMPC_NZ; ++a) {
             for (c = 0; c < NMPC_NZ; ++c)
                 P[a][c] = 0;
-        for (e = 0; e < NMPC_NZ; ++e)
-            for (a = e; a < NMPC_NZ; ++a) {
+            for (e = 0; e <= a; ++e) {
                 const nmpc_real f = M[NMPC_NU + e][NMPC_NU + a];
                 for (c = 0; c < NMPC_NZ; ++c)
                     P[a][c] += f * M[NMPC_NU + e][NMPC_NU + c];
             }
+        }
         for (a = 0; a < NMPC_NZ; ++a)
             for (c = 0; c < NMPC_NZ; ++c)
                 qp->riccati.P[i][a][c] = P[a][c];
