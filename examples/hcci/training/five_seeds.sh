@@ -8,10 +8,11 @@
 # (spec_seedK.json, report_seedK.json, train_seedK.log) and the closed-loop results (netK/mmS/,
 # committed/mmS/ for specs/hcci.json), table.md at the end; SEEDS: training seeds (default
 # "0 1 2 3 4"). Resumable: a seed whose spec and report exist is not trained again, a network whose
-# results exist is not run again (delete OUT to start over). Each training is one thread under nice
-# with no time guard, so every run completes its 750 epochs. JOBS=2 (environment) trains two seeds
-# at once. BUILD is reconfigured with -DHCCI_CLOSED_LOOP_SPEC=<each network> to build
-# hcci_closed_loop and set back to specs/hcci.json at the end.
+# results exist is not run again, the data are collected only if OUT/hcci.csv is missing (delete OUT
+# to start over). Each training is one thread under nice with no time guard, so every run completes
+# its 750 epochs; JOBS=2 (environment) trains two seeds at once. BUILD is reconfigured with
+# -DHCCI_CLOSED_LOOP_SPEC=<each network> to build hcci_closed_loop, and set back to specs/hcci.json
+# at the end.
 set -euo pipefail
 [ $# -ge 2 ] || { sed -n 2,15p "$0"; exit 2; }
 SRC=$(cd "$(dirname "$0")/../../.." && pwd)
@@ -22,7 +23,7 @@ PY=/usr/bin/python3
 LABEL="simulated HCCI plant data (examples/hcci/plant: hcci_collect_data --cycles 65000 --seed 0)"
 
 nice cmake --build "$BUILD" -j2 --target hcci_collect_data nmpcgen > "$OUT/build_tools.log"
-"$BUILD/examples/hcci/plant/hcci_collect_data" --cycles 65000 --seed 0 --out "$OUT/hcci.csv" > /dev/null
+[ -f "$OUT/hcci.csv" ] || "$BUILD/examples/hcci/plant/hcci_collect_data" --cycles 65000 --seed 0 --out "$OUT/hcci.csv" > /dev/null
 
 train_one() {
   OMP_NUM_THREADS=1 nice -n 10 $PY "$SRC/examples/hcci/training/train.py" --data "$OUT/hcci.csv" \
