@@ -5,9 +5,9 @@
 
 OUT holds report_seedK.json (train.py --report) and netK/mmS/ (hcci_closed_loop --all-mismatch --seed S
 --out ...) for K = 0..4 and S = 1..3; --committed-dir names a folder with mm1..mm3 of the committed spec.
-Prints a Markdown table; the nominal column is the nominal case of plant seed 1. The last column
-applies the rule of docs/hcci.md: most goals met over the 48 runs, ties broken by the lower
-validation loss.
+Prints a Markdown table (the nominal columns: the nominal case at plant seed 1; the model one-step
+RMSE is the network's error on the cycles of that closed loop) and the network the rule of
+docs/hcci.md picks: most goals met over the 48 runs, ties broken by the lower validation loss.
 """
 import argparse
 import json
@@ -31,8 +31,10 @@ def closed_loop(dirs):
 
 def row(label, epochs, val, cl):
     goals, nox, mis, nom = cl
+    one = nom["model_one_step_rmse"]
     return (f"| {label} | {epochs} | {val} | {nom['imep_rmse_bar']:.3f} / {nom['ca50_rmse_cad']:.2f}, "
             f"{nom['violations']['nox']['count']}, {nom['misfire_cycles']} | "
+            f"{one['imep_bar']:.3f} / {one['ca50_cad']:.2f} | "
             f"{' / '.join(str(g) for g in goals)} ({sum(goals)}) | {nox} / {mis} |")
 
 
@@ -43,16 +45,16 @@ def main():
     ap.add_argument("--seeds", default="0,1,2,3,4")
     a = ap.parse_args()
     print("| network | epochs (best) | validation loss | nominal, plant seed 1: IMEP / CA50 RMSE, NOx > 300, "
-          "misfires | 16 cases: goals met at plant seeds 1 / 2 / 3 (of 48) | 48 runs: NOx cycles > 300 / "
+          "misfires | model one-step RMSE in that loop: IMEP / CA50 | 16 cases: goals met at plant seeds 1 / 2 / 3 (of 48) | 48 runs: NOx cycles > 300 / "
           "misfire cycles |")
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     ranked = []
     for k in (int(s) for s in a.seeds.split(",")):
         rep_path = os.path.join(a.out, f"report_seed{k}.json")
         dirs = [os.path.join(a.out, f"net{k}", f"mm{s}") for s in (1, 2, 3)]
         if not os.path.exists(rep_path) or not all(os.path.exists(os.path.join(d, "mismatch_summary.json"))
                                                    for d in dirs):
-            print(f"| training seed {k} | (missing) | | | | |")
+            print(f"| training seed {k} | (missing) | | | | | |")
             continue
         with open(rep_path) as f:
             t = json.load(f)["training"]
