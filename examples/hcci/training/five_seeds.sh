@@ -10,15 +10,17 @@
 # "0 1 2 3 4"). Resumable: a seed whose spec and report exist is not trained again, a network whose
 # results exist is not run again, the data are collected only if OUT/hcci.csv is missing (delete OUT
 # to start over). Each training is one thread under nice with no time guard, so every run completes
-# its 750 epochs; JOBS=2 (environment) trains two seeds at once. BUILD is reconfigured with
+# its 750 epochs; environment: JOBS=2 trains two seeds at once, EPOCHS=N shortens the schedule (a
+# quick check of the pipeline, not the table). BUILD is reconfigured with
 # -DHCCI_CLOSED_LOOP_SPEC=<each network> to build hcci_closed_loop, and set back to specs/hcci.json
 # at the end.
 set -euo pipefail
-[ $# -ge 2 ] || { sed -n 2,15p "$0"; exit 2; }
+[ $# -ge 2 ] || { sed -n 2,16p "$0"; exit 2; }
 SRC=$(cd "$(dirname "$0")/../../.." && pwd)
 BUILD=$(cd "$1" && pwd); mkdir -p "$2"; OUT=$(cd "$2" && pwd)
 SEEDS=${3:-0 1 2 3 4}
 JOBS=${JOBS:-1}
+EPOCHS=${EPOCHS:-750}
 PY=/usr/bin/python3
 LABEL="simulated HCCI plant data (examples/hcci/plant: hcci_collect_data --cycles 65000 --seed 0)"
 
@@ -28,7 +30,7 @@ nice cmake --build "$BUILD" -j2 --target hcci_collect_data nmpcgen > "$OUT/build
 train_one() {
   OMP_NUM_THREADS=1 nice -n 10 $PY "$SRC/examples/hcci/training/train.py" --data "$OUT/hcci.csv" \
     --out "$OUT/spec_seed$1.json" --report "$OUT/report_seed$1.json" --seed "$1" --threads 1 \
-    --max-minutes 0 --nmpcgen "$BUILD/generator/nmpcgen" --data-label "$LABEL" > "$OUT/train_seed$1.log" 2>&1
+    --epochs "$EPOCHS" --max-minutes 0 --nmpcgen "$BUILD/generator/nmpcgen" --data-label "$LABEL" > "$OUT/train_seed$1.log" 2>&1
 }
 running=0
 for k in $SEEDS; do

@@ -6,8 +6,9 @@
 OUT holds report_seedK.json (train.py --report) and netK/mmS/ (hcci_closed_loop --all-mismatch --seed S
 --out ...) for K = 0..4 and S = 1..3; --committed-dir names a folder with mm1..mm3 of the committed spec.
 Prints a Markdown table (the nominal columns: the nominal case at plant seed 1; the model one-step
-RMSE is the network's error on the cycles of that closed loop) and the network the rule of
-docs/hcci.md picks: most goals met over the 48 runs, ties broken by the lower validation loss.
+RMSE is the network's error on the cycles of that closed loop) and what the rule of docs/hcci.md
+decides: the new network with the most goals met over the 48 runs (ties: the lower validation loss)
+replaces the committed one if it meets at least as many.
 """
 import argparse
 import json
@@ -62,12 +63,20 @@ def main():
         cut = " (cut)" if t["stopped_by_time_limit"] or t["schedule_shortened_to_fit_time"] else ""
         print(row(f"training seed {k}", f"{t['epochs_run']} ({t['best_epoch']}){cut}", f"{t['best_val_loss']:.4f}", cl))
         ranked.append((-sum(cl[0]), t["best_val_loss"], k))
+    committed = None
     if a.committed_dir:
         cl = closed_loop([os.path.join(a.committed_dir, f"mm{s}") for s in (1, 2, 3)])
         print(row("committed (specs/hcci.json)", "", "", cl))
+        committed = sum(cl[0])
     if ranked:
         g, v, k = min(ranked)
-        print(f"\nby the rule: training seed {k} ({-g} of 48 goals, validation loss {v:.4f})")
+        best = f"training seed {k} ({-g} of 48 goals, validation loss {v:.4f})"
+        if committed is None:
+            print(f"\nbest by the rule: {best}")
+        elif -g >= committed:  # the committed network is kept only while no new one does as well
+            print(f"\nby the rule: {best} replaces the committed network ({committed} of 48)")
+        else:
+            print(f"\nby the rule: the committed network stays ({committed} of 48); closest: {best}")
     return 0
 
 
