@@ -272,6 +272,26 @@ static int simulate(nmpc_solver *s, nmpc_real (*du)[NMPC_NU], nmpc_real (*z)[NMP
     return n_missing;
 }
 
+/* a trial of the line search or of RTI's acceptance test becomes the iterate: its inputs, states,
+ * outputs (y_N only with a terminal cost: simulate() sets it only then) and rows */
+static void adopt_trial(nmpc_solver *s, nmpc_real (*du)[NMPC_NU], nmpc_real (*z)[NMPC_NZ],
+                        nmpc_real (*y)[NMPC_NY], nmpc_real (*row)[NMPC_NG])
+{
+    int i, a, j, g;
+    for (i = 0; i <= NMPC_N; ++i) {
+        for (a = 0; a < NMPC_NZ; ++a)
+            s->work.z[i][a] = z[i][a];
+        for (j = 0; j < NMPC_NY && (i < NMPC_N || NMPC_HAS_TERMINAL); ++j)
+            s->work.y[i][j] = y[i][j];
+        if (i < NMPC_N) {
+            for (j = 0; j < NMPC_NU; ++j)
+                s->work.du[i][j] = du[i][j];
+            for (g = 0; g < NMPC_NG; ++g)
+                s->work.row[i][g] = row[i][g];
+        }
+    }
+}
+
 /* The Jacobians simulate(.., SIM_JAC_IF_CACHED, missing) left out, at the iterate (s->work.z, s->work.du) it was copied
  * to: the same numbers as a simulation with SIM_JAC (the stage values come out the same, and are not kept). */
 static void jacobians_of_missing(nmpc_solver *s, const unsigned char missing[NMPC_N + 1])
@@ -959,7 +979,7 @@ static int line_search(nmpc_solver *s, int last, int *status)
     nmpc_real du_try[NMPC_N][NMPC_NU], z_try[NMPC_N + 1][NMPC_NZ], y_try[NMPC_N + 1][NMPC_NY];
     nmpc_real row_try[NMPC_N][NMPC_NG];
     nmpc_real phi0, pred, resolution, alpha = 1;
-    int i, j, a, g, ls, trials, probe = 0;
+    int i, j, a, ls, trials, probe = 0;
     raise_merit_penalty(s);
     /* phi of the iterate: the accepted trial's value, unless the penalty has grown since */
     if (!(s->work.merit_mu == s->work.mu_merit)) {
@@ -999,18 +1019,7 @@ static int line_search(nmpc_solver *s, int last, int *status)
         phi = merit(s, du_try, z_try,
                              y_try, row_try);
         if (!probe && ls < s->opt.max_line_search_steps ? phi <= phi0 - alpha * pred / 10000 : phi < phi0 - resolution) {
-            for (i = 0; i <= NMPC_N; ++i) {
-                for (a = 0; a < NMPC_NZ; ++a)
-                    s->work.z[i][a] = z_try[i][a];
-                for (j = 0; j < NMPC_NY; ++j)
-                    s->work.y[i][j] = y_try[i][j];
-                if (i < NMPC_N) {
-                    for (j = 0; j < NMPC_NU; ++j)
-                        s->work.du[i][j] = du_try[i][j];
-                    for (g = 0; g < NMPC_NG; ++g)
-                        s->work.row[i][g] = row_try[i][g];
-                }
-            }
+            adopt_trial(s, du_try, z_try, y_try, row_try);
             if (n_missing > 0)
                 jacobians_of_missing(s, missing);
             s->work.lin_valid = jac;
@@ -1119,7 +1128,7 @@ static void rti_accept(nmpc_solver *s)
     nmpc_real du_try[NMPC_N][NMPC_NU], z_try[NMPC_N + 1][NMPC_NZ], y_try[NMPC_N + 1][NMPC_NY];
     nmpc_real row_try[NMPC_N][NMPC_NG], dz0[NMPC_N + 1][NMPC_NZ], du0[NMPC_N][NMPC_NU];
     nmpc_real phi0 = 0, phi_hat, alpha = 1;
-    int i, j, a, c, g, ls, have_phi0 = 0;
+    int i, j, a, c, ls, have_phi0 = 0;
     const int trials = s->opt.max_line_search_steps > 1 ? s->opt.max_line_search_steps : 1;
     const nmpc_qp *qp = &s->work.qp;
     raise_merit_penalty(s);
@@ -1153,18 +1162,7 @@ static void rti_accept(nmpc_solver *s)
             have_phi0 = 1;
         }
         if ((ls == 0 && phi <= phi_hat) || phi <= phi0) {
-            for (i = 0; i <= NMPC_N; ++i) {
-                for (a = 0; a < NMPC_NZ; ++a)
-                    s->work.z[i][a] = z_try[i][a];
-                for (j = 0; j < NMPC_NY && (i < NMPC_N || NMPC_HAS_TERMINAL); ++j)
-                    s->work.y[i][j] = y_try[i][j];
-                if (i < NMPC_N) {
-                    for (j = 0; j < NMPC_NU; ++j)
-                        s->work.du[i][j] = du_try[i][j];
-                    for (g = 0; g < NMPC_NG; ++g)
-                        s->work.row[i][g] = row_try[i][g];
-                }
-            }
+            adopt_trial(s, du_try, z_try, y_try, row_try);
             return;
         }
         alpha /= 2;
