@@ -486,12 +486,11 @@ void mexFunction(int nlhs, mxArray *plhs[], int nrhs, const mxArray *prhs[])
         g = mex_index(a[0], "row", NMPC_NG, mex_row_names);
         lo = mex_scalar(a[1], "lower");
         hi = mex_scalar(a[2], "upper");
-        if (!(lo <= hi)) {
-            char msg[160];
+        if (nmpc_solver_set_row_bounds(&mex_solver, g, (nmpc_real)lo, (nmpc_real)hi) != 0) {
+            char msg[160]; /* the row is valid: the solver refuses only lower > upper (or a NaN) */
             sprintf(msg, "lower, upper: lower %g > upper %g", lo, hi);
             mex_fail("value", msg);
         }
-        nmpc_solver_set_row_bounds(&mex_solver, g, (nmpc_real)lo, (nmpc_real)hi);
     } else if (strcmp(mex_command, "set_option") == 0) {
         mex_nargs(nrhs, 2, 2, "f('set_option', name, value)");
         mex_outputs(nlhs, 0);

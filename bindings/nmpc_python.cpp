@@ -224,9 +224,9 @@ void nmpc_python_define(pybind11::module_& m) {
         .def("set_row_bounds",
              [](Solver& s, py::object row, real lower, real upper) {
                  const int g = index_of(row, kRowNames, "row");
-                 if (!(lower <= upper))
+                 /* the row is valid: the solver refuses only lower > upper (or a NaN) */
+                 if (nmpc_solver_set_row_bounds(s.s.get(), g, lower, upper) != 0)
                      throw py::value_error("lower, upper: lower " + std::to_string(lower) + " > upper " + std::to_string(upper));
-                 if (nmpc_solver_set_row_bounds(s.s.get(), g, lower, upper) != 0) throw py::value_error("row: the solver refused the bounds");
              },
              py::arg("row"), py::arg("lower"), py::arg("upper"),
              "Bounds of a constraint row (index or name of row_names), physical units; a side the spec does not have is ignored")

@@ -496,6 +496,14 @@ double ReferenceSolver::merit(const Eigen::MatrixXd& dU, double mu_h) const {
     return cost(dU, Z) + soft_penalty(dU, Z) + mu_h * hard_output_violation(dU, Z);
 }
 
+double ReferenceSolver::largest_hard_multiplier(const RefQpSolution& sol) const {
+    double lam = 0;
+    for (int i = 0; i < N_; ++i)
+        for (int r = 0; r < ng(); ++r)
+            if (rows_[r].kind == Row::Kind::Output && !rows_[r].soft) lam = std::max({lam, sol.lam_lg[i](r), sol.lam_ug[i](r)});
+    return lam;
+}
+
 double ReferenceSolver::predicted_merit_decrease(const RefQp& qp, const RefQpSolution& sol, double mu_h) const {
     // penalty of output row k in φ at the margins cl = value − lower, cu = upper − value
     auto penalty = [&](int k, double cl, double cu) {
@@ -651,12 +659,7 @@ RefResult ReferenceSolver::solve() {
         RefIteration& rec = res.iterations.back();
         if (merit_mode) {
             // penalty on hard output rows: above their largest multiplier, never decreasing in a solve
-            double lam_hard = 0;
-            for (int i = 0; i < N_; ++i)
-                for (int r = 0; r < ng(); ++r)
-                    if (rows_[r].kind == Row::Kind::Output && !rows_[r].soft)
-                        lam_hard = std::max({lam_hard, d.lam_lg[i](r), d.lam_ug[i](r)});
-            mu_h = std::max({mu_h, 10.0, 1.1 * lam_hard});
+            mu_h = std::max({mu_h, 10.0, 1.1 * largest_hard_multiplier(d)});
             rec.mu_h = mu_h;
             rec.model_decrease = qp_model_decrease(it.qp, d);
             rec.predicted_decrease = predicted_merit_decrease(it.qp, d, mu_h);
@@ -785,11 +788,7 @@ RefResult ReferenceSolver::feedback() {
         // also when its φ is no larger than the QP model's φ of the prepared plan (φ at the
         // linearisation plus the model's change by dz_0 through A, du = 0)
         RefIteration& rec = res.iterations.back();
-        double lam_hard = 0;
-        for (int i = 0; i < N_; ++i)
-            for (int r = 0; r < ng(); ++r)
-                if (rows_[r].kind == Row::Kind::Output && !rows_[r].soft) lam_hard = std::max({lam_hard, d.lam_lg[i](r), d.lam_ug[i](r)});
-        rec.mu_h = std::max(10.0, 1.1 * lam_hard);
+        rec.mu_h = std::max(10.0, 1.1 * largest_hard_multiplier(d));
         RefQpSolution d0 = d;
         d0.dz[0] = it.qp.dz0;
         for (int i = 0; i < N_; ++i) {

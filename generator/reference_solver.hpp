@@ -204,6 +204,8 @@ public:
     // the least-squares model decrease plus the output rows' penalties at the iterate minus those of the
     // linearised rows at the step.
     double predicted_merit_decrease(const RefQp& qp, const RefQpSolution& sol, double mu_h) const;
+    // The largest multiplier of a hard output row in a QP solution (mu_h is kept above 1.1 times it).
+    double largest_hard_multiplier(const RefQpSolution& sol) const;
     // Below this pred the line search cannot resolve a decrease of φ(0) = phi0: 1000·ε·phi0.
     double merit_resolution(double phi0) const;
 

@@ -119,18 +119,26 @@ const std::array<OutputConstraint, HCCI_NY>& output_constraints() {
 
 // ---------------------------------------------------------------- spec
 
-std::string spec_hash_of_text(const std::string& text) {
-    // The generator's hash (generator/spec_parse.cpp): FNV-1a 64 over nlohmann's dump(), which is
-    // canonical because nlohmann's objects keep keys sorted.
-    const json j = json::parse(text);
+namespace {
+
+// FNV-1a 64 of bytes, as 16 hex digits
+std::string fnv1a64_hex(const std::string& bytes) {
     unsigned long long h = 1469598103934665603ULL;
-    for (unsigned char c : j.dump()) {
+    for (unsigned char c : bytes) {
         h ^= c;
         h *= 1099511628211ULL;
     }
     char buf[17];
     std::snprintf(buf, sizeof buf, "%016llx", h);
     return buf;
+}
+
+}  // namespace
+
+std::string spec_hash_of_text(const std::string& text) {
+    // The generator's hash (generator/spec_parse.cpp): FNV-1a 64 over nlohmann's dump(), which is
+    // canonical because nlohmann's objects keep keys sorted.
+    return fnv1a64_hex(json::parse(text).dump());
 }
 
 namespace {
@@ -174,14 +182,7 @@ std::string network_hash(const json& spec) {
         if (spec.contains(k)) part[k] = spec[k];
     std::string bytes;
     hash_walk(part, bytes);
-    unsigned long long h = 1469598103934665603ULL;
-    for (unsigned char c : bytes) {
-        h ^= c;
-        h *= 1099511628211ULL;
-    }
-    char buf[17];
-    std::snprintf(buf, sizeof buf, "%016llx", h);
-    return buf;
+    return fnv1a64_hex(bytes);
 }
 
 SpecInfo load_spec_info(const std::string& path) {

@@ -978,9 +978,9 @@ void register_benchmarks() {
         for (const auto& [label, call] : model_calls)
             benchmark::RegisterBenchmark((label + tag).c_str(), [v, call = call](benchmark::State& state) {
                 auto inst = v->make();
+                const nb::Scenario& sc = scenario_for(*v, false);
                 int k = 0;
                 for (auto _ : state) {
-                    const nb::Scenario& sc = scenario_for(*v, false);
                     ((*inst).*call)(sc, k);
                     benchmark::ClobberMemory();
                     k = (k + 1) % sc.cycles;

@@ -1,6 +1,6 @@
 /* simd_rate.c - the machine's multiply-add rate for nmpc_bench --kernels, compiled with the flags of the
  * generated C (NMPCGEN_BENCH_C_FLAGS) and -ffp-contract=off, as -std=c99 compiles the generated C: a
- * multiply and a separate add, no FMA. Independent chains (16 vectors), so that the rate is the
+ * multiply and a separate add, no FMA. Independent chains, so that the rate is the
  * throughput of the multiply and add units, not the latency of one chain (12 chains and the two operands fit the 16
  * registers of SSE2 and AVX2: more would spill); the widths are GNU vector types (this file only: the
  * generated C stays plain C99). Each returns a sum that depends on every chain, so that none is

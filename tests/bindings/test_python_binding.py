@@ -55,8 +55,8 @@ def python_closed_loop(h, hp, config, mode):
     def set_references(k):
         for i in range(h.N + 1):
             ref = spec_ref.copy()
-            ref[imep] = levels[(k // seg) % len(levels)] - 0.0
-            ref[ca50] = ca50_ref - 0.0
+            ref[imep] = levels[(k // seg) % len(levels)]
+            ref[ca50] = ca50_ref
             s.set_reference(ref, stage=i)
 
     u_prev = u_warm.copy()
@@ -169,6 +169,7 @@ def check_api(h):
     assert np.array_equal(p.u[0], s.control)
     # stats is a view: the next solve updates the object already held
     stats = s.stats
+    assert stats.sqp_iterations > 1, stats.sqp_iterations  # so that the next assertion can fail
     s.options.max_sqp_iterations = 1
     s.solve()
     assert stats.sqp_iterations == 1
