@@ -184,11 +184,11 @@ static mxArray *mex_struct(int n, const char **fields, mxArray **values)
 }
 
 /* ---- options: the fields of nmpc_options by name ---- */
-#define MEX_OPTION_COUNT 14
+#define MEX_OPTION_COUNT 15
 static const char *mex_option_names[MEX_OPTION_COUNT] = {
     "rti", "max_sqp_iterations", "tol_stationarity", "tol_constraint", "line_search", "max_line_search_steps",
     "regularization", "qp_max_iterations", "qp_tolerance", "qp_complementarity_tolerance", "qp_warm_start",
-    "warm_start", "rti_input_step_limit", "jacobian_cache"};
+    "warm_start", "rti_input_step_limit", "jacobian_cache", "rti_preparation_iterations"};
 
 static void mex_option_slot(int k, int **ip, nmpc_real **rp)
 {
@@ -211,6 +211,7 @@ static void mex_option_slot(int k, int **ip, nmpc_real **rp)
     ints[11] = &o->warm_start;
     reals[12] = &o->rti_input_step_limit;
     ints[13] = &o->jacobian_cache;
+    ints[14] = &o->rti_preparation_iterations;
     *ip = ints[k];
     *rp = reals[k];
 }

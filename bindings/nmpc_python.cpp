@@ -145,6 +145,7 @@ void nmpc_python_define(pybind11::module_& m) {
         .def_property("warm_start", [](const nmpc_options& o) { return o.warm_start != 0; },
                       [](nmpc_options& o, bool v) { o.warm_start = v; })
         .def_readwrite("rti_input_step_limit", &nmpc_options::rti_input_step_limit)
+        .def_readwrite("rti_preparation_iterations", &nmpc_options::rti_preparation_iterations)
         .def_property("jacobian_cache", [](const nmpc_options& o) { return o.jacobian_cache != 0; },
                       [](nmpc_options& o, bool v) { o.jacobian_cache = v; });
 

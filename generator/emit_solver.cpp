@@ -126,6 +126,7 @@ data options_of(const OcpIR& o, Precision p) {
     d.set("qp_tolerance", c_literal(so.qp_tolerance, p));
     d.set("qp_complementarity_tolerance", c_literal(so.qp_complementarity_tolerance, p));
     d.set("rti_input_step_limit", c_literal(so.rti_input_step_limit, p));
+    d.set("rti_preparation_iterations", std::to_string(so.rti_preparation_iterations));
     d.set("qp_warm_start", so.qp_warm_start ? "1" : "0");
     d.set("jacobian_cache", so.jacobian_cache ? "1" : "0");
     return d;

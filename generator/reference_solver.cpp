@@ -728,7 +728,20 @@ RefStatus ReferenceSolver::prepare() {
         require_z0();
         rti_z0_ = z0_;
     }
-    rti_start_ = start_plan(up_of(rti_z0_));
+    if (options.rti_preparation_iterations > 0 && have_plan_) {
+        // advanced step: the SQP's iterations from the predicted state (from the shifted plan), and the
+        // linearisation at the plan they return; z_0 is the last measurement again after them
+        const Eigen::VectorXd z0_measured = z0_;
+        const SolverOptions rti_options = options;
+        options.mode = SolverOptions::Mode::Sqp;
+        options.max_sqp_iterations = options.rti_preparation_iterations;
+        z0_ = rti_z0_;
+        rti_start_ = solve().u;
+        options = rti_options;
+        z0_ = z0_measured;
+    } else {
+        rti_start_ = start_plan(up_of(rti_z0_));
+    }
     rti_dU_ = plan_to_du(rti_start_, up_of(rti_z0_));
     Eigen::MatrixXd Y;
     simulate(rti_z0_, rti_dU_, rti_Z_, Y);

@@ -167,7 +167,8 @@ public:
     // SQP (or, with options.mode == Rti, prepare() followed by feedback()).
     RefResult solve();
     // RTI: shift the plan and linearise at the state the previous plan predicts (before the first
-    // solve: at the current z_0, holding u_prev). Returns Ready.
+    // solve: at the current z_0, holding u_prev); with options.rti_preparation_iterations > 0 (and a
+    // plan) first that many SQP iterations from the predicted state, linearised at their plan. Returns Ready.
     RefStatus prepare();
     // RTI: the measured z_0 enters as dz_0; one QP, one full step.
     RefResult feedback();

@@ -112,6 +112,7 @@ struct SolverOptions {
     // was prepared at (0: no limit): the trust region of its one Gauss-Newton step, which with
     // merit_backtracking the acceptance test then shortens or rejects (docs/formulation.md)
     double rti_input_step_limit = 0.25;
+    int rti_preparation_iterations = 0;  // RTI: SQP iterations of prepare() from the predicted state
 };
 
 // mpc.disturbance (offset-free MPC): an output-disturbance estimate d, updated every cycle from the

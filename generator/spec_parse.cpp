@@ -440,6 +440,7 @@ std::optional<Mpc> mpc(const json& v, const std::string& path, Diagnostics& d) {
             so.regularization = s.num("regularization", false).value_or(so.regularization);
             so.jacobian_cache = s.boolean("jacobian_cache", false).value_or(so.jacobian_cache);
             so.rti_input_step_limit = s.num("rti_input_step_limit", false).value_or(so.rti_input_step_limit);
+            so.rti_preparation_iterations = s.integer("rti_preparation_iterations", false).value_or(so.rti_preparation_iterations);
             if (const json* qv = s.get("qp", false)) {
                 ObjectReader q(*qv, s.sub("qp"), d);
                 if (q.valid()) {

@@ -257,6 +257,8 @@ void validate_mpc(Spec& s, int nx, Diagnostics& d) {
     check_positive_emitted(so.qp_complementarity_tolerance, "mpc.solver.qp.complementarity_tolerance", P, d);
     if (!(so.rti_input_step_limit >= 0 && so.rti_input_step_limit <= 1))
         d.error("mpc.solver.rti_input_step_limit", "expected 0 (no limit) .. 1 (a fraction of each input's range), got " + num(so.rti_input_step_limit));
+    if (so.rti_preparation_iterations < 0 || so.rti_preparation_iterations > 10)
+        d.error("mpc.solver.rti_preparation_iterations", "expected 0 (classic RTI) .. 10, got " + std::to_string(so.rti_preparation_iterations));
     if (so.qp_max_iterations < 1 || so.qp_max_iterations > 1000) d.error("mpc.solver.qp.max_iterations", "expected 1..1000, got " + std::to_string(so.qp_max_iterations));
     if (!(so.qp_tolerance > 0)) d.error("mpc.solver.qp.tolerance", "must be > 0");
     if (s.precision == Precision::Float) {

@@ -897,6 +897,7 @@ TEST(ReferenceSolver, RtiFeedbackIsOneFullStepOnThePreparedQp) {
     s.options.mode = SolverOptions::Mode::Rti;
     s.options.globalization = SolverOptions::Globalization::FixedStep;  // no acceptance test (tested below)
     s.options.rti_input_step_limit = 0;  // SQP has no such limit (the next test covers it)
+    s.options.rti_preparation_iterations = 0;  // classic RTI (the advanced step: below)
     EXPECT_EQ(s.prepare(), RefStatus::Ready);
     const ReferenceSolver prepared = s;
 
@@ -952,6 +953,7 @@ TEST(ReferenceSolver, RtiFeedbackMovesNoInputFurtherThanItsStepLimit) {
     s.set_input_reference(kFuel, 0.1);
     s.options.mode = SolverOptions::Mode::Rti;
     s.options.globalization = SolverOptions::Globalization::FixedStep;
+    s.options.rti_preparation_iterations = 0;
     EXPECT_EQ(s.options.rti_input_step_limit, 0.25);  // the spec's default
     Eigen::MatrixXd range(1, s.nu());
     for (const MpcInput& in : hcci_spec().mpc->inputs) range(0, in.index) = in.upper - in.lower;
@@ -983,6 +985,7 @@ TEST(ReferenceSolver, RtiAcceptanceTestKeepsTheFirstStepThatDoesNotRaiseTheMerit
     ReferenceSolver s0 = make_solver();
     const Eigen::VectorXd z_pred = converge_first_cycle(s0);
     s0.options.mode = SolverOptions::Mode::Rti;
+    s0.options.rti_preparation_iterations = 0;
     ASSERT_EQ(s0.options.globalization, SolverOptions::Globalization::MeritBacktracking);
     std::mt19937 g(3);
     Eigen::VectorXd delta = Eigen::VectorXd::Zero(s0.nz());
@@ -1021,6 +1024,48 @@ TEST(ReferenceSolver, RtiAcceptanceTestKeepsTheFirstStepThatDoesNotRaiseTheMerit
     EXPECT_EQ(alphas.count(1.0), 1u) << "some case takes the full step";
     EXPECT_LT(*alphas.begin(), 1.0) << "some case takes a shortened step";
     EXPECT_GT(*alphas.begin(), 0.0);
+}
+
+TEST(ReferenceSolver, RtiAdvancedStepOnThePredictionIsTheSqpsNextIteration) {
+    // rti_preparation_iterations = k: prepare() runs k SQP iterations from the predicted state and
+    // linearises at their plan. So the prepared plan is the k-iteration SQP's plan from that state, and
+    // a feedback whose measurement is the prediction (dz_0 = 0) solves the QP of the SQP's iteration
+    // k + 1 and takes its full step (no trust region here: limit 0). After a fuel reference jump both
+    // SQP iterations move the plan (the second by 1e-4 or more); the SQP stops converged at its third,
+    // whose step (7e-4 CAD of NVO) the feedback takes, so the feedback is compared for k = 1. The same
+    // operations in the same order: the plans agree to the last bit (tolerance 1e-12).
+    ReferenceSolver s = make_solver();
+    const Eigen::VectorXd z_pred = converge_first_cycle(s);
+    s.set_input_weight(kFuel, 500.0);
+    s.set_input_reference(kFuel, 0.6);
+    auto sqp_plan = [&](int iterations) {
+        ReferenceSolver q = s;
+        q.options.max_sqp_iterations = iterations;
+        q.options.tol_stationarity = q.options.tol_constraint = 1e-14;
+        q.set_initial_z(z_pred);
+        const RefResult r = q.solve();
+        EXPECT_EQ(r.iterations.size(), static_cast<size_t>(iterations));
+        for (const RefIteration& it : r.iterations) EXPECT_EQ(it.alpha, 1.0);
+        return r;
+    };
+    const RefResult q1 = sqp_plan(1), q2 = sqp_plan(2);
+    EXPECT_GT((q2.iterations[1].dU - q2.iterations[0].dU).cwiseAbs().maxCoeff(), 1e-4);
+    for (int k : {1, 2}) {
+        ReferenceSolver rti = s;
+        rti.options.mode = SolverOptions::Mode::Rti;
+        rti.options.rti_input_step_limit = 0;
+        rti.options.rti_preparation_iterations = k;
+        ASSERT_EQ(rti.prepare(), RefStatus::Ready);
+        rti.set_initial_z(z_pred);
+        const RefResult f = rti.feedback();
+        ASSERT_EQ(f.status, RefStatus::Success);
+        EXPECT_EQ(f.iterations.at(0).qp.dz0, Eigen::VectorXd::Zero(s.nz()));
+        EXPECT_LE((f.u_start - (k == 1 ? q1 : q2).u).cwiseAbs().maxCoeff(), 1e-12) << "k " << k;
+        if (k == 1) {
+            EXPECT_EQ(f.iterations.at(0).alpha, 1.0);
+            EXPECT_LE((f.u - q2.u).cwiseAbs().maxCoeff(), 1e-12);
+        }
+    }
 }
 
 TEST(ReferenceSolver, SettersValidateTheirArguments) {

@@ -200,6 +200,21 @@ TEST(SpecValidation, RtiInputStepLimitIsAFractionOfTheRange) {
     EXPECT_EQ(solver_options_of(j).rti_input_step_limit, 0.25);
 }
 
+TEST(SpecValidation, RtiPreparationIterationsAreZeroToTen) {
+    json j = valid_spec();
+    j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],
+                               "solver": {"rti_preparation_iterations": 11}})");
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.rti_preparation_iterations: expected 0 (classic RTI) .. 10, got 11"});
+    j["mpc"]["solver"]["rti_preparation_iterations"] = -1;
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.rti_preparation_iterations: expected 0 (classic RTI) .. 10, got -1"});
+    j["mpc"]["solver"]["rti_preparation_iterations"] = 1.5;
+    EXPECT_EQ(errors_of(j), Errors{"mpc.solver.rti_preparation_iterations: expected an integer, got a fractional number"});
+    j["mpc"]["solver"]["rti_preparation_iterations"] = 2;
+    EXPECT_EQ(solver_options_of(j).rti_preparation_iterations, 2);
+    j["mpc"]["solver"].erase("rti_preparation_iterations");
+    EXPECT_EQ(solver_options_of(j).rti_preparation_iterations, 0);
+}
+
 TEST(SpecValidation, ComplementarityToleranceMustBePositiveAndReachableInFloat) {
     json j = valid_spec();
     j["mpc"] = json::parse(R"({"horizon": 2, "inputs": [{"signal": "u", "lower": 0, "upper": 1}],

@@ -91,6 +91,10 @@ int main(int argc, char** argv) {
                    "with --mode rti: the feedback moves each planned input by at most this fraction of its range "
                    "(opt.rti_input_step_limit; 0: no limit; default: the spec's mpc.solver.rti_input_step_limit)")
         ->check(CLI::Range(0.0, 1.0));
+    app.add_option("--rti-preparation-iterations", cfg.rti_preparation_iterations,
+                   "with --mode rti: SQP iterations prepare() runs from the predicted state before it linearises "
+                   "(opt.rti_preparation_iterations; 0: classic RTI; default: the spec's mpc.solver.rti_preparation_iterations)")
+        ->check(CLI::Range(0, 10));
     app.add_flag("--preview", cfg.preview, "give the solver the future IMEP reference over the horizon");
     bool no_disturbance = false;
     app.add_flag("--no-disturbance", no_disturbance,

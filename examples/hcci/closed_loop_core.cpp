@@ -326,6 +326,7 @@ Result run_closed_loop(const Config& config, const SpecInfo& spec) {
     hcci_solver_init(&s);
     s.opt.rti = config.mode == Mode::rti ? 1 : 0;
     if (config.rti_input_step_limit >= 0) s.opt.rti_input_step_limit = static_cast<hcci_real>(config.rti_input_step_limit);
+    if (config.rti_preparation_iterations >= 0) s.opt.rti_preparation_iterations = config.rti_preparation_iterations;
     if (!config.disturbance)
         for (int o = 0; o < HCCI_NY; ++o) s.dist_gain[o] = 0;
     for (int j = 0; j < HCCI_NU; ++j)
@@ -530,6 +531,7 @@ json summarize(const Result& res, const json& training_report) {
                    {"mismatch_description", hcci::mismatch_case_description(c.mismatch)},
                    {"mode", c.mode == Mode::sqp ? "sqp" : "rti"},
                    {"rti_input_step_limit", c.rti_input_step_limit >= 0 ? nlohmann::json(c.rti_input_step_limit) : nlohmann::json("spec")},
+                   {"rti_preparation_iterations", c.rti_preparation_iterations >= 0 ? nlohmann::json(c.rti_preparation_iterations) : nlohmann::json("spec")},
                    {"preview", c.preview},
                    {"disturbance", c.disturbance},
                    {"horizon", HCCI_N},

@@ -100,6 +100,8 @@ struct Config {
     bool disturbance = true;
     // RTI's input step limit (opt.rti_input_step_limit, a fraction of each input's range); < 0: the spec's
     double rti_input_step_limit = -1;
+    // RTI's advanced-step iterations in prepare() (opt.rti_preparation_iterations); < 0: the spec's
+    int rti_preparation_iterations = -1;
 };
 
 // One controlled cycle k. The solve at k starts from z0 = (x0, y_prev, u_prev): the observer's LSTM

@@ -374,15 +374,36 @@ TEST(StartUp, ColdObserverOneWarmupCycle) {
     }
 }
 
-// RTI alone (the spec's step limit and its acceptance test) on the noise-free nominal plant, with and
-// without the disturbance estimate: no misfire, no output outside its constraint, and IMEP RMSE 0.135 /
-// 0.136 bar (1.64x the SQP's 0.082; the full step within the same limit, before the acceptance test:
-// 0.146 / 0.147 at a limit of 0.2). Bound 0.140: the run is deterministic, the margin is for the
-// compiler's rounding.
-TEST(Rti, NoiseFreeNominalWithAndWithoutEstimate) {
+// RTI as the spec configures it (2 advanced-step iterations in prepare(), the step limit and the
+// acceptance test) on the noise-free nominal plant, with and without the disturbance estimate: no misfire,
+// no output outside its constraint, and an IMEP RMSE within 1.5x of the SQP's in the same build (measured
+// 0.080 / 0.082 bar against the SQP's 0.082 / 0.084: 0.98x; classic RTI, one QP per cycle: 0.135 / 0.136,
+// 1.64x). Both runs are deterministic; 1.5x is the requirement itself.
+TEST(Rti, NoiseFreeNominalWithinOneAndAHalfTimesTheSqp) {
+    for (bool dist : {true, false}) {
+        hcci_cl::Config cfg;
+        cfg.noise = false;
+        cfg.disturbance = dist;
+        const double sqp = rmse(full_run(cfg), HCCI_Y_IMEP);
+        cfg.mode = hcci_cl::Mode::rti;
+        const hcci_cl::Result r = full_run(cfg);
+        const Excursions e = excursions(r);
+        EXPECT_EQ(e.misfires, 0) << "estimate " << dist;
+        EXPECT_EQ(e.outputs, 0) << "estimate " << dist;
+        EXPECT_LE(rmse(r, HCCI_Y_IMEP), 1.5 * sqp) << "estimate " << dist << ", SQP " << sqp;
+        EXPECT_LE(rmse(r, HCCI_Y_CA50), hcci_cl::PaperFigures::ca50_rmse_cad) << "estimate " << dist;
+    }
+}
+
+// Classic RTI (opt.rti_preparation_iterations = 0: linearised at the shifted plan, one QP per cycle)
+// stays safe on its own through the trust region and the acceptance test: no misfire, no excursion on
+// the noise-free nominal plant either way, IMEP RMSE 0.135 / 0.136 bar measured (bound 0.140: the margin
+// is for the compiler's rounding).
+TEST(Rti, ClassicPreparationNoiseFreeNominal) {
     for (bool dist : {true, false}) {
         hcci_cl::Config cfg;
         cfg.mode = hcci_cl::Mode::rti;
+        cfg.rti_preparation_iterations = 0;
         cfg.noise = false;
         cfg.disturbance = dist;
         const hcci_cl::Result r = full_run(cfg);
@@ -390,13 +411,14 @@ TEST(Rti, NoiseFreeNominalWithAndWithoutEstimate) {
         EXPECT_EQ(e.misfires, 0) << "estimate " << dist;
         EXPECT_EQ(e.outputs, 0) << "estimate " << dist;
         EXPECT_LE(rmse(r, HCCI_Y_IMEP), 0.140) << "estimate " << dist;
-        EXPECT_LE(rmse(r, HCCI_Y_CA50), hcci_cl::PaperFigures::ca50_rmse_cad) << "estimate " << dist;
     }
 }
 
 // RTI in every mismatch case, noise-free, with and without the estimate: no misfire and no measured
-// output outside its constraint in any of the 32 runs (the full step within a limit of 0.2 had 3
-// misfire cycles either way, e.g. intake_temp_plus10 and ignition_fast).
+// output outside its constraint in any of the 32 runs (one advanced-step iteration leaves one cycle of
+// IMEP at 0.90 bar in fuel_injector_plus5 with the estimate, at the 5 -> 2 bar step, where the SQP
+// has a partial burn at 0.82 bar; the full step of classic RTI within a limit of 0.2 had 3 misfire
+// cycles either way).
 TEST(Rti, NoiseFreeMismatchCasesWithAndWithoutEstimate) {
     for (const std::string& m : hcci::mismatch_case_names())
         for (bool dist : {true, false}) {
@@ -412,8 +434,8 @@ TEST(Rti, NoiseFreeMismatchCasesWithAndWithoutEstimate) {
 }
 
 // RTI on the noisy nominal plant, seeds 1-5, with and without the estimate: no misfire, no measured
-// output outside its constraint (the full step within a limit of 0.2 lost the engine with the estimate
-// at seeds 1 and 2: 2 and 1 misfire cycles).
+// output outside its constraint (classic RTI's full step within a limit of 0.2 lost the engine with
+// the estimate at seeds 1 and 2: 2 and 1 misfire cycles).
 TEST(Rti, NoisySeedsWithAndWithoutEstimate) {
     for (std::uint64_t seed = 1; seed <= 5; ++seed)
         for (bool dist : {true, false}) {

@@ -69,6 +69,11 @@ typedef struct {
      * linearisation holds; with line_search the feedback's acceptance test then shortens or rejects
      * the step (docs/formulation.md, "Warm start and shift") */
     nmpc_real rti_input_step_limit;
+    /* RTI: SQP iterations prepare() runs from the state the plan predicts for the next measurement
+     * before it linearises there (advanced step); 0: it linearises at the shifted plan (classic RTI).
+     * Each costs about one SQP iteration in prepare(), none in feedback() (docs/formulation.md,
+     * "Advanced-step preparation") */
+    int rti_preparation_iterations;
     int jacobian_cache; /* 1: model Jacobians through the cache (the same numbers, fewer operations when
                          * a block's ReLU pattern repeats), 0: step_jac every time */
     /* Time-bounded mode (docs/formulation.md, "Time-bounded mode"): > 0: solve() starts no further SQP

@@ -1172,17 +1172,15 @@ static void rti_accept(nmpc_solver *s)
 
 /* ---- drivers ---- */
 
-int nmpc_solver_solve(nmpc_solver *s)
+/* The SQP from z0 (s->work.z0) with at most max_iterations iterations, from the shifted plan: the whole
+ * solve() outside RTI, and RTI's advanced-step preparation (from the predicted state, deadline off). */
+static int sqp(nmpc_solver *s, int max_iterations, int deadline)
 {
     nmpc_real fallback[NMPC_N][NMPC_NU];
     NMPC_TIMED(const double t_start = NMPC_CLOCK_SECONDS();)
     int it, i, j, a, simulated = 0, status = NMPC_MAXITER, stop = NMPC_STOP_ITERATIONS;
-    const int bounded = s->opt.deadline_us > 0 && (s->opt.clock_us != NULL || NMPC_HAVE_CLOCK);
+    const int bounded = deadline && s->opt.deadline_us > 0 && (s->opt.clock_us != NULL || NMPC_HAVE_CLOCK);
     long long c_start = 0, c_iter = 0, longest = 0;
-    if (s->opt.rti) {
-        nmpc_solver_prepare(s);
-        return nmpc_solver_feedback(s);
-    }
     reset_stats(s);
     residual_weights(s);
     initial_guess(s, s->work.z0);
@@ -1198,7 +1196,7 @@ int nmpc_solver_solve(nmpc_solver *s)
     s->work.damping = 0;
     if (bounded)
         c_start = c_iter = now_us(s);
-    for (it = 0; it < s->opt.max_sqp_iterations; ++it) {
+    for (it = 0; it < max_iterations; ++it) {
         int qs, ls;
         if (bounded && it > 0) {
             /* time-bounded mode: no iteration that the longest one so far says would end past the deadline */
@@ -1238,7 +1236,7 @@ int nmpc_solver_solve(nmpc_solver *s)
         }
         {
             NMPC_TIMED(const double t_ls = NMPC_CLOCK_SECONDS();)
-            ls = line_search(s, it + 1 == s->opt.max_sqp_iterations, &status);
+            ls = line_search(s, it + 1 == max_iterations, &status);
             NMPC_TIMED(s->stats.time_line_search += NMPC_CLOCK_SECONDS() - t_ls;)
         }
         if (ls == NMPC_LS_STEP) {
@@ -1259,7 +1257,7 @@ int nmpc_solver_solve(nmpc_solver *s)
             stop = status == NMPC_SUCCESS ? NMPC_STOP_CONVERGED : NMPC_STOP_NO_DECREASE;
             break;
         }
-        if (it + 1 == s->opt.max_sqp_iterations) {
+        if (it + 1 == max_iterations) {
             stop = NMPC_STOP_NO_DECREASE;
             break;
         }
@@ -1286,19 +1284,42 @@ int nmpc_solver_solve(nmpc_solver *s)
     return status;
 }
 
+int nmpc_solver_solve(nmpc_solver *s)
+{
+    if (s->opt.rti) {
+        nmpc_solver_prepare(s);
+        return nmpc_solver_feedback(s);
+    }
+    return sqp(s, s->opt.max_sqp_iterations, 1);
+}
+
 int nmpc_solver_prepare(nmpc_solver *s)
 {
     NMPC_TIMED(const double t0 = NMPC_CLOCK_SECONDS();)
     int a;
-    reset_stats(s);
-    residual_weights(s);
     /* linearise at the state the previous plan predicted for this cycle (or the last measurement) */
     if (s->work.has_plan)
         plan_next_state(s, s->work.z0_lin);
     else
         for (a = 0; a < NMPC_NZ; ++a)
             s->work.z0_lin[a] = s->work.z0[a];
-    initial_guess(s, s->work.z0_lin);
+    if (s->opt.rti_preparation_iterations > 0 && s->work.has_plan) {
+        /* advanced step (docs/formulation.md, "Advanced-step preparation"): the SQP's iterations from
+         * the predicted state improve the shifted plan before it is linearised; z0 holds the predicted
+         * state for them, and the last measurement again after (feedback() takes the new one) */
+        nmpc_real z0_measured[NMPC_NZ];
+        for (a = 0; a < NMPC_NZ; ++a) {
+            z0_measured[a] = s->work.z0[a];
+            s->work.z0[a] = s->work.z0_lin[a];
+        }
+        sqp(s, s->opt.rti_preparation_iterations, 0);
+        for (a = 0; a < NMPC_NZ; ++a)
+            s->work.z0[a] = z0_measured[a];
+    } else {
+        initial_guess(s, s->work.z0_lin);
+    }
+    reset_stats(s);
+    residual_weights(s);
     du_from_plan(s, s->work.z0_lin);
     for (a = 0; a < NMPC_NZ; ++a)
         s->work.z[0][a] = s->work.z0_lin[a];
@@ -1416,6 +1437,7 @@ int nmpc_solver_init(nmpc_solver *s)
     s->opt.qp_tolerance = NMPC_DEFAULT_QP_TOLERANCE;
     s->opt.qp_complementarity_tolerance = NMPC_DEFAULT_QP_COMPLEMENTARITY_TOLERANCE;
     s->opt.rti_input_step_limit = NMPC_DEFAULT_RTI_INPUT_STEP_LIMIT;
+    s->opt.rti_preparation_iterations = NMPC_DEFAULT_RTI_PREPARATION_ITERATIONS;
     s->opt.qp_warm_start = NMPC_DEFAULT_QP_WARM_START;
     s->opt.warm_start = 1;
     s->opt.jacobian_cache = NMPC_DEFAULT_JACOBIAN_CACHE;

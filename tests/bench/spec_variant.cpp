@@ -5,6 +5,7 @@
 //   spec_variant --in SPEC --out FILE --name NAME [--horizon N] [--qp-method auto|riccati|condensed|active_set]
 //                [--qp-max-iterations n] [--max-line-search-steps n]
 //                [--precision double|float] [--jacobian-cache true|false] [--wide D:H]
+//                [--rti-preparation-iterations k]
 #include <fstream>
 #include <cmath>
 #include <iostream>
@@ -17,7 +18,7 @@ using json = nlohmann::json;
 
 int main(int argc, char** argv) {
     std::string in, out, name, method, precision, jacobian_cache, wide;
-    int horizon = 0, qp_max_iterations = 0, max_line_search_steps = 0;
+    int horizon = 0, qp_max_iterations = 0, max_line_search_steps = 0, rti_preparation_iterations = -1;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string k = argv[i], v = argv[i + 1];
         if (k == "--in") in = v;
@@ -30,6 +31,7 @@ int main(int argc, char** argv) {
         else if (k == "--jacobian-cache") jacobian_cache = v;
         else if (k == "--max-line-search-steps") max_line_search_steps = std::stoi(v);
         else if (k == "--wide") wide = v;
+        else if (k == "--rti-preparation-iterations") rti_preparation_iterations = std::stoi(v);
         else { std::cerr << "spec_variant: unknown option " << k << "\n"; return 2; }
     }
     if (in.empty() || out.empty() || name.empty()) {
@@ -52,6 +54,7 @@ int main(int argc, char** argv) {
     if (!method.empty()) mpc["solver"]["qp"]["method"] = method;
     if (!jacobian_cache.empty()) mpc["solver"]["jacobian_cache"] = jacobian_cache == "true";
     if (qp_max_iterations > 0) mpc["solver"]["qp"]["max_iterations"] = qp_max_iterations;
+    if (rti_preparation_iterations >= 0) mpc["solver"]["rti_preparation_iterations"] = rti_preparation_iterations;
     if (max_line_search_steps > 0) mpc["solver"]["max_line_search_steps"] = max_line_search_steps;
     if (!precision.empty()) {
         spec["precision"] = precision;
