@@ -11,6 +11,7 @@
  * length and returned as columns; indices of outputs, inputs and rows are 1-based (rows also by name),
  * stages are 0..N as in the C API.
  */
+#include <stddef.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -184,48 +185,41 @@ static mxArray *mex_struct(int n, const char **fields, mxArray **values)
 }
 
 /* ---- options: the fields of nmpc_options by name ---- */
+typedef struct {
+    const char *name;
+    size_t offset;  /* of the field in nmpc_options */
+    int is_int;     /* 1: an int field, 0: an nmpc_real field */
+} mex_option_field;
+#define MEX_INT_OPTION(f) {#f, offsetof(nmpc_options, f), 1}
+#define MEX_REAL_OPTION(f) {#f, offsetof(nmpc_options, f), 0}
 #define MEX_OPTION_COUNT 15
-static const char *mex_option_names[MEX_OPTION_COUNT] = {
-    "rti", "max_sqp_iterations", "tol_stationarity", "tol_constraint", "line_search", "max_line_search_steps",
-    "regularization", "qp_max_iterations", "qp_tolerance", "qp_complementarity_tolerance", "qp_warm_start",
-    "warm_start", "rti_input_step_limit", "jacobian_cache", "rti_preparation_iterations"};
+static const mex_option_field mex_option_fields[MEX_OPTION_COUNT] = {
+    MEX_INT_OPTION(rti), MEX_INT_OPTION(max_sqp_iterations), MEX_REAL_OPTION(tol_stationarity),
+    MEX_REAL_OPTION(tol_constraint), MEX_INT_OPTION(line_search), MEX_INT_OPTION(max_line_search_steps),
+    MEX_REAL_OPTION(regularization), MEX_INT_OPTION(qp_max_iterations), MEX_REAL_OPTION(qp_tolerance),
+    MEX_REAL_OPTION(qp_complementarity_tolerance), MEX_INT_OPTION(qp_warm_start), MEX_INT_OPTION(warm_start),
+    MEX_REAL_OPTION(rti_input_step_limit), MEX_INT_OPTION(jacobian_cache), MEX_INT_OPTION(rti_preparation_iterations)};
 
+/* option k's field in the solver's options: *ip for an int field, *rp for an nmpc_real one, the other NULL */
 static void mex_option_slot(int k, int **ip, nmpc_real **rp)
 {
-    nmpc_options *o = &mex_solver.opt;
-    int *ints[MEX_OPTION_COUNT];
-    nmpc_real *reals[MEX_OPTION_COUNT];
-    memset(ints, 0, sizeof ints);
-    memset(reals, 0, sizeof reals);
-    ints[0] = &o->rti;
-    ints[1] = &o->max_sqp_iterations;
-    reals[2] = &o->tol_stationarity;
-    reals[3] = &o->tol_constraint;
-    ints[4] = &o->line_search;
-    ints[5] = &o->max_line_search_steps;
-    reals[6] = &o->regularization;
-    ints[7] = &o->qp_max_iterations;
-    reals[8] = &o->qp_tolerance;
-    reals[9] = &o->qp_complementarity_tolerance;
-    ints[10] = &o->qp_warm_start;
-    ints[11] = &o->warm_start;
-    reals[12] = &o->rti_input_step_limit;
-    ints[13] = &o->jacobian_cache;
-    ints[14] = &o->rti_preparation_iterations;
-    *ip = ints[k];
-    *rp = reals[k];
+    char *field = (char *)&mex_solver.opt + mex_option_fields[k].offset;
+    *ip = mex_option_fields[k].is_int ? (int *)(void *)field : NULL;
+    *rp = mex_option_fields[k].is_int ? NULL : (nmpc_real *)(void *)field;
 }
 
 static mxArray *mex_options(void)
 {
     mxArray *values[MEX_OPTION_COUNT];
+    const char *names[MEX_OPTION_COUNT];
     int k, *ip;
     nmpc_real *rp;
     for (k = 0; k < MEX_OPTION_COUNT; ++k) {
         mex_option_slot(k, &ip, &rp);
         values[k] = mxCreateDoubleScalar(ip != NULL ? (double)*ip : (double)*rp);
+        names[k] = mex_option_fields[k].name;
     }
-    return mex_struct(MEX_OPTION_COUNT, mex_option_names, values);
+    return mex_struct(MEX_OPTION_COUNT, names, values);
 }
 
 static void mex_set_option(const mxArray *name_arg, const mxArray *value_arg)
@@ -239,7 +233,7 @@ static void mex_set_option(const mxArray *name_arg, const mxArray *value_arg)
     mxGetString(name_arg, name, sizeof name);
     v = mex_scalar(value_arg, "value");
     for (k = 0; k < MEX_OPTION_COUNT; ++k)
-        if (strcmp(name, mex_option_names[k]) == 0)
+        if (strcmp(name, mex_option_fields[k].name) == 0)
             break;
     if (k == MEX_OPTION_COUNT) {
         sprintf(msg, "name: unknown option '%.60s'", name);

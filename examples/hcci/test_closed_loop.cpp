@@ -352,8 +352,15 @@ TEST(Disturbance, OffsetFreeOnTheFuelInjectorMismatch) {
     EXPECT_LE(rmse(with, HCCI_Y_IMEP), hcci_cl::PaperFigures::imep_rmse_bar);
     EXPECT_LE(rmse(with, HCCI_Y_CA50), hcci_cl::PaperFigures::ca50_rmse_cad);
     EXPECT_GT(rmse(without, HCCI_Y_IMEP), hcci_cl::PaperFigures::imep_rmse_bar);
-    // the IMEP estimate settles near the map shift: ~+0.2 bar at 5 bar (4.2 bar/ms x 5 % of ~1.3 ms)
-    EXPECT_GT(with.cycles.back().y_dist[HCCI_Y_IMEP], 0.0);
+    // The IMEP estimate takes up the map shift: at the last cycle (3 bar, fuel 0.79 ms) the plant's 4.2 bar/ms
+    // x 5 % of 0.79 ms = 0.166 bar above what the nominal plant's estimate holds at the same cycle and seed
+    // (measured 0.192 against 0.025: 0.167). Tolerance 0.05 bar: the slope is the map's linearisation and
+    // each estimate carries its own noise (the nominal one 0.025 bar).
+    cfg = hcci_cl::Config{};
+    const hcci_cl::Result nominal = full_run(cfg);
+    const double fuel_ms = with.cycles.back().u[0];
+    EXPECT_NEAR(fuel_ms, 0.79, 0.01);
+    EXPECT_NEAR(with.cycles.back().y_dist[HCCI_Y_IMEP] - nominal.cycles.back().y_dist[HCCI_Y_IMEP], 4.2 * 0.05 * fuel_ms, 0.05);
     for (const auto& c : without.cycles)
         for (int o = 0; o < HCCI_NY; ++o) ASSERT_EQ(c.y_dist[o], 0.0) << "gains 0: the estimate stays 0";
 }

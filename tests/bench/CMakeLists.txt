@@ -181,23 +181,25 @@ set_tests_properties(loop_driver_smoke PROPERTIES ENVIRONMENT "BUILD=${PROJECT_B
 # at the SQP iteration limit) with SUCCESS. With mu's target at the float tolerance of 1e-4 instead of
 # 1e-6, 3 of these 4 RTI seeds lost the plant (docs/performance.md, "float builds"); before the heavy
 # rows entered the Riccati factor orthogonally, 11 of 300 feedbacks failed.
-# RTI's trust region and acceptance test (mpc.solver.rti_input_step_limit, 0.25 of the range;
-# docs/formulation.md "Warm start and shift"): IMEP steps between 3 and 5 bar. Without the limit and the
-# test every seed lost the plant for tens of cycles (settled IMEP RMSE 1.0-1.7 bar, the fuel at a bound
-# in 50-128 of 1000 cycles). Since the spec's NOx weight is 0.9-1.0 (was 0.05; docs/hcci.md section 4)
-# the optimum itself trades IMEP for NOx at 5 bar: 0.147 bar settled on seeds 1-4 (the limit of 0.2
-# alone: 0.147 too), a property of the cost and not a lost loop. Bound 0.2 bar (a lost loop: 1.0-1.7).
+# RTI as the spec configures it (2 advanced-step iterations, the trust region of
+# mpc.solver.rti_input_step_limit and the acceptance test; docs/formulation.md "Warm start and shift"):
+# IMEP steps between 3 and 5 bar. Classic RTI without the limit and the test lost the plant for tens of
+# cycles at every seed (settled IMEP RMSE 1.0-1.7 bar, the fuel at a bound in 50-128 of 1000 cycles).
+# Since the spec's NOx weight is 0.9-1.0 (docs/hcci.md section 4) the optimum itself trades IMEP for NOx
+# at 5 bar: 0.1468-0.1471 bar settled on seeds 1-4 in double and float, a property of the cost and not a
+# lost loop. Bound 0.16 bar: 9 % above that, far below a lost loop.
 # Double with the spec's QP method (the active set) and float with the Riccati method.
 add_test(NAME loop_holds_rti_imep_3_to_5
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.2 995 "1 2 3 4" 1000 1)
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.16 995 "1 2 3 4" 1000 1)
 add_test(NAME loop_holds_float_riccati_rti_imep_3_to_5
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.2 995 "1 2 3 4" --precision float --qp-method riccati 1000 1)
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.16 995 "1 2 3 4" --precision float --qp-method riccati 1000 1)
 set_tests_properties(loop_holds_rti_imep_3_to_5 loop_holds_float_riccati_rti_imep_3_to_5 PROPERTIES
                      ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR};LOOP_DRIVER_IMEP=3.0 5.0" TIMEOUT 300)
-# (default IMEP levels: settled 0.037-0.038 bar with the NOx weight of 0.9-1.0, the same cost trade-off; bound 0.05)
+# (default IMEP levels: settled 0.0395-0.0407 bar, RTI and SQP, with the NOx weight of 0.9-1.0, the same cost
+# trade-off; bound 0.045 for RTI and SQP alike)
 foreach(method riccati condensed)
   add_test(NAME loop_holds_float_${method}_rti
-           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.05 995 "1 2 3 4" --precision float --qp-method ${method} 1000 1)
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.045 995 "1 2 3 4" --precision float --qp-method ${method} 1000 1)
   add_test(NAME loop_holds_float_${method}_sqp
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.05 950 "1 2 3 4" --precision float --qp-method ${method} 1000 0)
   set_tests_properties(loop_holds_float_${method}_rti loop_holds_float_${method}_sqp PROPERTIES

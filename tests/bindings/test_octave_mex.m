@@ -110,11 +110,13 @@ function check_api(f)
   f('set_input_weight', 3, 0.5, 0.75);
   f('set_row_bounds', 'y_nox', 0, 250);
   f('set_option', 'max_sqp_iterations', 5);
+  f('set_option', 'rti_preparation_iterations', 1);
   p = f('problem');
   assert(p.w_y(2) == 0.25 && p.w_u(3) == 0.5 && p.w_du(3) == 0.75 && p.g_upper(6) == 250 && p.options.max_sqp_iterations == 5);
+  assert(p.options.rti_preparation_iterations == 1 && p.options.rti_input_step_limit == 0.25);
   f('init');
   p = f('problem');
-  assert(p.w_y(2) ~= 0.25 && p.options.max_sqp_iterations == 3);
+  assert(p.w_y(2) ~= 0.25 && p.options.max_sqp_iterations == 3 && p.options.rti_preparation_iterations == 2);
   % per-stage references: row k+1 is stage k
   R = repmat(p.y_ref(1, :), 4, 1);
   R(4, 1) = 3.25;

@@ -154,6 +154,7 @@ def check_api(h):
     assert s.options.max_sqp_iterations == 5
     s.reset()
     assert s.w_y[0] != 7.0 and s.options.max_sqp_iterations == 3
+    assert s.options.rti_preparation_iterations == 2  # specs/hcci.json
 
     # a solve, its status as an enum with the C name, and the plan's shapes
     yp = m.observe(u, y)
