@@ -451,7 +451,8 @@ int run_verify(const VerifyOptions& opt) {
     const double tol_sqp = is_float ? 1e-2 : std::max(1e-6, 1e5 * spec.mpc->solver.qp_tolerance);
     std::map<std::string, Deviation> dev;
     const char* order[] = {"test vectors", "model outputs", "Jacobians", "QP solutions", "SQP iterates",
-                           "first control (SQP)", "first control (closed loop)", "first control (RTI)", "RTI closed loop",
+                           "first control (SQP)", "first control (closed loop)", "first control (RTI)", "first control (RTI after a solve)",
+                           "RTI closed loop",
                            "fixed-iteration vs converged u0"};
     dev["test vectors"].tol = tol_model;
     dev["model outputs"].tol = tol_model;
@@ -467,6 +468,8 @@ int run_verify(const VerifyOptions& opt) {
     // the reference's interior point stops at the QP tolerance): 2e-4.
     dev["first control (closed loop)"].tol = is_float ? 1e-2 : 2e-4;
     dev["first control (RTI)"].tol = tol_sqp;
+    // after a solve: the advanced-step iterations are SQP iterations, judged as those
+    dev["first control (RTI after a solve)"].tol = tol_sqp;
     dev["fixed-iteration vs converged u0"].informative = true;
     // RTI takes full steps without globalisation: in a closed loop its plan is a dynamical system of its
     // own, and on ReLU networks differences of 1e-12 can grow cycle by cycle; shown, not judged
@@ -621,6 +624,28 @@ int run_verify(const VerifyOptions& opt) {
             const MatrixXd u = plan_of(a, pos);
             if (rr.status == RefStatus::QpFailure && static_cast<int>(a[0]) != 4) ++reference_failures;
             else dev["first control (RTI)"].add(scale_u(u).row(0).transpose(), scale_u(rr.u).row(0).transpose());
+        }
+        // one RTI step after an SQP solve at z_0: prepare() has a plan (its advanced-step iterations run,
+        // rti_preparation_iterations > 0) and predicts the next state; the feedback gets z_0 again
+        {
+            ReferenceSolver r(spec);
+            r.options.qp_max_iterations = std::max(200, r.options.qp_max_iterations);
+            set_ref(r, sc);
+            const RefResult r0 = r.solve();
+            r.options.mode = SolverOptions::Mode::Rti;
+            r.prepare();
+            set_ref(r, sc);
+            const RefResult rr = r.feedback();
+            drv.ask("R");
+            const auto a0 = drv.ask("S " + std::to_string(K) + " " + std::to_string(ls) + state_text(sc));
+            const auto a = drv.ask("T" + state_text(sc));
+            size_t pos0 = 5, pos = 5;
+            const MatrixXd u0 = plan_of(a0, pos0), u = plan_of(a, pos);
+            // compared only from the same plan: where the SQPs' plans differ beyond the SQP tolerance (or
+            // the judge's QP failed), the first check above has counted it
+            const bool same_start = (scale_u(u0) - scale_u(r0.u)).cwiseAbs().maxCoeff() <= tol_sqp;
+            if (same_start && !(rr.status == RefStatus::QpFailure && static_cast<int>(a[0]) != 4))
+                dev["first control (RTI after a solve)"].add(scale_u(u).row(0).transpose(), scale_u(rr.u).row(0).transpose());
         }
         // distance of the fixed-iteration first control from the converged optimum (generated code)
         {

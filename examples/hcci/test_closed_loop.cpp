@@ -385,7 +385,8 @@ TEST(StartUp, ColdObserverOneWarmupCycle) {
 // acceptance test) on the noise-free nominal plant, with and without the disturbance estimate: no misfire,
 // no output outside its constraint, and an IMEP RMSE within 1.5x of the SQP's in the same build (measured
 // 0.080 / 0.082 bar against the SQP's 0.082 / 0.084: 0.98x; classic RTI, one QP per cycle: 0.135 / 0.136,
-// 1.64x). Both runs are deterministic; 1.5x is the requirement itself.
+// 1.64x). Both runs are deterministic; 1.5x is the requirement itself, 0.085 bar what k = 2 reaches with a
+// margin of 3 % for the compiler's rounding.
 TEST(Rti, NoiseFreeNominalWithinOneAndAHalfTimesTheSqp) {
     for (bool dist : {true, false}) {
         hcci_cl::Config cfg;
@@ -398,6 +399,7 @@ TEST(Rti, NoiseFreeNominalWithinOneAndAHalfTimesTheSqp) {
         EXPECT_EQ(e.misfires, 0) << "estimate " << dist;
         EXPECT_EQ(e.outputs, 0) << "estimate " << dist;
         EXPECT_LE(rmse(r, HCCI_Y_IMEP), 1.5 * sqp) << "estimate " << dist << ", SQP " << sqp;
+        EXPECT_LE(rmse(r, HCCI_Y_IMEP), 0.085) << "estimate " << dist;  // the spec's k = 2 (k = 1: 0.087 / 0.085)
         EXPECT_LE(rmse(r, HCCI_Y_CA50), hcci_cl::PaperFigures::ca50_rmse_cad) << "estimate " << dist;
     }
 }
@@ -418,6 +420,7 @@ TEST(Rti, ClassicPreparationNoiseFreeNominal) {
         EXPECT_EQ(e.misfires, 0) << "estimate " << dist;
         EXPECT_EQ(e.outputs, 0) << "estimate " << dist;
         EXPECT_LE(rmse(r, HCCI_Y_IMEP), 0.140) << "estimate " << dist;
+        EXPECT_LE(rmse(r, HCCI_Y_CA50), hcci_cl::PaperFigures::ca50_rmse_cad) << "estimate " << dist;
     }
 }
 

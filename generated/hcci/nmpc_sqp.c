@@ -746,6 +746,7 @@ static int finish(nmpc_solver *s, int status, const nmpc_real fallback[NMPC_N][N
             s->work.z[0][i] = s->work.z0[i]; /* the measured z_0 (RTI linearised at a predicted one) */
         du_from_plan(s, s->work.z0);
         simulate(s, s->work.du, s->work.z, s->work.y, s->work.row, NMPC_SIM_VALUES, NULL);
+        s->work.lin_valid = 0; /* the Jacobians, if any, are those of the iterate before clamping */
     }
     if (!failed && !plan_finite(s)) {
         status = NMPC_NAN_DETECTED;
@@ -757,6 +758,7 @@ static int finish(nmpc_solver *s, int status, const nmpc_real fallback[NMPC_N][N
             s->work.z[0][i] = s->work.z0[i];
         du_from_plan(s, s->work.z0);
         simulate(s, s->work.du, s->work.z, s->work.y, s->work.row, NMPC_SIM_VALUES, NULL);
+        s->work.lin_valid = 0;
     }
     s->stats.cost = merit(s, s->work.du, s->work.z,
                                    s->work.y, s->work.row);
@@ -1173,13 +1175,15 @@ static void rti_accept(nmpc_solver *s)
 /* ---- drivers ---- */
 
 /* The SQP from z0 (s->work.z0) with at most max_iterations iterations, from the shifted plan: the whole
- * solve() outside RTI, and RTI's advanced-step preparation (from the predicted state, deadline off). */
-static int sqp(nmpc_solver *s, int max_iterations, int deadline)
+ * solve() outside RTI (preparation = 0), and RTI's advanced-step preparation from the predicted state
+ * (preparation = 1: no deadline, no defect report, and the last iteration's full-step trial takes the
+ * Jacobians, since prepare() linearises where it ends: lin_valid says whether they are there). */
+static int sqp(nmpc_solver *s, int max_iterations, int preparation)
 {
     nmpc_real fallback[NMPC_N][NMPC_NU];
     NMPC_TIMED(const double t_start = NMPC_CLOCK_SECONDS();)
     int it, i, j, a, simulated = 0, status = NMPC_MAXITER, stop = NMPC_STOP_ITERATIONS;
-    const int bounded = deadline && s->opt.deadline_us > 0 && (s->opt.clock_us != NULL || NMPC_HAVE_CLOCK);
+    const int bounded = !preparation && s->opt.deadline_us > 0 && (s->opt.clock_us != NULL || NMPC_HAVE_CLOCK);
     long long c_start = 0, c_iter = 0, longest = 0;
     reset_stats(s);
     residual_weights(s);
@@ -1236,7 +1240,7 @@ static int sqp(nmpc_solver *s, int max_iterations, int deadline)
         }
         {
             NMPC_TIMED(const double t_ls = NMPC_CLOCK_SECONDS();)
-            ls = line_search(s, it + 1 == max_iterations, &status);
+            ls = line_search(s, it + 1 == max_iterations && !preparation, &status);
             NMPC_TIMED(s->stats.time_line_search += NMPC_CLOCK_SECONDS() - t_ls;)
         }
         if (ls == NMPC_LS_STEP) {
@@ -1264,7 +1268,7 @@ static int sqp(nmpc_solver *s, int max_iterations, int deadline)
         s->work.damping = s->work.damping > 0 ? 100 * s->work.damping : NMPC_DAMPING_START;
         status = NMPC_MAXITER;
     }
-    if (!s->opt.line_search && status != NMPC_SUCCESS && status == NMPC_MAXITER) {
+    if (!preparation && !s->opt.line_search && status != NMPC_SUCCESS && status == NMPC_MAXITER) {
         /* defect of the last full-step iterate, reported before the re-simulation in finish() */
         nmpc_real zn[NMPC_NZ], yy[NMPC_NY];
         s->stats.defect = 0;
@@ -1290,12 +1294,13 @@ int nmpc_solver_solve(nmpc_solver *s)
         nmpc_solver_prepare(s);
         return nmpc_solver_feedback(s);
     }
-    return sqp(s, s->opt.max_sqp_iterations, 1);
+    return sqp(s, s->opt.max_sqp_iterations, 0);
 }
 
 int nmpc_solver_prepare(nmpc_solver *s)
 {
     NMPC_TIMED(const double t0 = NMPC_CLOCK_SECONDS();)
+    const int iterated = s->opt.rti_preparation_iterations > 0 && s->work.has_plan;
     int a;
     /* linearise at the state the previous plan predicted for this cycle (or the last measurement) */
     if (s->work.has_plan)
@@ -1303,7 +1308,7 @@ int nmpc_solver_prepare(nmpc_solver *s)
     else
         for (a = 0; a < NMPC_NZ; ++a)
             s->work.z0_lin[a] = s->work.z0[a];
-    if (s->opt.rti_preparation_iterations > 0 && s->work.has_plan) {
+    if (iterated) {
         /* advanced step (docs/formulation.md, "Advanced-step preparation"): the SQP's iterations from
          * the predicted state improve the shifted plan before it is linearised; z0 holds the predicted
          * state for them, and the last measurement again after (feedback() takes the new one) */
@@ -1312,7 +1317,7 @@ int nmpc_solver_prepare(nmpc_solver *s)
             z0_measured[a] = s->work.z0[a];
             s->work.z0[a] = s->work.z0_lin[a];
         }
-        sqp(s, s->opt.rti_preparation_iterations, 0);
+        sqp(s, s->opt.rti_preparation_iterations, 1);
         for (a = 0; a < NMPC_NZ; ++a)
             s->work.z0[a] = z0_measured[a];
     } else {
@@ -1320,10 +1325,12 @@ int nmpc_solver_prepare(nmpc_solver *s)
     }
     reset_stats(s);
     residual_weights(s);
-    du_from_plan(s, s->work.z0_lin);
-    for (a = 0; a < NMPC_NZ; ++a)
-        s->work.z[0][a] = s->work.z0_lin[a];
-    linearize_simulated(s);
+    if (!(iterated && s->work.lin_valid)) { /* else the iterations' last iterate is linearised already */
+        du_from_plan(s, s->work.z0_lin);
+        for (a = 0; a < NMPC_NZ; ++a)
+            s->work.z[0][a] = s->work.z0_lin[a];
+        linearize_simulated(s);
+    }
     build_qp(s);
     limit_rti_input_steps(s);
     nmpc_qp_prepare(&s->work.qp); /* the condensed method condenses the matrices here, before the measurement */

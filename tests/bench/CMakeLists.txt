@@ -201,7 +201,7 @@ foreach(method riccati condensed)
   add_test(NAME loop_holds_float_${method}_rti
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.045 995 "1 2 3 4" --precision float --qp-method ${method} 1000 1)
   add_test(NAME loop_holds_float_${method}_sqp
-           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.05 950 "1 2 3 4" --precision float --qp-method ${method} 1000 0)
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loop_holds.sh 0.045 950 "1 2 3 4" --precision float --qp-method ${method} 1000 0)
   set_tests_properties(loop_holds_float_${method}_rti loop_holds_float_${method}_sqp PROPERTIES
                        ENVIRONMENT "BUILD=${PROJECT_BINARY_DIR}" TIMEOUT 300)
 endforeach()

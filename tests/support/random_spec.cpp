@@ -146,6 +146,9 @@ int main(int argc, char** argv) {
                        {"outputs", mo}, {"inputs", mi},
                        {"solver", {{"max_iterations", 3}, {"globalization", pick(0, 1) ? "merit_backtracking" : "fixed_step"},
                                    {"qp", {{"max_iterations", 50}, {"tolerance", precision == "float" ? 1e-6 : 1e-9}}}}}};
+        // RTI's advanced-step iterations (0: classic), drawn last so that the specs' other values stay those
+        // of the seed
+        spec["mpc"]["solver"]["rti_preparation_iterations"] = pick(0, 2);
         // (set after all random draws, so that a spec differs from its twin of another method only here)
         if (!qp_method.empty()) spec["mpc"]["solver"]["qp"]["method"] = qp_method;
     }
