@@ -91,36 +91,53 @@ static void householder_update_upper(nmpc_real R[NMPC_QP_NM][NMPC_QP_NM], nmpc_r
     }
 }
 
-/* Cholesky M = R'R in place on rows and columns k0..NM-1 of M's upper triangle, by rows (right-looking,
- * so that the updates run along contiguous rows); only rows < ncols are factored (the rest of the trailing
- * block is not needed then). The pivots are floored as cholesky_pivot (nmpc_qp_common.c) does, relative
- * to M's diagonal entry before the factorisation. 0 for a non-finite pivot. */
+/* Cholesky M = R'R in place on rows and columns k0..NM-1 of M's upper triangle, left-looking by rows:
+ * row c of R is M's row c less R(k0..c-1, c)' R(k0..c-1, :), summed in a local array in the order k
+ * (the same sums as a right-looking update), then scaled by its pivot. The next row's sum does not wait
+ * for this row's square root and division, so the two overlap. Only rows < ncols are factored (the rest
+ * of the trailing block is not needed then). Each group of rows [lo, hi) sums from column e0 <= lo, a
+ * fixed length (the columns left of the diagonal are summed too and never read). The pivots are
+ * floored as cholesky_pivot (nmpc_qp_common.c) does, relative to M's diagonal entry before the
+ * factorisation. 0 for a non-finite pivot. */
+#define NMPC_RIC_Q1 ((NMPC_QP_NM / 4) & ~1)
+#define NMPC_RIC_Q2 ((NMPC_QP_NM / 2) & ~1)
+#define NMPC_RIC_Q3 ((3 * NMPC_QP_NM / 4) & ~1)
+#define NMPC_RIC_CHOL_ROWS(M, k0, lo, hi, e0, ok)                                  \
+    do {                                                                           \
+        int cc_, ck_, ce_;                                                         \
+        for (cc_ = (lo); cc_ < (hi); ++cc_) {                                      \
+            nmpc_real acc_[NMPC_QP_NM - (e0)], piv_, r_, ir_, floor_;              \
+            for (ce_ = 0; ce_ < NMPC_QP_NM - (e0); ++ce_)                          \
+                acc_[ce_] = (M)[cc_][(e0) + ce_];                                  \
+            for (ck_ = (k0); ck_ < cc_; ++ck_) {                                   \
+                const nmpc_real f_ = (M)[ck_][cc_];                                \
+                for (ce_ = 0; ce_ < NMPC_QP_NM - (e0); ++ce_)                      \
+                    acc_[ce_] -= f_ * (M)[ck_][(e0) + ce_];                        \
+            }                                                                      \
+            floor_ = NMPC_QP_PIVOT_FLOOR * (1 + NMPC_FABS((M)[cc_][cc_]));         \
+            piv_ = acc_[cc_ - (e0)];                                               \
+            if (!(piv_ - piv_ == 0))                                               \
+                (ok) = 0;                                                          \
+            if (!(piv_ > floor_))                                                  \
+                piv_ = floor_;                                                     \
+            r_ = NMPC_SQRT(piv_);                                                  \
+            ir_ = 1 / r_;                                                          \
+            (M)[cc_][cc_] = r_;                                                    \
+            for (ce_ = cc_ + 1; ce_ < NMPC_QP_NM; ++ce_)                           \
+                (M)[cc_][ce_] = acc_[ce_ - (e0)] * ir_;                            \
+        }                                                                          \
+    } while (0)
+
 static int cholesky_upper(nmpc_real M[NMPC_QP_NM][NMPC_QP_NM], int k0, int ncols)
 {
-    nmpc_real d0[NMPC_QP_NM], rc[NMPC_QP_NM];
-    int c, a, e;
-    for (c = k0; c < ncols; ++c)
-        d0[c] = M[c][c];
-    for (c = k0; c < ncols; ++c) {
-        const nmpc_real floor = NMPC_QP_PIVOT_FLOOR * (1 + NMPC_FABS(d0[c]));
-        nmpc_real piv = M[c][c], r, ir;
-        if (!(piv - piv == 0))
-            return 0;
-        if (!(piv > floor))
-            piv = floor;
-        r = NMPC_SQRT(piv);
-        ir = 1 / r;
-        M[c][c] = r;
-        for (a = c + 1; a < NMPC_QP_NM; ++a)
-            rc[a] = M[c][a] *= ir;
-        /* (from the copy rc of row c: the rows of one array would have to be assumed to overlap) */
-        for (a = c + 1; a < ncols; ++a) {
-            const nmpc_real f = rc[a];
-            for (e = a; e < NMPC_QP_NM; ++e)
-                M[a][e] -= f * rc[e];
-        }
-    }
-    return 1;
+    int ok = 1;
+    const int n1 = ncols < NMPC_RIC_Q1 ? ncols : NMPC_RIC_Q1, n2 = ncols < NMPC_RIC_Q2 ? ncols : NMPC_RIC_Q2;
+    const int n3 = ncols < NMPC_RIC_Q3 ? ncols : NMPC_RIC_Q3;
+    NMPC_RIC_CHOL_ROWS(M, k0, k0, n1, 0, ok);
+    NMPC_RIC_CHOL_ROWS(M, k0, k0 > n1 ? k0 : n1, n2, NMPC_RIC_Q1, ok);
+    NMPC_RIC_CHOL_ROWS(M, k0, k0 > n2 ? k0 : n2, n3, NMPC_RIC_Q2, ok);
+    NMPC_RIC_CHOL_ROWS(M, k0, k0 > n3 ? k0 : n3, ncols, NMPC_RIC_Q3, ok);
+    return ok;
 }
 
 static void barrier_weights(nmpc_qp *qp);
@@ -167,12 +184,42 @@ static void barrier_weights(nmpc_qp *qp);
             }                                                                \
     } while (0)
 
+/* The du augmentation (z = [x; yf; up], up the last NU entries, up+ = up + du): every row of z+ depends
+ * on up + du, so B_i = A_i E (E: the up columns of the identity), and A_i's up rows are unit rows. Then
+ * [B A] = A [E I] and [B A]' P [B A] = T' G T with G = U_A'U_A, U_A = Rzz A (NZ columns instead of
+ * NU + NZ), and A's unit rows enter U_A without products. ipm_start checks this structure exactly once
+ * per solve (riccati.du_struct); any other QP takes the general products. */
+#define NMPC_RIC_IU (NMPC_NZ - NMPC_NU)
+#define NMPC_RIC_GH ((NMPC_NZ / 2) & ~1)
+
+static int has_du_structure(const nmpc_qp *qp)
+{
+#if NMPC_NZ < NMPC_NU
+    (void)qp;
+    return 0;
+#else
+    int i, a, c;
+    for (i = 0; i < NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a) {
+            for (c = 0; c < NMPC_NU; ++c)
+                if (!(qp->B[i][a][c] == qp->A[i][a][NMPC_RIC_IU + c]))
+                    return 0;
+            if (a >= NMPC_RIC_IU)
+                for (c = 0; c < NMPC_NZ; ++c)
+                    if (!(qp->A[i][a][c] == (c == a ? (nmpc_real)1 : (nmpc_real)0)))
+                        return 0;
+        }
+    return 1;
+#endif
+}
+
 /* the barrier weights of the iterate, and the factorisation of the Newton matrix (nmpc_ipm_core.c).
  * Each stage is built and factored in local arrays and then stored. */
 static int ipm_factorize(nmpc_qp *qp)
 {
     int i, j, a, c, e, nh, nl;
-    nmpc_real BA[NMPC_NZ][NMPC_QP_NM], U[NMPC_NZ][NMPC_QP_NM], M[NMPC_QP_NM][NMPC_QP_NM], P[NMPC_NZ][NMPC_NZ];
+    nmpc_real BA[NMPC_NZ][NMPC_QP_NM], U[NMPC_NZ][NMPC_QP_NM], M[NMPC_QP_NM][NMPC_QP_NM];
+    nmpc_real G[NMPC_NZ][NMPC_NZ], P[NMPC_NZ][NMPC_NZ];
     nmpc_real X[NMPC_NG][NMPC_QP_NM], Xl[NMPC_NG][NMPC_QP_NM], dl[NMPC_NG]; /* a stage's heavy and light rows */
     if (!qp->riccati.qn_ok)
         return 0;
@@ -180,18 +227,7 @@ static int ipm_factorize(nmpc_qp *qp)
     for (i = NMPC_N - 1; i >= 0; --i) {
         const nmpc_real(*Rn)[NMPC_QP_NM] = (const nmpc_real(*)[NMPC_QP_NM])qp->riccati.Rm[i + 1];
         const int ncols = i == 0 ? NMPC_NU : NMPC_QP_NM; /* P_0 is not needed */
-        for (a = 0; a < NMPC_NZ; ++a) {
-            for (c = 0; c < NMPC_NU; ++c)
-                BA[a][c] = qp->B[i][a][c];
-            for (c = 0; c < NMPC_NZ; ++c)
-                BA[a][NMPC_NU + c] = qp->A[i][a][c];
-        }
-        /* U = Rzz [B A], Rzz the factor of P_{i+1}; at stage 0 only Ruu is needed (P_0 is not, and
-         * ddz_0 = 0 leaves Ruz unused), so only the input columns */
-        if (i == 0)
-            NMPC_RIC_TRMM(U, Rn, BA, NMPC_NU);
-        else
-            NMPC_RIC_TRMM(U, Rn, BA, NMPC_QP_NM);
+        const int structured = qp->riccati.du_struct && i > 0;
         /* M = H, ordered [u; z] (all of it: the rank updates sum whole rows) */
         for (a = 0; a < NMPC_NU; ++a) {
             for (c = 0; c < NMPC_NU; ++c)
@@ -204,6 +240,77 @@ static int ipm_factorize(nmpc_qp *qp)
         for (a = 0; a < NMPC_NZ; ++a)
             for (c = 0; c < NMPC_NZ; ++c)
                 M[NMPC_NU + a][NMPC_NU + c] = qp->Q[i][a][c];
+        if (structured) {
+            /* U_A = Rzz A (A's dense rows, then its unit rows) and G = U_A'U_A (upper: rows < GH over
+             * all columns, the others from GH on), each row summed in a local array over the rows of
+             * the product in order (kept in registers; G's row as the rank updates U_A[e]'U_A[e] in
+             * turn would give it) */
+            for (e = 0; e < NMPC_NZ; ++e) {
+                nmpc_real u[NMPC_NZ];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    u[c] = 0;
+                for (a = e; a < NMPC_RIC_IU; ++a) {
+                    const nmpc_real f = Rn[NMPC_NU + e][NMPC_NU + a];
+                    for (c = 0; c < NMPC_NZ; ++c)
+                        u[c] += f * qp->A[i][a][c];
+                }
+                for (a = e > NMPC_RIC_IU ? e : NMPC_RIC_IU; a < NMPC_NZ; ++a)
+                    u[a] += Rn[NMPC_NU + e][NMPC_NU + a];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    U[e][c] = u[c];
+            }
+            for (a = 0; a < NMPC_RIC_GH; ++a) {
+                nmpc_real g[NMPC_NZ];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    g[c] = 0;
+                for (e = 0; e < NMPC_NZ; ++e) {
+                    const nmpc_real f = U[e][a];
+                    for (c = 0; c < NMPC_NZ; ++c)
+                        g[c] += f * U[e][c];
+                }
+                for (c = 0; c < NMPC_NZ; ++c)
+                    G[a][c] = g[c];
+            }
+            for (a = NMPC_RIC_GH; a < NMPC_NZ; ++a) {
+                nmpc_real g[NMPC_NZ - NMPC_RIC_GH];
+                for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                    g[c] = 0;
+                for (e = 0; e < NMPC_NZ; ++e) {
+                    const nmpc_real f = U[e][a];
+                    for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                        g[c] += f * U[e][NMPC_RIC_GH + c];
+                }
+                for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                    G[a][NMPC_RIC_GH + c] = g[c];
+            }
+            for (a = 0; a < NMPC_NZ; ++a)
+                for (c = a; c < NMPC_NZ; ++c)
+                    M[NMPC_NU + a][NMPC_NU + c] += G[a][c];
+            for (a = 0; a < NMPC_NU; ++a) {
+                for (c = 0; c < NMPC_NZ; ++c)
+                    M[a][NMPC_NU + c] += c < NMPC_RIC_IU + a ? G[c][NMPC_RIC_IU + a] : G[NMPC_RIC_IU + a][c];
+                for (c = a; c < NMPC_NU; ++c)
+                    M[a][c] += G[NMPC_RIC_IU + a][NMPC_RIC_IU + c];
+            }
+        } else {
+            for (a = 0; a < NMPC_NZ; ++a) {
+                for (c = 0; c < NMPC_NU; ++c)
+                    BA[a][c] = qp->B[i][a][c];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    BA[a][NMPC_NU + c] = qp->A[i][a][c];
+            }
+            /* U = Rzz [B A], Rzz the factor of P_{i+1}; at stage 0 only Ruu is needed (P_0 is not, and
+             * ddz_0 = 0 leaves Ruz unused), so only the input columns */
+            if (i == 0) {
+                NMPC_RIC_TRMM(U, Rn, BA, NMPC_NU);
+                for (e = 0; e < NMPC_NZ; ++e)
+                    NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_NU, NMPC_NU);
+            } else {
+                NMPC_RIC_TRMM(U, Rn, BA, NMPC_QP_NM);
+                for (e = 0; e < NMPC_NZ; ++e)
+                    NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_QP_NM, NMPC_QP_NM);
+            }
+        }
         /* barrier terms of the rows: (d_lg + d_ug) [D C]'[D C]. Rows with d <= NMPC_QP_DSPLIT are added
          * to M; heavier ones (active rows near the solution, d up to 1e12) would swamp M in rounding (in
          * float all of M's other digits), so they are kept as rows sqrt(d) [D C] of X and enter the
@@ -230,18 +337,8 @@ static int ipm_factorize(nmpc_qp *qp)
                 dl[nl++] = d;
             }
         }
-        /* M += U'U + the light rows */
-        if (i == 0) {
-            for (e = 0; e < NMPC_NZ; ++e)
-                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_NU, NMPC_NU);
-            for (e = 0; e < nl; ++e)
-                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_NU, NMPC_NU);
-        } else {
-            for (e = 0; e < NMPC_NZ; ++e)
-                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_QP_NM, NMPC_QP_NM);
-            for (e = 0; e < nl; ++e)
-                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_QP_NM, NMPC_QP_NM);
-        }
+        for (e = 0; e < nl; ++e)
+            NMPC_RIC_RANK1(M, dl[e], Xl[e], ncols, ncols);
         if (!cholesky_upper(M, 0, ncols))
             return 0;
         /* the heavy rows: R'R + X'X (at stage 0 only the input rows are needed) */
@@ -736,6 +833,7 @@ static void ipm_start(nmpc_qp *qp)
     for (a = 0; a < NMPC_NZ; ++a)
         for (j = 0; j < NMPC_NZ; ++j)
             qp->riccati.P[NMPC_N][a][j] = j >= a ? qp->Q[NMPC_N][a][j] : qp->Q[NMPC_N][j][a];
+    qp->riccati.du_struct = has_du_structure(qp);
     for (i = 0; i < NMPC_N; ++i)
         for (a = 0; a < NMPC_NZ; ++a) {
             for (j = 0; j < NMPC_NU; ++j)
