@@ -63,6 +63,7 @@ typedef struct {
     nmpc_real P[NMPC_N + 1][NMPC_NZ][NMPC_NZ]; /* P_i = Rzz'Rzz, symmetric (the LQ solve's products) */
     int du_struct; /* 1: B_i = A_i's up columns and A_i's up rows unit rows, every stage (nmpc_qp_riccati.c) */
     nmpc_real BAt[NMPC_N][NMPC_QP_NM][NMPC_NZ]; /* [B A]' (once per solve): A dz + B du along its rows */
+    nmpc_real CDt[NMPC_N][NMPC_QP_NM][NMPC_NG]; /* [C D]' (once per solve): the row values along its rows */
     nmpc_real gz[NMPC_N + 1][NMPC_NZ], gu[NMPC_N][NMPC_NU]; /* LQ gradients of one solve */
     nmpc_real rd_z0[NMPC_N + 1][NMPC_NZ], rd_u0[NMPC_N][NMPC_NU]; /* dual residuals without the dynamics' multipliers */
     nmpc_real p[NMPC_N + 1][NMPC_NZ], l[NMPC_N][NMPC_NU];

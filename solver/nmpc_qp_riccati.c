@@ -168,6 +168,27 @@ static void barrier_weights(nmpc_qp *qp);
         }                                                                    \
     } while (0)
 
+/* rows lo..hi-1 of M, the columns e0..NM-1 of each: M += sum_e w[e] x_e x_e' over the nx rows x_e, each
+ * row summed in a local array over e in order; zeros of w[e] x_e[row] are skipped */
+#define NMPC_RIC_LIGHT_ROWS(M, w, x, nx, lo, hi, e0)                         \
+    do {                                                                     \
+        int la_, le_, lc_;                                                   \
+        for (la_ = (lo); la_ < (hi); ++la_) {                                \
+            nmpc_real lr_[NMPC_QP_NM - (e0)];                                \
+            for (lc_ = 0; lc_ < NMPC_QP_NM - (e0); ++lc_)                    \
+                lr_[lc_] = (M)[la_][(e0) + lc_];                             \
+            for (le_ = 0; le_ < (nx); ++le_) {                               \
+                const nmpc_real lf_ = (w)[le_] * (x)[le_][la_];              \
+                if (lf_ == 0)                                                \
+                    continue;                                                \
+                for (lc_ = 0; lc_ < NMPC_QP_NM - (e0); ++lc_)                \
+                    lr_[lc_] += lf_ * (x)[le_][(e0) + lc_];                  \
+            }                                                                \
+            for (lc_ = 0; lc_ < NMPC_QP_NM - (e0); ++lc_)                    \
+                (M)[la_][(e0) + lc_] = lr_[lc_];                             \
+        }                                                                    \
+    } while (0)
+
 /* U = Rzz [B A] on the columns < width (Rzz upper, zero below its diagonal); the loops ordered so that
  * the inner one runs along a row of U and of [B A] and no sum is reassociated */
 #define NMPC_RIC_TRMM(U, Rn, BA, width)                                      \
@@ -337,8 +358,10 @@ static int ipm_factorize(nmpc_qp *qp)
                 dl[nl++] = d;
             }
         }
-        for (e = 0; e < nl; ++e)
-            NMPC_RIC_RANK1(M, dl[e], Xl[e], ncols, ncols);
+        /* M += the light rows' d x x', row by row in a local array (the sums of the rank updates one
+         * after the other) */
+        NMPC_RIC_LIGHT_ROWS(M, dl, Xl, nl, 0, ncols < NMPC_RIC_HALF ? ncols : NMPC_RIC_HALF, 0);
+        NMPC_RIC_LIGHT_ROWS(M, dl, Xl, nl, NMPC_RIC_HALF, ncols, NMPC_RIC_HALF);
         if (!cholesky_upper(M, 0, ncols))
             return 0;
         /* the heavy rows: R'R + X'X (at stage 0 only the input rows are needed) */
@@ -355,19 +378,36 @@ static int ipm_factorize(nmpc_qp *qp)
                 qp->riccati.Rm[i][a][c] = M[a][c];
         if (i == 0)
             continue;
-        /* P_i = Rzz'Rzz, one row of P at a time, each summed over e in order (no sum reassociated) */
-        for (a = 0; a < NMPC_NZ; ++a) {
+        /* P_i = Rzz'Rzz, one row of P at a time, each summed over e in order (no sum reassociated): the
+         * upper triangle (rows < GH over all columns, the others from GH on), then its mirror, which
+         * is the same sums (Rzz is zero below its diagonal) */
+        for (a = 0; a < NMPC_RIC_GH; ++a) {
+            nmpc_real pr[NMPC_NZ];
             for (c = 0; c < NMPC_NZ; ++c)
-                P[a][c] = 0;
+                pr[c] = 0;
             for (e = 0; e <= a; ++e) {
                 const nmpc_real f = M[NMPC_NU + e][NMPC_NU + a];
                 for (c = 0; c < NMPC_NZ; ++c)
-                    P[a][c] += f * M[NMPC_NU + e][NMPC_NU + c];
+                    pr[c] += f * M[NMPC_NU + e][NMPC_NU + c];
             }
+            for (c = 0; c < NMPC_NZ; ++c)
+                P[a][c] = pr[c];
+        }
+        for (a = NMPC_RIC_GH; a < NMPC_NZ; ++a) {
+            nmpc_real pr[NMPC_NZ - NMPC_RIC_GH];
+            for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                pr[c] = 0;
+            for (e = 0; e <= a; ++e) {
+                const nmpc_real f = M[NMPC_NU + e][NMPC_NU + a];
+                for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                    pr[c] += f * M[NMPC_NU + e][NMPC_NU + NMPC_RIC_GH + c];
+            }
+            for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                P[a][NMPC_RIC_GH + c] = pr[c];
         }
         for (a = 0; a < NMPC_NZ; ++a)
             for (c = 0; c < NMPC_NZ; ++c)
-                qp->riccati.P[i][a][c] = P[a][c];
+                qp->riccati.P[i][a][c] = c >= a ? P[a][c] : P[c][a];
     }
     return 1;
 }
@@ -482,6 +522,23 @@ static nmpc_real row(nmpc_qp *qp, int i, int j, const nmpc_real z[NMPC_NZ], cons
     return s;
 }
 
+/* all NG row values of stage i at once, along the rows of [C D]' (the same sums as row(), each in the
+ * order of its columns, but the rows side by side instead of one dependent chain after another) */
+static void rows_times(const nmpc_qp *qp, int i, const nmpc_real z[NMPC_NZ], const nmpc_real u[NMPC_NU], nmpc_real v[NMPC_NG])
+{
+    int c, j;
+    nmpc_real t[NMPC_NG];
+    for (j = 0; j < NMPC_NG; ++j)
+        t[j] = 0;
+    for (c = 0; c < NMPC_QP_NM; ++c) {
+        const nmpc_real f = c < NMPC_NZ ? z[c] : u[c - NMPC_NZ];
+        for (j = 0; j < NMPC_NG; ++j)
+            t[j] += qp->riccati.CDt[i][c][j] * f;
+    }
+    for (j = 0; j < NMPC_NG; ++j)
+        v[j] = t[j];
+}
+
 /* max(m, |x|) without a branch (the signs of residuals are random: a branch mispredicts) */
 static nmpc_real max_abs(nmpc_real m, nmpc_real x)
 {
@@ -497,11 +554,13 @@ static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
     nmpc_real comp = 0, rd = 0, rp = 0, rdyn = 0;
     for (i = 0; i <= NMPC_N; ++i) {
         nmpc_real s[NMPC_NZ], t[NMPC_NZ];
-        for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real v = qp->q[i][a];
-            for (c = 0; c < NMPC_NZ; ++c)
-                v += qp->Q[i][a][c] * qp->dz[i][c];
-            s[a] = v;
+        /* Q dz along Q's rows (Q is symmetric) */
+        for (a = 0; a < NMPC_NZ; ++a)
+            s[a] = qp->q[i][a];
+        for (c = 0; c < NMPC_NZ; ++c) {
+            const nmpc_real f = qp->dz[i][c];
+            for (a = 0; a < NMPC_NZ; ++a)
+                s[a] += qp->Q[i][c][a] * f;
         }
         if (i < NMPC_N) {
             for (c = 0; c < NMPC_NU; ++c) {
@@ -533,7 +592,7 @@ static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
         }
     }
     for (i = 0; i < NMPC_N; ++i) {
-        nmpc_real s[NMPC_NU];
+        nmpc_real s[NMPC_NU], rv[NMPC_NG];
         for (a = 0; a < NMPC_NU; ++a) {
             nmpc_real v = qp->r[i][a];
             for (c = 0; c < NMPC_NU; ++c)
@@ -566,8 +625,9 @@ static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
             for (a = 0; a < NMPC_NZ; ++a)
                 rdyn = max_abs(rdyn, qp->riccati.r_dyn[i][a]);
         }
+        rows_times(qp, i, qp->dz[i], qp->du[i], rv);
         for (j = 0; j < NMPC_NG; ++j) {
-            const nmpc_real v = row(qp, i, j, qp->dz[i], qp->du[i]);
+            const nmpc_real v = rv[j];
             qp->riccati.rp_lg[i][j] = qp->riccati.rp_ug[i][j] = qp->riccati.rs_l[i][j] = qp->riccati.rs_u[i][j] = 0;
             if (qp->has_lg[i][j]) {
                 qp->riccati.rp_lg[i][j] = v - qp->lg[i][j] + qp->sl[i][j] - qp->riccati.t_lg[i][j];
@@ -697,15 +757,19 @@ static nmpc_real recover(nmpc_qp *qp)
 {
     int i, j;
     nmpc_real alpha = 1;
-    /* (a division only where a variable limits the step further) */
+    /* (a division only where a variable limits the step further; the sign of the step is taken
+     * without a branch, which would mispredict) */
 #define NMPC_QP_LIMIT(x, dx)                                   \
     do {                                                           \
-        if ((dx) < 0 && NMPC_QP_TAU * (x) < alpha * -(dx))      \
-            alpha = NMPC_QP_TAU * (x) / -(dx);                 \
+        const nmpc_real nd_ = (dx) < 0 ? -(dx) : 0;                \
+        if (NMPC_QP_TAU * (x) < alpha * nd_)                       \
+            alpha = NMPC_QP_TAU * (x) / nd_;                       \
     } while (0)
-    for (i = 0; i < NMPC_N; ++i)
+    for (i = 0; i < NMPC_N; ++i) {
+        nmpc_real rv[NMPC_NG];
+        rows_times(qp, i, qp->riccati.ddz[i], qp->riccati.ddu[i], rv);
         for (j = 0; j < NMPC_NG; ++j) {
-            const nmpc_real ad = row(qp, i, j, qp->riccati.ddz[i], qp->riccati.ddu[i]);
+            const nmpc_real ad = rv[j];
             if (qp->has_lg[i][j]) {
                 const nmpc_real it = qp->riccati.it_lg[i][j], d = qp->lam_lg[i][j] * it;
                 qp->riccati.dsl[i][j] = 0;
@@ -735,6 +799,7 @@ static nmpc_real recover(nmpc_qp *qp)
                 NMPC_QP_LIMIT(qp->lam_ug[i][j], qp->riccati.dlam_ug[i][j]);
             }
         }
+    }
 #undef NMPC_QP_LIMIT
     return alpha;
 }
@@ -840,6 +905,13 @@ static void ipm_start(nmpc_qp *qp)
                 qp->riccati.BAt[i][j][a] = qp->B[i][a][j];
             for (j = 0; j < NMPC_NZ; ++j)
                 qp->riccati.BAt[i][NMPC_NU + j][a] = qp->A[i][a][j];
+        }
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NG; ++j) {
+            for (a = 0; a < NMPC_NZ; ++a)
+                qp->riccati.CDt[i][a][j] = qp->C[i][j][a];
+            for (a = 0; a < NMPC_NU; ++a)
+                qp->riccati.CDt[i][NMPC_NZ + a][j] = qp->D[i][j][a];
         }
     for (i = 0; i <= NMPC_N; ++i)
         for (a = 0; a < NMPC_NZ; ++a)

@@ -91,36 +91,53 @@ static void householder_update_upper(nmpc_real R[NMPC_QP_NM][NMPC_QP_NM], nmpc_r
     }
 }
 
-/* Cholesky M = R'R in place on rows and columns k0..NM-1 of M's upper triangle, by rows (right-looking,
- * so that the updates run along contiguous rows); only rows < ncols are factored (the rest of the trailing
- * block is not needed then). The pivots are floored as cholesky_pivot (nmpc_qp_common.c) does, relative
- * to M's diagonal entry before the factorisation. 0 for a non-finite pivot. */
+/* Cholesky M = R'R in place on rows and columns k0..NM-1 of M's upper triangle, left-looking by rows:
+ * row c of R is M's row c less R(k0..c-1, c)' R(k0..c-1, :), summed in a local array in the order k
+ * (the same sums as a right-looking update), then scaled by its pivot. The next row's sum does not wait
+ * for this row's square root and division, so the two overlap. Only rows < ncols are factored (the rest
+ * of the trailing block is not needed then). Each group of rows [lo, hi) sums from column e0 <= lo, a
+ * fixed length (the columns left of the diagonal are summed too and never read). The pivots are
+ * floored as cholesky_pivot (nmpc_qp_common.c) does, relative to M's diagonal entry before the
+ * factorisation. 0 for a non-finite pivot. */
+#define NMPC_RIC_Q1 ((NMPC_QP_NM / 4) & ~1)
+#define NMPC_RIC_Q2 ((NMPC_QP_NM / 2) & ~1)
+#define NMPC_RIC_Q3 ((3 * NMPC_QP_NM / 4) & ~1)
+#define NMPC_RIC_CHOL_ROWS(M, k0, lo, hi, e0, ok)                                  \
+    do {                                                                           \
+        int cc_, ck_, ce_;                                                         \
+        for (cc_ = (lo); cc_ < (hi); ++cc_) {                                      \
+            nmpc_real acc_[NMPC_QP_NM - (e0)], piv_, r_, ir_, floor_;              \
+            for (ce_ = 0; ce_ < NMPC_QP_NM - (e0); ++ce_)                          \
+                acc_[ce_] = (M)[cc_][(e0) + ce_];                                  \
+            for (ck_ = (k0); ck_ < cc_; ++ck_) {                                   \
+                const nmpc_real f_ = (M)[ck_][cc_];                                \
+                for (ce_ = 0; ce_ < NMPC_QP_NM - (e0); ++ce_)                      \
+                    acc_[ce_] -= f_ * (M)[ck_][(e0) + ce_];                        \
+            }                                                                      \
+            floor_ = NMPC_QP_PIVOT_FLOOR * (1 + NMPC_FABS((M)[cc_][cc_]));         \
+            piv_ = acc_[cc_ - (e0)];                                               \
+            if (!(piv_ - piv_ == 0))                                               \
+                (ok) = 0;                                                          \
+            if (!(piv_ > floor_))                                                  \
+                piv_ = floor_;                                                     \
+            r_ = NMPC_SQRT(piv_);                                                  \
+            ir_ = 1 / r_;                                                          \
+            (M)[cc_][cc_] = r_;                                                    \
+            for (ce_ = cc_ + 1; ce_ < NMPC_QP_NM; ++ce_)                           \
+                (M)[cc_][ce_] = acc_[ce_ - (e0)] * ir_;                            \
+        }                                                                          \
+    } while (0)
+
 static int cholesky_upper(nmpc_real M[NMPC_QP_NM][NMPC_QP_NM], int k0, int ncols)
 {
-    nmpc_real d0[NMPC_QP_NM], rc[NMPC_QP_NM];
-    int c, a, e;
-    for (c = k0; c < ncols; ++c)
-        d0[c] = M[c][c];
-    for (c = k0; c < ncols; ++c) {
-        const nmpc_real floor = NMPC_QP_PIVOT_FLOOR * (1 + NMPC_FABS(d0[c]));
-        nmpc_real piv = M[c][c], r, ir;
-        if (!(piv - piv == 0))
-            return 0;
-        if (!(piv > floor))
-            piv = floor;
-        r = NMPC_SQRT(piv);
-        ir = 1 / r;
-        M[c][c] = r;
-        for (a = c + 1; a < NMPC_QP_NM; ++a)
-            rc[a] = M[c][a] *= ir;
-        /* (from the copy rc of row c: the rows of one array would have to be assumed to overlap) */
-        for (a = c + 1; a < ncols; ++a) {
-            const nmpc_real f = rc[a];
-            for (e = a; e < NMPC_QP_NM; ++e)
-                M[a][e] -= f * rc[e];
-        }
-    }
-    return 1;
+    int ok = 1;
+    const int n1 = ncols < NMPC_RIC_Q1 ? ncols : NMPC_RIC_Q1, n2 = ncols < NMPC_RIC_Q2 ? ncols : NMPC_RIC_Q2;
+    const int n3 = ncols < NMPC_RIC_Q3 ? ncols : NMPC_RIC_Q3;
+    NMPC_RIC_CHOL_ROWS(M, k0, k0, n1, 0, ok);
+    NMPC_RIC_CHOL_ROWS(M, k0, k0 > n1 ? k0 : n1, n2, NMPC_RIC_Q1, ok);
+    NMPC_RIC_CHOL_ROWS(M, k0, k0 > n2 ? k0 : n2, n3, NMPC_RIC_Q2, ok);
+    NMPC_RIC_CHOL_ROWS(M, k0, k0 > n3 ? k0 : n3, ncols, NMPC_RIC_Q3, ok);
+    return ok;
 }
 
 static void barrier_weights(nmpc_qp *qp);
@@ -151,6 +168,27 @@ static void barrier_weights(nmpc_qp *qp);
         }                                                                    \
     } while (0)
 
+/* rows lo..hi-1 of M, the columns e0..NM-1 of each: M += sum_e w[e] x_e x_e' over the nx rows x_e, each
+ * row summed in a local array over e in order; zeros of w[e] x_e[row] are skipped */
+#define NMPC_RIC_LIGHT_ROWS(M, w, x, nx, lo, hi, e0)                         \
+    do {                                                                     \
+        int la_, le_, lc_;                                                   \
+        for (la_ = (lo); la_ < (hi); ++la_) {                                \
+            nmpc_real lr_[NMPC_QP_NM - (e0)];                                \
+            for (lc_ = 0; lc_ < NMPC_QP_NM - (e0); ++lc_)                    \
+                lr_[lc_] = (M)[la_][(e0) + lc_];                             \
+            for (le_ = 0; le_ < (nx); ++le_) {                               \
+                const nmpc_real lf_ = (w)[le_] * (x)[le_][la_];              \
+                if (lf_ == 0)                                                \
+                    continue;                                                \
+                for (lc_ = 0; lc_ < NMPC_QP_NM - (e0); ++lc_)                \
+                    lr_[lc_] += lf_ * (x)[le_][(e0) + lc_];                  \
+            }                                                                \
+            for (lc_ = 0; lc_ < NMPC_QP_NM - (e0); ++lc_)                    \
+                (M)[la_][(e0) + lc_] = lr_[lc_];                             \
+        }                                                                    \
+    } while (0)
+
 /* U = Rzz [B A] on the columns < width (Rzz upper, zero below its diagonal); the loops ordered so that
  * the inner one runs along a row of U and of [B A] and no sum is reassociated */
 #define NMPC_RIC_TRMM(U, Rn, BA, width)                                      \
@@ -167,12 +205,42 @@ static void barrier_weights(nmpc_qp *qp);
             }                                                                \
     } while (0)
 
+/* The du augmentation (z = [x; yf; up], up the last NU entries, up+ = up + du): every row of z+ depends
+ * on up + du, so B_i = A_i E (E: the up columns of the identity), and A_i's up rows are unit rows. Then
+ * [B A] = A [E I] and [B A]' P [B A] = T' G T with G = U_A'U_A, U_A = Rzz A (NZ columns instead of
+ * NU + NZ), and A's unit rows enter U_A without products. ipm_start checks this structure exactly once
+ * per solve (riccati.du_struct); any other QP takes the general products. */
+#define NMPC_RIC_IU (NMPC_NZ - NMPC_NU)
+#define NMPC_RIC_GH ((NMPC_NZ / 2) & ~1)
+
+static int has_du_structure(const nmpc_qp *qp)
+{
+#if NMPC_NZ < NMPC_NU
+    (void)qp;
+    return 0;
+#else
+    int i, a, c;
+    for (i = 0; i < NMPC_N; ++i)
+        for (a = 0; a < NMPC_NZ; ++a) {
+            for (c = 0; c < NMPC_NU; ++c)
+                if (!(qp->B[i][a][c] == qp->A[i][a][NMPC_RIC_IU + c]))
+                    return 0;
+            if (a >= NMPC_RIC_IU)
+                for (c = 0; c < NMPC_NZ; ++c)
+                    if (!(qp->A[i][a][c] == (c == a ? (nmpc_real)1 : (nmpc_real)0)))
+                        return 0;
+        }
+    return 1;
+#endif
+}
+
 /* the barrier weights of the iterate, and the factorisation of the Newton matrix (nmpc_ipm_core.c).
  * Each stage is built and factored in local arrays and then stored. */
 static int ipm_factorize(nmpc_qp *qp)
 {
     int i, j, a, c, e, nh, nl;
-    nmpc_real BA[NMPC_NZ][NMPC_QP_NM], U[NMPC_NZ][NMPC_QP_NM], M[NMPC_QP_NM][NMPC_QP_NM], P[NMPC_NZ][NMPC_NZ];
+    nmpc_real BA[NMPC_NZ][NMPC_QP_NM], U[NMPC_NZ][NMPC_QP_NM], M[NMPC_QP_NM][NMPC_QP_NM];
+    nmpc_real G[NMPC_NZ][NMPC_NZ], P[NMPC_NZ][NMPC_NZ];
     nmpc_real X[NMPC_NG][NMPC_QP_NM], Xl[NMPC_NG][NMPC_QP_NM], dl[NMPC_NG]; /* a stage's heavy and light rows */
     if (!qp->riccati.qn_ok)
         return 0;
@@ -180,18 +248,7 @@ static int ipm_factorize(nmpc_qp *qp)
     for (i = NMPC_N - 1; i >= 0; --i) {
         const nmpc_real(*Rn)[NMPC_QP_NM] = (const nmpc_real(*)[NMPC_QP_NM])qp->riccati.Rm[i + 1];
         const int ncols = i == 0 ? NMPC_NU : NMPC_QP_NM; /* P_0 is not needed */
-        for (a = 0; a < NMPC_NZ; ++a) {
-            for (c = 0; c < NMPC_NU; ++c)
-                BA[a][c] = qp->B[i][a][c];
-            for (c = 0; c < NMPC_NZ; ++c)
-                BA[a][NMPC_NU + c] = qp->A[i][a][c];
-        }
-        /* U = Rzz [B A], Rzz the factor of P_{i+1}; at stage 0 only Ruu is needed (P_0 is not, and
-         * ddz_0 = 0 leaves Ruz unused), so only the input columns */
-        if (i == 0)
-            NMPC_RIC_TRMM(U, Rn, BA, NMPC_NU);
-        else
-            NMPC_RIC_TRMM(U, Rn, BA, NMPC_QP_NM);
+        const int structured = qp->riccati.du_struct && i > 0;
         /* M = H, ordered [u; z] (all of it: the rank updates sum whole rows) */
         for (a = 0; a < NMPC_NU; ++a) {
             for (c = 0; c < NMPC_NU; ++c)
@@ -204,6 +261,77 @@ static int ipm_factorize(nmpc_qp *qp)
         for (a = 0; a < NMPC_NZ; ++a)
             for (c = 0; c < NMPC_NZ; ++c)
                 M[NMPC_NU + a][NMPC_NU + c] = qp->Q[i][a][c];
+        if (structured) {
+            /* U_A = Rzz A (A's dense rows, then its unit rows) and G = U_A'U_A (upper: rows < GH over
+             * all columns, the others from GH on), each row summed in a local array over the rows of
+             * the product in order (kept in registers; G's row as the rank updates U_A[e]'U_A[e] in
+             * turn would give it) */
+            for (e = 0; e < NMPC_NZ; ++e) {
+                nmpc_real u[NMPC_NZ];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    u[c] = 0;
+                for (a = e; a < NMPC_RIC_IU; ++a) {
+                    const nmpc_real f = Rn[NMPC_NU + e][NMPC_NU + a];
+                    for (c = 0; c < NMPC_NZ; ++c)
+                        u[c] += f * qp->A[i][a][c];
+                }
+                for (a = e > NMPC_RIC_IU ? e : NMPC_RIC_IU; a < NMPC_NZ; ++a)
+                    u[a] += Rn[NMPC_NU + e][NMPC_NU + a];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    U[e][c] = u[c];
+            }
+            for (a = 0; a < NMPC_RIC_GH; ++a) {
+                nmpc_real g[NMPC_NZ];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    g[c] = 0;
+                for (e = 0; e < NMPC_NZ; ++e) {
+                    const nmpc_real f = U[e][a];
+                    for (c = 0; c < NMPC_NZ; ++c)
+                        g[c] += f * U[e][c];
+                }
+                for (c = 0; c < NMPC_NZ; ++c)
+                    G[a][c] = g[c];
+            }
+            for (a = NMPC_RIC_GH; a < NMPC_NZ; ++a) {
+                nmpc_real g[NMPC_NZ - NMPC_RIC_GH];
+                for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                    g[c] = 0;
+                for (e = 0; e < NMPC_NZ; ++e) {
+                    const nmpc_real f = U[e][a];
+                    for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                        g[c] += f * U[e][NMPC_RIC_GH + c];
+                }
+                for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                    G[a][NMPC_RIC_GH + c] = g[c];
+            }
+            for (a = 0; a < NMPC_NZ; ++a)
+                for (c = a; c < NMPC_NZ; ++c)
+                    M[NMPC_NU + a][NMPC_NU + c] += G[a][c];
+            for (a = 0; a < NMPC_NU; ++a) {
+                for (c = 0; c < NMPC_NZ; ++c)
+                    M[a][NMPC_NU + c] += c < NMPC_RIC_IU + a ? G[c][NMPC_RIC_IU + a] : G[NMPC_RIC_IU + a][c];
+                for (c = a; c < NMPC_NU; ++c)
+                    M[a][c] += G[NMPC_RIC_IU + a][NMPC_RIC_IU + c];
+            }
+        } else {
+            for (a = 0; a < NMPC_NZ; ++a) {
+                for (c = 0; c < NMPC_NU; ++c)
+                    BA[a][c] = qp->B[i][a][c];
+                for (c = 0; c < NMPC_NZ; ++c)
+                    BA[a][NMPC_NU + c] = qp->A[i][a][c];
+            }
+            /* U = Rzz [B A], Rzz the factor of P_{i+1}; at stage 0 only Ruu is needed (P_0 is not, and
+             * ddz_0 = 0 leaves Ruz unused), so only the input columns */
+            if (i == 0) {
+                NMPC_RIC_TRMM(U, Rn, BA, NMPC_NU);
+                for (e = 0; e < NMPC_NZ; ++e)
+                    NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_NU, NMPC_NU);
+            } else {
+                NMPC_RIC_TRMM(U, Rn, BA, NMPC_QP_NM);
+                for (e = 0; e < NMPC_NZ; ++e)
+                    NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_QP_NM, NMPC_QP_NM);
+            }
+        }
         /* barrier terms of the rows: (d_lg + d_ug) [D C]'[D C]. Rows with d <= NMPC_QP_DSPLIT are added
          * to M; heavier ones (active rows near the solution, d up to 1e12) would swamp M in rounding (in
          * float all of M's other digits), so they are kept as rows sqrt(d) [D C] of X and enter the
@@ -230,18 +358,10 @@ static int ipm_factorize(nmpc_qp *qp)
                 dl[nl++] = d;
             }
         }
-        /* M += U'U + the light rows */
-        if (i == 0) {
-            for (e = 0; e < NMPC_NZ; ++e)
-                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_NU, NMPC_NU);
-            for (e = 0; e < nl; ++e)
-                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_NU, NMPC_NU);
-        } else {
-            for (e = 0; e < NMPC_NZ; ++e)
-                NMPC_RIC_RANK1(M, (nmpc_real)1, U[e], NMPC_QP_NM, NMPC_QP_NM);
-            for (e = 0; e < nl; ++e)
-                NMPC_RIC_RANK1(M, dl[e], Xl[e], NMPC_QP_NM, NMPC_QP_NM);
-        }
+        /* M += the light rows' d x x', row by row in a local array (the sums of the rank updates one
+         * after the other) */
+        NMPC_RIC_LIGHT_ROWS(M, dl, Xl, nl, 0, ncols < NMPC_RIC_HALF ? ncols : NMPC_RIC_HALF, 0);
+        NMPC_RIC_LIGHT_ROWS(M, dl, Xl, nl, NMPC_RIC_HALF, ncols, NMPC_RIC_HALF);
         if (!cholesky_upper(M, 0, ncols))
             return 0;
         /* the heavy rows: R'R + X'X (at stage 0 only the input rows are needed) */
@@ -258,19 +378,36 @@ static int ipm_factorize(nmpc_qp *qp)
                 qp->riccati.Rm[i][a][c] = M[a][c];
         if (i == 0)
             continue;
-        /* P_i = Rzz'Rzz, one row of P at a time, each summed over e in order (no sum reassociated) */
-        for (a = 0; a < NMPC_NZ; ++a) {
+        /* P_i = Rzz'Rzz, one row of P at a time, each summed over e in order (no sum reassociated): the
+         * upper triangle (rows < GH over all columns, the others from GH on), then its mirror, which
+         * is the same sums (Rzz is zero below its diagonal) */
+        for (a = 0; a < NMPC_RIC_GH; ++a) {
+            nmpc_real pr[NMPC_NZ];
             for (c = 0; c < NMPC_NZ; ++c)
-                P[a][c] = 0;
+                pr[c] = 0;
             for (e = 0; e <= a; ++e) {
                 const nmpc_real f = M[NMPC_NU + e][NMPC_NU + a];
                 for (c = 0; c < NMPC_NZ; ++c)
-                    P[a][c] += f * M[NMPC_NU + e][NMPC_NU + c];
+                    pr[c] += f * M[NMPC_NU + e][NMPC_NU + c];
             }
+            for (c = 0; c < NMPC_NZ; ++c)
+                P[a][c] = pr[c];
+        }
+        for (a = NMPC_RIC_GH; a < NMPC_NZ; ++a) {
+            nmpc_real pr[NMPC_NZ - NMPC_RIC_GH];
+            for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                pr[c] = 0;
+            for (e = 0; e <= a; ++e) {
+                const nmpc_real f = M[NMPC_NU + e][NMPC_NU + a];
+                for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                    pr[c] += f * M[NMPC_NU + e][NMPC_NU + NMPC_RIC_GH + c];
+            }
+            for (c = 0; c < NMPC_NZ - NMPC_RIC_GH; ++c)
+                P[a][NMPC_RIC_GH + c] = pr[c];
         }
         for (a = 0; a < NMPC_NZ; ++a)
             for (c = 0; c < NMPC_NZ; ++c)
-                qp->riccati.P[i][a][c] = P[a][c];
+                qp->riccati.P[i][a][c] = c >= a ? P[a][c] : P[c][a];
     }
     return 1;
 }
@@ -385,6 +522,23 @@ static nmpc_real row(nmpc_qp *qp, int i, int j, const nmpc_real z[NMPC_NZ], cons
     return s;
 }
 
+/* all NG row values of stage i at once, along the rows of [C D]' (the same sums as row(), each in the
+ * order of its columns, but the rows side by side instead of one dependent chain after another) */
+static void rows_times(const nmpc_qp *qp, int i, const nmpc_real z[NMPC_NZ], const nmpc_real u[NMPC_NU], nmpc_real v[NMPC_NG])
+{
+    int c, j;
+    nmpc_real t[NMPC_NG];
+    for (j = 0; j < NMPC_NG; ++j)
+        t[j] = 0;
+    for (c = 0; c < NMPC_QP_NM; ++c) {
+        const nmpc_real f = c < NMPC_NZ ? z[c] : u[c - NMPC_NZ];
+        for (j = 0; j < NMPC_NG; ++j)
+            t[j] += qp->riccati.CDt[i][c][j] * f;
+    }
+    for (j = 0; j < NMPC_NG; ++j)
+        v[j] = t[j];
+}
+
 /* max(m, |x|) without a branch (the signs of residuals are random: a branch mispredicts) */
 static nmpc_real max_abs(nmpc_real m, nmpc_real x)
 {
@@ -400,11 +554,13 @@ static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
     nmpc_real comp = 0, rd = 0, rp = 0, rdyn = 0;
     for (i = 0; i <= NMPC_N; ++i) {
         nmpc_real s[NMPC_NZ], t[NMPC_NZ];
-        for (a = 0; a < NMPC_NZ; ++a) {
-            nmpc_real v = qp->q[i][a];
-            for (c = 0; c < NMPC_NZ; ++c)
-                v += qp->Q[i][a][c] * qp->dz[i][c];
-            s[a] = v;
+        /* Q dz along Q's rows (Q is symmetric) */
+        for (a = 0; a < NMPC_NZ; ++a)
+            s[a] = qp->q[i][a];
+        for (c = 0; c < NMPC_NZ; ++c) {
+            const nmpc_real f = qp->dz[i][c];
+            for (a = 0; a < NMPC_NZ; ++a)
+                s[a] += qp->Q[i][c][a] * f;
         }
         if (i < NMPC_N) {
             for (c = 0; c < NMPC_NU; ++c) {
@@ -436,7 +592,7 @@ static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
         }
     }
     for (i = 0; i < NMPC_N; ++i) {
-        nmpc_real s[NMPC_NU];
+        nmpc_real s[NMPC_NU], rv[NMPC_NG];
         for (a = 0; a < NMPC_NU; ++a) {
             nmpc_real v = qp->r[i][a];
             for (c = 0; c < NMPC_NU; ++c)
@@ -469,8 +625,9 @@ static nmpc_real ipm_residuals(nmpc_qp *qp, int *n_ineq)
             for (a = 0; a < NMPC_NZ; ++a)
                 rdyn = max_abs(rdyn, qp->riccati.r_dyn[i][a]);
         }
+        rows_times(qp, i, qp->dz[i], qp->du[i], rv);
         for (j = 0; j < NMPC_NG; ++j) {
-            const nmpc_real v = row(qp, i, j, qp->dz[i], qp->du[i]);
+            const nmpc_real v = rv[j];
             qp->riccati.rp_lg[i][j] = qp->riccati.rp_ug[i][j] = qp->riccati.rs_l[i][j] = qp->riccati.rs_u[i][j] = 0;
             if (qp->has_lg[i][j]) {
                 qp->riccati.rp_lg[i][j] = v - qp->lg[i][j] + qp->sl[i][j] - qp->riccati.t_lg[i][j];
@@ -600,15 +757,19 @@ static nmpc_real recover(nmpc_qp *qp)
 {
     int i, j;
     nmpc_real alpha = 1;
-    /* (a division only where a variable limits the step further) */
+    /* (a division only where a variable limits the step further; the sign of the step is taken
+     * without a branch, which would mispredict) */
 #define NMPC_QP_LIMIT(x, dx)                                   \
     do {                                                           \
-        if ((dx) < 0 && NMPC_QP_TAU * (x) < alpha * -(dx))      \
-            alpha = NMPC_QP_TAU * (x) / -(dx);                 \
+        const nmpc_real nd_ = (dx) < 0 ? -(dx) : 0;                \
+        if (NMPC_QP_TAU * (x) < alpha * nd_)                       \
+            alpha = NMPC_QP_TAU * (x) / nd_;                       \
     } while (0)
-    for (i = 0; i < NMPC_N; ++i)
+    for (i = 0; i < NMPC_N; ++i) {
+        nmpc_real rv[NMPC_NG];
+        rows_times(qp, i, qp->riccati.ddz[i], qp->riccati.ddu[i], rv);
         for (j = 0; j < NMPC_NG; ++j) {
-            const nmpc_real ad = row(qp, i, j, qp->riccati.ddz[i], qp->riccati.ddu[i]);
+            const nmpc_real ad = rv[j];
             if (qp->has_lg[i][j]) {
                 const nmpc_real it = qp->riccati.it_lg[i][j], d = qp->lam_lg[i][j] * it;
                 qp->riccati.dsl[i][j] = 0;
@@ -638,6 +799,7 @@ static nmpc_real recover(nmpc_qp *qp)
                 NMPC_QP_LIMIT(qp->lam_ug[i][j], qp->riccati.dlam_ug[i][j]);
             }
         }
+    }
 #undef NMPC_QP_LIMIT
     return alpha;
 }
@@ -736,12 +898,20 @@ static void ipm_start(nmpc_qp *qp)
     for (a = 0; a < NMPC_NZ; ++a)
         for (j = 0; j < NMPC_NZ; ++j)
             qp->riccati.P[NMPC_N][a][j] = j >= a ? qp->Q[NMPC_N][a][j] : qp->Q[NMPC_N][j][a];
+    qp->riccati.du_struct = has_du_structure(qp);
     for (i = 0; i < NMPC_N; ++i)
         for (a = 0; a < NMPC_NZ; ++a) {
             for (j = 0; j < NMPC_NU; ++j)
                 qp->riccati.BAt[i][j][a] = qp->B[i][a][j];
             for (j = 0; j < NMPC_NZ; ++j)
                 qp->riccati.BAt[i][NMPC_NU + j][a] = qp->A[i][a][j];
+        }
+    for (i = 0; i < NMPC_N; ++i)
+        for (j = 0; j < NMPC_NG; ++j) {
+            for (a = 0; a < NMPC_NZ; ++a)
+                qp->riccati.CDt[i][a][j] = qp->C[i][j][a];
+            for (a = 0; a < NMPC_NU; ++a)
+                qp->riccati.CDt[i][NMPC_NZ + a][j] = qp->D[i][j][a];
         }
     for (i = 0; i <= NMPC_N; ++i)
         for (a = 0; a < NMPC_NZ; ++a)
