@@ -763,3 +763,45 @@ TEST(GeneratedQp, FloatInteriorPointReturnsItsBestIterateWhenTheDualResidualGrow
     ASSERT_EQ(rec.max_iterations, 30);
     expect_float_methods_stall(rec, {30, 0.1, 1e-5});
 }
+
+TEST(GeneratedQp, RiccatiUsesTheDuStructureAndAgreesWithTheCondensedMethod) {
+    // The Riccati method takes the du augmentation's structure (B_i = A_i's last nu columns, A_i's last
+    // nu rows unit rows: nmpc_qp_riccati.c) where it holds exactly, as in every HCCI QP, and the
+    // general products elsewhere (the random QPs of the tests above). On random QPs built with that
+    // structure exactly, the bounds widened to stay feasible, its solution meets the KKT conditions and
+    // agrees with the condensed interior point's, which never uses it, to the accuracy the 1e-11
+    // residuals allow (as AllMethodsAgreeOnTheSameProblems: 1e-6).
+    for (const char* tag : {"1", "3", "10", "30"}) {
+        const GeneratedQp* r = find_qp(std::string("rqr") + tag);
+        const GeneratedQp* c = find_qp(std::string("rqc") + tag);
+        ASSERT_TRUE(r && c) << tag;
+        ASSERT_GT(r->nz, r->nu);
+        SCOPED_TRACE(r->name);
+        std::mt19937 rng(1700 + r->N);
+        for (int t = 0; t < 10; ++t) {
+            QpProblem p = random_qp(r->N, r->nz, r->nu, r->ng, rng);
+            Eigen::VectorXd z = p.dz0;
+            for (int i = 0; i < p.N; ++i) {
+                p.A[i].bottomRows(p.nu).setZero();
+                p.A[i].bottomRightCorner(p.nu, p.nu).setIdentity();
+                p.B[i] = p.A[i].rightCols(p.nu);
+                // the trajectory with du = 0 keeps 0.1 inside every side
+                const Eigen::VectorXd v = p.C[i] * z;
+                for (int j = 0; j < p.ng; ++j) {
+                    p.lg[i](j) = std::min(p.lg[i](j), v(j) - 0.1);
+                    p.ug[i](j) = std::max(p.ug[i](j), v(j) + 0.1);
+                }
+                z = p.A[i] * z + p.b[i];
+            }
+            const QpResult a = r->solve(p, 100, 1e-11), b = c->solve(p, 1000, 1e-11);
+            ASSERT_EQ(a.status, 0) << "riccati, trial " << t;
+            ASSERT_EQ(b.status, 0) << "condensed, trial " << t;
+            EXPECT_LE(qp_kkt(p, a).worst(), 1e-7) << "trial " << t;
+            double du = 0, dz = 0;
+            for (int i = 0; i < r->N; ++i) du = std::max(du, (a.du[i] - b.du[i]).cwiseAbs().maxCoeff());
+            for (int i = 0; i <= r->N; ++i) dz = std::max(dz, (a.dz[i] - b.dz[i]).cwiseAbs().maxCoeff());
+            EXPECT_LE(du, 1e-6) << "trial " << t;
+            EXPECT_LE(dz, 1e-6) << "trial " << t;
+        }
+    }
+}
