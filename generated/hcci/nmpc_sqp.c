@@ -1358,8 +1358,9 @@ int nmpc_solver_feedback(nmpc_solver *s)
         s->work.qp.dz0[a] = s->work.z0[a] - s->work.z0_lin[a];
 #if NMPC_QP_METHOD != NMPC_QP_ACTIVE_SET
     /* the interior points start from the last QP's multipliers and soft slacks: this QP is the last
-     * feedback's one cycle later (docs/formulation.md, "Warm start and shift"). The active set starts
-     * cold: its hot start from the last active set takes more changes in RTI. */
+     * feedback's one cycle later, or the advanced-step iterations' last QP at a nearby state
+     * (docs/formulation.md, "Warm start and shift"). The active set starts cold: its hot start from
+     * the last active set takes more changes in RTI. */
     s->work.qp.warm_start = s->opt.qp_warm_start && s->work.qp_solved;
 #endif
     qs = nmpc_qp_solve_prepared(&s->work.qp);
