@@ -79,7 +79,8 @@ run_image() { # name cpu board precision tolerance
       END {print t + 0, r + 0, d + 0, b + 0}')
   solver=$(( 16#$(arm-none-eabi-nm -S "$elf" | awk '$4 == "solver" {print $2}') ))
   model=$(( 16#$(arm-none-eabi-nm -S "$elf" | awk '$4 == "observer" {print $2}') ))
-  stack_bound=$(python3 "$C/stack_depth.py" --callback-in hcci_solver_solve hcci_solver_solve,hcci_model_observe,main $(find "$b" -name '*.ci') |
+  # the caller's clock of the time-bounded mode is the one indirect call: in nmpc_sqp.c's sqp(), or in now_us() where not inlined
+  stack_bound=$(python3 "$C/stack_depth.py" --callback-in sqp,now_us hcci_solver_solve,hcci_model_observe,main $(find "$b" -name '*.ci') |
                 tee "$W/$name.stack.txt" | sed -n 's/^stack_depth: main: \([0-9]*\) bytes.*/\1/p')
   [ -n "$stack_bound" ] || { cat "$W/$name.stack.txt"; fail "$name: no stack bound"; }
   read -r stack_used stack_size < <(sed -n 's/^stack used \([0-9]*\) bytes of \([0-9]*\)$/\1 \2/p' "$out")
