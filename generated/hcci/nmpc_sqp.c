@@ -1321,10 +1321,10 @@ int nmpc_solver_prepare(nmpc_solver *s)
         for (a = 0; a < NMPC_NZ; ++a)
             s->work.z0[a] = z0_measured[a];
     } else {
+        residual_weights(s); /* (sqp() sets them for its iterations) */
         initial_guess(s, s->work.z0_lin);
     }
-    reset_stats(s);
-    residual_weights(s);
+    reset_stats(s); /* the iterations' statistics are not this call's */
     if (!(iterated && s->work.lin_valid)) { /* else the iterations' last iterate is linearised already */
         du_from_plan(s, s->work.z0_lin);
         for (a = 0; a < NMPC_NZ; ++a)
